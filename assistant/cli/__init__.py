@@ -1,0 +1,55 @@
+"""The `assistant` console script: a thin layer of argparse over the library.
+
+Each command group lives in its own module with `register(subparsers)`; the list below is the
+one place that says which groups exist (no registration by import side effects).
+
+    assistant scene objects --json
+    assistant scene show --seed 3 --out scene.png
+    assistant dataset generate --scenes 20 --views 3 --seed 7 --out data/demo
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from assistant import __version__
+from assistant.cli import dataset_commands, scene_commands
+from assistant.errors import AssistantError
+
+COMMAND_MODULES = (scene_commands, dataset_commands)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="assistant",
+        description="Voice-instruction robot assistant that places objects by spatial relations.",
+    )
+    parser.add_argument("--version", action="version", version=f"assistant {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in COMMAND_MODULES:
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse, dispatch, and turn expected failures into a message and an exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except AssistantError as error:
+        print(f"assistant: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except BrokenPipeError:  # `assistant ... | head`: the reader left, nothing to report
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except KeyboardInterrupt:
+        print("assistant: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""`assistant dataset generate`: synthetic training / validation / test splits."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from assistant.cli.output import print_json
+from assistant.dataset.generate import GenerationRequest, default_workers, generate_dataset
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    dataset = subparsers.add_parser("dataset", help="generate synthetic datasets")
+    commands = dataset.add_subparsers(dest="dataset_command", metavar="COMMAND", required=True)
+    generate = commands.add_parser(
+        "generate",
+        help="render scenes with relational box annotations (resumable)",
+        description="Render random settled tabletop scenes from several viewpoints with boxes and every pairwise "
+        "relation. The test split uses held-out objects and tablecloths and carries ground-truth placement "
+        "distributions. Rerun the same command to resume after an interruption.",
+    )
+    generate.add_argument("--scenes", type=int, required=True, help="number of scenes")
+    generate.add_argument("--views", type=int, default=3, help="camera views per scene (default 3)")
+    generate.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    generate.add_argument("--split", choices=("train", "val", "test"), default="train", help="which split (default train)")
+    generate.add_argument("--out", type=Path, required=True, help="output folder")
+    generate.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: one per core)")
+    generate.add_argument("--width", type=int, default=320, help="image width (default 320)")
+    generate.add_argument("--height", type=int, default=240, help="image height (default 240)")
+    generate.add_argument("--json", action="store_true", help="print the report as JSON")
+    generate.add_argument("--quiet", action="store_true", help="no progress bar")
+    generate.set_defaults(handler=_generate)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
+                                width=args.width, height=args.height, workers=args.workers)
+    report = generate_dataset(request, progress=not args.quiet)
+    if args.json:
+        print_json(report.to_json())
+    else:
+        counts = ", ".join(f"{k} {v}" for k, v in report.relation_counts.items())
+        print(f"{report.out}: {report.scenes_total} scenes, {report.images} images "
+              f"({report.scenes_made} made now, {report.scenes_resumed} already there) in {report.seconds:.1f} s "
+              f"= {report.scenes_per_second:.2f} scenes/s")
+        print(f"pairwise relations: {counts}")
+    return 0

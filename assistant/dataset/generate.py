@@ -1,0 +1,217 @@
+"""Dataset generation: scenes in parallel worker processes, resumable, deterministic per seed.
+
+Scene i of a split draws all its randomness from `numpy.random.default_rng([seed, split, i])`,
+so its content does not depend on which worker made it, in what order, or whether the run was
+interrupted and resumed. A scene counts as done once `scenes/<i>.json` exists; it is written
+last and atomically, after every image, depth, segmentation and annotation file of the scene.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from assistant.dataset.format import (
+    DEPTH_SCALE, SEGMENTATION_TABLE, SPLITS, ImageRecord, Manifest, ObjectRecord, PairRecord, read_manifest,
+    write_json_atomic, write_png_atomic,
+)
+from assistant.errors import DatasetError, UsageError
+from assistant.evaluation.ground_truth import annotate_image
+from assistant.perception.boxes import boxes_from_segmentation
+from assistant.relation import Relation
+from assistant.scene.camera import CameraSettings
+from assistant.scene.generator import GeneratorConfig, SceneGenerator, scene_viewpoints
+from assistant.scene.relations import ViewerFrame, judge
+from assistant.scene.world import World
+
+SUBFOLDERS = ("scenes", "images", "depth", "segmentation", "annotations", "ground_truth")
+MIN_VISIBLE_PIXELS = 30
+
+
+@dataclass(frozen=True)
+class GenerationRequest:
+    out: Path
+    split: str
+    scenes: int
+    views: int
+    seed: int
+    width: int = 320
+    height: int = 240
+    workers: int = 1
+
+    def manifest(self, complete: bool = False, relation_counts: dict[str, int] | None = None) -> Manifest:
+        return Manifest(split=self.split, seed=self.seed, scenes=self.scenes, views=self.views, width=self.width,
+                        height=self.height, complete=complete, relation_counts=relation_counts)
+
+
+@dataclass(frozen=True)
+class GenerationReport:
+    out: Path
+    scenes_total: int
+    scenes_made: int
+    scenes_resumed: int
+    images: int
+    seconds: float
+    relation_counts: dict[str, int]
+    primary_counts: dict[str, int]
+
+    @property
+    def scenes_per_second(self) -> float:
+        return self.scenes_made / self.seconds if self.seconds > 0 else 0.0
+
+    def to_json(self) -> dict:
+        return {"out": str(self.out), "scenes_total": self.scenes_total, "scenes_made": self.scenes_made,
+                "scenes_resumed": self.scenes_resumed, "images": self.images, "seconds": round(self.seconds, 2),
+                "scenes_per_second": round(self.scenes_per_second, 3), "relation_counts": self.relation_counts,
+                "primary_counts": self.primary_counts}
+
+
+def scene_rng(seed: int, split: str, index: int) -> np.random.Generator:
+    return np.random.default_rng([seed, SPLITS.index(split), index])
+
+
+def generate_dataset(request: GenerationRequest, progress: bool = True) -> GenerationReport:
+    """Generate (or finish) a split in `request.out`."""
+    if request.split not in SPLITS:
+        raise UsageError(f"unknown split {request.split!r}; choose one of {', '.join(SPLITS)}")
+    if request.scenes < 1 or request.views < 1 or request.workers < 1:
+        raise UsageError("--scenes, --views and --workers must be at least 1")
+    out = Path(request.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is a file; give a folder")
+    existing = read_manifest(out) if out.exists() else None
+    if existing is None and out.exists() and any(out.iterdir()):
+        raise DatasetError(f"{out} is not empty and holds no dataset manifest; give an empty or new folder")
+    if existing is not None:
+        differing = existing.settings_match(request.manifest())
+        if differing:
+            detail = ", ".join(f"{name} {getattr(existing, name)!r} (asked {getattr(request, name)!r})" for name in differing)
+            raise DatasetError(f"{out} holds a dataset made with other settings: {detail}; "
+                               "resume with the same settings or use another --out")
+    for sub in SUBFOLDERS:
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    scenes_total = max(request.scenes, existing.scenes if existing else 0)
+    write_json_atomic(out / "manifest.json", request.manifest().to_json() | {"scenes": scenes_total})
+
+    todo = [i for i in range(request.scenes) if not (out / "scenes" / f"{i:06d}.json").exists()]
+    resumed = request.scenes - len(todo)
+    start = time.perf_counter()
+    jobs = [(request, i) for i in todo]
+    bar = tqdm(total=len(todo), desc=f"{request.split} scenes", unit="scene", disable=not progress, smoothing=0.1)
+    try:
+        if request.workers == 1:
+            for job in jobs:
+                _make_scene(job)
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=request.workers) as pool:
+                for _ in pool.map(_make_scene, jobs, chunksize=1):
+                    bar.update(1)
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - start
+
+    relation_counts, primary_counts, images = count_relations(out)
+    write_json_atomic(out / "manifest.json",
+                      request.manifest(complete=True, relation_counts=relation_counts).to_json() | {"scenes": scenes_total})
+    return GenerationReport(out, scenes_total, len(todo), resumed, images, seconds, relation_counts, primary_counts)
+
+
+def count_relations(out: Path) -> tuple[dict[str, int], dict[str, int], int]:
+    """Holding relations over all recorded pairs, and over primary pairs, across finished images."""
+    counts: Counter[str] = Counter()
+    primary: Counter[str] = Counter()
+    images = 0
+    for path in sorted((out / "annotations").glob("*.json")):
+        if not (out / "scenes" / f"{path.stem.split('_')[0]}.json").exists():
+            continue
+        data = json.loads(path.read_text())
+        images += 1
+        for pair in data["pairs"]:
+            counts.update(pair["relations"])
+        primary[data["primary"]["relation"]] += 1
+    return ({r.value: counts.get(r.value, 0) for r in Relation}, {r.value: primary.get(r.value, 0) for r in Relation}, images)
+
+
+def _make_scene(job: tuple[GenerationRequest, int]) -> int:
+    """Worker: build scene `index`, render its views, write every file of it, mark it done."""
+    request, index = job
+    out = Path(request.out)
+    rng = scene_rng(request.seed, request.split, index)
+    relation = list(Relation)[index % len(Relation)]
+    generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test"))
+    generated, world = generator.generate(rng, relation, camera=CameraSettings(request.width, request.height))
+    try:
+        for view, viewpoint in enumerate(scene_viewpoints(rng, request.views)):
+            _write_view(world, generated, index, view, viewpoint, request, rng)
+    finally:
+        world.close()
+    write_json_atomic(out / "scenes" / f"{index:06d}.json", generated.spec.to_json() | {
+        "primary": {"subject": generated.subject, "reference": generated.reference, "relation": relation.value},
+        "attempts": generated.attempts,
+    })
+    return index
+
+
+def _write_view(world: World, generated, index: int, view: int, viewpoint, request: GenerationRequest,
+                rng: np.random.Generator) -> None:
+    out = Path(request.out)
+    image_id = f"{index:06d}_{view}"
+    observation = world.render(viewpoint)
+    viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+    bodies = {name: handle.body for name, handle in world.objects.items()}
+    visible = boxes_from_segmentation(observation.segmentation, bodies, MIN_VISIBLE_PIXELS)
+    names = [name for name in world.objects if name in visible]
+    geometries = {name: world.geometry(name) for name in names}
+
+    objects = []
+    segmentation = np.zeros(observation.segmentation.shape, np.uint8)
+    segmentation[observation.segmentation == world.table] = SEGMENTATION_TABLE
+    for k, name in enumerate(names, start=1):
+        box, pixels = visible[name]
+        position, _ = world.pose(name)
+        otype = world.objects[name].otype
+        objects.append(ObjectRecord(name, box, pixels, tuple(float(v) for v in position), world.yaw(name),
+                                    otype.container, otype.support))
+        segmentation[observation.segmentation == bodies[name]] = k
+    pairs = []
+    for subject in names:
+        for reference in names:
+            if subject != reference:
+                verdict = judge(geometries[subject], geometries[reference], viewer)
+                pairs.append(PairRecord(subject, reference, verdict.holding, verdict.scores))
+
+    has_ground_truth = request.split == "test"
+    if has_ground_truth:
+        references = {
+            obj.name: (geometries[obj.name], bodies[obj.name], obj.box.center,
+                       float(np.hypot(obj.box.width, obj.box.height) / 2))
+            for obj in objects
+        }
+        truth = annotate_image(observation, references, world.table, viewer, rng)
+        truth.save(out / "ground_truth" / f"{image_id}.npz")
+
+    write_png_atomic(out / "images" / f"{image_id}.png", cv2.cvtColor(observation.rgb, cv2.COLOR_RGB2BGR))
+    depth = np.clip(np.round(observation.depth / DEPTH_SCALE), 0, 65535).astype(np.uint16)
+    write_png_atomic(out / "depth" / f"{image_id}.png", depth)
+    write_png_atomic(out / "segmentation" / f"{image_id}.png", segmentation)
+    record = ImageRecord(
+        image_id=image_id, split=request.split, scene=index, view=view, viewpoint=viewpoint,
+        intrinsics=observation.intrinsics, world_T_camera=observation.world_T_camera, tablecloth=world.tablecloth.name,
+        objects=tuple(objects), pairs=tuple(pairs),
+        primary=(generated.subject, generated.reference, generated.relation), has_ground_truth=has_ground_truth,
+    )
+    write_json_atomic(out / "annotations" / f"{image_id}.json", record.to_json())
+
+
+def default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))

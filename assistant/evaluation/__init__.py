@@ -1,0 +1,1 @@
+"""Evaluation: ground-truth placement distributions and the paper's metrics."""

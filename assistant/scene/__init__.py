@@ -1,0 +1,1 @@
+"""The simulated tabletop: PyBullet world, object catalog, camera, relation oracle, scene generator."""

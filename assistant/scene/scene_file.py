@@ -1,0 +1,246 @@
+"""Scene files: a JSON description of a tabletop a person can write by hand.
+
+Format (version "assistant-scene/1"):
+
+```json
+{
+  "format": "assistant-scene/1",
+  "objects": [
+    {"name": "book", "position": [0.50, 0.10], "yaw": 0.3},
+    {"name": "duck", "position": [0.50, 0.10], "color": [1.0, 0.8, 0.1]},
+    {"name": "bowl", "position": [0.45, -0.15]}
+  ],
+  "viewpoint": "oblique",
+  "tablecloth": "oak",
+  "held": "mug"
+}
+```
+
+* `objects`: catalog names (`assistant scene objects` lists them), each at most once. `position`
+  is (x, y) in metres on the table (the robot stands near x = 0 and looks along +x; the workspace
+  is x 0.30..0.70, y -0.28..0.28). Objects are set down in file order on whatever is below them,
+  so the duck above lands on the book. Optional: `yaw` (radians), `color` (RGB or RGBA in 0..1),
+  `z` (height of the object's bottom, metres, to override the automatic stacking).
+* `viewpoint`: one of the named viewpoints (oblique, high, top_down) or an object with
+  target/distance/azimuth/elevation[/fov].
+* `tablecloth`: a name from `assistant.scene.surfaces.TABLECLOTHS` (default "white").
+* `lighting`: optional object (direction, color, ambient, diffuse, specular, shadow).
+* `held`: optional catalog name of a graspable object in the robot's gripper (not on the table).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from assistant.errors import SceneFileError, UnknownObjectError
+from assistant.scene.camera import CameraSettings, Viewpoint, named_viewpoints
+from assistant.scene.catalog import CATALOG, RGBA
+from assistant.scene.surfaces import TABLECLOTHS, Lighting
+from assistant.scene.world import TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
+
+SCENE_FORMAT = "assistant-scene/1"
+
+
+@dataclass(frozen=True)
+class PlacedObject:
+    """One object of a scene: where it is put down, before physics settles it."""
+
+    name: str
+    position: tuple[float, float]
+    yaw: float = 0.0
+    color: RGBA | None = None
+    z: float | None = None
+
+    def to_json(self) -> dict:
+        data: dict[str, Any] = {"name": self.name, "position": [round(self.position[0], 5), round(self.position[1], 5)],
+                                "yaw": round(self.yaw, 5)}
+        if self.color is not None:
+            data["color"] = [round(c, 4) for c in self.color]
+        if self.z is not None:
+            data["z"] = round(self.z, 5)
+        return data
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A whole scene: objects, camera viewpoint, table surface, light, and the held object."""
+
+    objects: tuple[PlacedObject, ...]
+    viewpoint: Viewpoint
+    tablecloth: str = "white"
+    lighting: Lighting = field(default_factory=Lighting)
+    held: str | None = None
+
+    def to_json(self) -> dict:
+        data: dict[str, Any] = {
+            "format": SCENE_FORMAT,
+            "objects": [o.to_json() for o in self.objects],
+            "viewpoint": self.viewpoint.to_json(),
+            "tablecloth": self.tablecloth,
+            "lighting": self.lighting.to_json(),
+        }
+        if self.held is not None:
+            data["held"] = self.held
+        return data
+
+    def build(self, camera: CameraSettings | None = None, settle: bool = True) -> World:
+        """A world holding this scene, settled under physics. The caller closes it."""
+        world = World(tablecloth=TABLECLOTHS[self.tablecloth], lighting=self.lighting, camera=camera)
+        try:
+            for obj in self.objects:
+                world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z)
+            if settle:
+                world.settle()
+        except BaseException:
+            world.close()
+            raise
+        return world
+
+
+def scene_to_text(spec: SceneSpec) -> str:
+    """The scene as JSON with one line per object, easy to read and edit by hand."""
+    data = spec.to_json()
+    lines = ["{"]
+    items = list(data.items())
+    for i, (key, value) in enumerate(items):
+        comma = "," if i < len(items) - 1 else ""
+        if key == "objects":
+            rows = ",\n".join(f"    {json.dumps(obj)}" for obj in value)
+            lines.append(f'  "objects": [\n{rows}\n  ]{comma}')
+        else:
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value)}{comma}")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def save_scene(spec: SceneSpec, path: Path) -> None:
+    Path(path).write_text(scene_to_text(spec))
+
+
+def load_scene(path: Path) -> SceneSpec:
+    """Read and validate a scene file; every problem names the file and the field."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SceneFileError(f"scene file {str(path)!r} does not exist") from None
+    except OSError as error:
+        raise SceneFileError(f"cannot read scene file {str(path)!r}: {error.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise SceneFileError(f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})") from None
+    return parse_scene(data, where=str(path))
+
+
+def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
+    """Validate a decoded scene document (see the module docstring for the format)."""
+    if not isinstance(data, dict):
+        raise SceneFileError(f"{where}: the scene must be a JSON object with an 'objects' list")
+    version = data.get("format", SCENE_FORMAT)
+    if version != SCENE_FORMAT:
+        raise SceneFileError(f"{where}: field 'format' is {version!r}; this version reads {SCENE_FORMAT!r}")
+    unknown_fields = set(data) - {"format", "objects", "viewpoint", "tablecloth", "lighting", "held", "seed"}
+    if unknown_fields:
+        raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
+                             "allowed: format, objects, viewpoint, tablecloth, lighting, held")
+    raw_objects = data.get("objects")
+    if not isinstance(raw_objects, list) or not raw_objects:
+        raise SceneFileError(f"{where}: field 'objects' must be a non-empty list of objects")
+    objects = tuple(_parse_object(item, f"{where}: objects[{i}]") for i, item in enumerate(raw_objects))
+    names = [o.name for o in objects]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise SceneFileError(f"{where}: field 'objects' names {', '.join(duplicates)} more than once; "
+                             "each object type may appear once so instructions can name it")
+    viewpoint = _parse_viewpoint(data.get("viewpoint", "oblique"), where)
+    tablecloth = data.get("tablecloth", "white")
+    if tablecloth not in TABLECLOTHS:
+        raise SceneFileError(f"{where}: field 'tablecloth' is {tablecloth!r}; known: {', '.join(TABLECLOTHS)}")
+    lighting = Lighting()
+    if "lighting" in data:
+        try:
+            lighting = Lighting.from_json(data["lighting"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise SceneFileError(f"{where}: field 'lighting' is malformed ({error}); it needs direction, color, "
+                                 "ambient, diffuse, specular, shadow") from None
+    held = data.get("held")
+    if held is not None:
+        if not isinstance(held, str):
+            raise SceneFileError(f"{where}: field 'held' must be an object name")
+        if held not in CATALOG:
+            raise UnknownObjectError(held, list(CATALOG), f"{where}: field 'held'")
+        if not CATALOG[held].graspable:
+            graspable = ", ".join(n for n, t in CATALOG.items() if t.graspable)
+            raise SceneFileError(f"{where}: field 'held' is {held!r}, which the gripper cannot hold; graspable: {graspable}")
+        if held in names:
+            raise SceneFileError(f"{where}: field 'held' is {held!r}, which is also on the table; use another object")
+    return SceneSpec(objects=objects, viewpoint=viewpoint, tablecloth=tablecloth, lighting=lighting, held=held)
+
+
+def _number(value: Any, field_name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneFileError(f"{field_name} must be a number, got {value!r}")
+    return float(value)
+
+
+def _parse_object(item: Any, where: str) -> PlacedObject:
+    if not isinstance(item, dict):
+        raise SceneFileError(f"{where} must be an object with 'name' and 'position'")
+    unknown_fields = set(item) - {"name", "position", "yaw", "color", "z"}
+    if unknown_fields:
+        raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
+                             "allowed: name, position, yaw, color, z")
+    name = item.get("name")
+    if not isinstance(name, str):
+        raise SceneFileError(f"{where}.name must be a catalog name (see `assistant scene objects`)")
+    if name not in CATALOG:
+        raise UnknownObjectError(name, list(CATALOG), f"{where}.name")
+    position = item.get("position")
+    if not isinstance(position, list) or len(position) != 2:
+        raise SceneFileError(f"{where}.position must be [x, y] in metres")
+    x, y = (_number(v, f"{where}.position") for v in position)
+    (x_lo, x_hi), (y_lo, y_hi) = _table_bounds()
+    if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+        raise SceneFileError(f"{where}.position [{x}, {y}] is off the table (x {x_lo:.2f}..{x_hi:.2f}, "
+                             f"y {y_lo:.2f}..{y_hi:.2f})")
+    yaw = _number(item.get("yaw", 0.0), f"{where}.yaw")
+    color = None
+    if "color" in item:
+        raw = item["color"]
+        if not isinstance(raw, list) or len(raw) not in (3, 4):
+            raise SceneFileError(f"{where}.color must be [r, g, b] or [r, g, b, a] in 0..1")
+        values = [_number(v, f"{where}.color") for v in raw]
+        if any(v < 0 or v > 1 for v in values):
+            raise SceneFileError(f"{where}.color values must lie in 0..1")
+        color = tuple(values + [1.0] * (4 - len(values)))
+    z = None
+    if "z" in item:
+        z = _number(item["z"], f"{where}.z")
+        if z < TABLE_HEIGHT - 1e-6:
+            raise SceneFileError(f"{where}.z is {z}, below the table top at {TABLE_HEIGHT}")
+    return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z)
+
+
+def _parse_viewpoint(raw: Any, where: str) -> Viewpoint:
+    named = named_viewpoints(TABLE_HEIGHT)
+    if isinstance(raw, str):
+        if raw not in named:
+            raise SceneFileError(f"{where}: field 'viewpoint' is {raw!r}; named viewpoints: {', '.join(named)}")
+        return named[raw]
+    if isinstance(raw, dict):
+        try:
+            return Viewpoint.from_json({"name": "custom", **raw})
+        except (KeyError, TypeError, ValueError) as error:
+            raise SceneFileError(f"{where}: field 'viewpoint' is malformed ({error}); it needs target, distance, "
+                                 "azimuth, elevation") from None
+    raise SceneFileError(f"{where}: field 'viewpoint' must be a name ({', '.join(named)}) or an object")
+
+
+def _table_bounds() -> tuple[tuple[float, float], tuple[float, float]]:
+    cx, cy = TABLE_TOP_CENTER
+    sx, sy = TABLE_TOP_SIZE
+    return (cx - sx / 2, cx + sx / 2), (cy - sy / 2, cy + sy / 2)

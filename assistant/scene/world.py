@@ -1,0 +1,247 @@
+"""The simulated tabletop: one object that owns one PyBullet client.
+
+Nothing else in the package connects to PyBullet; code that needs the simulation receives a
+`World` (or its `client` id) and passes the id on every call, so several worlds can live in one
+process (tests, worker pools) without sharing state.
+
+World layout (metres): z up; the table top is the plane z = TABLE_HEIGHT; the robot stands at the
+table edge near x = 0 and looks across the table along +x; objects stand in `WORKSPACE`.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from assistant.scene.bullet import p
+
+from assistant.errors import SimulationError
+from assistant.scene.assets import body_extents, build_body
+from assistant.scene.camera import CameraSettings, Observation, Viewpoint, render
+from assistant.scene.catalog import RGBA, ObjectType, get_object_type
+from assistant.scene.geometry import ObjectGeometry, OrientedBox, signed_distance_to_polygon
+from assistant.scene.surfaces import TABLECLOTHS, Lighting, Tablecloth
+
+TABLE_HEIGHT = 0.625
+TABLE_TOP_CENTER = (0.45, 0.0)
+TABLE_TOP_SIZE = (1.1, 1.5)
+WORKSPACE = ((0.30, 0.70), (-0.28, 0.28))
+"""x and y ranges where scenes put objects: on the table, in view of every named viewpoint."""
+
+
+@dataclass(frozen=True)
+class ObjectHandle:
+    """A spawned object: its catalog type, body id and instance colour."""
+
+    name: str
+    body: int
+    otype: ObjectType
+    color: RGBA
+    extents: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SettleReport:
+    settled: bool
+    seconds: float
+
+
+class World:
+    """A PyBullet world in DIRECT mode with a table, a floor and the objects put on it."""
+
+    def __init__(
+        self,
+        *,
+        tablecloth: Tablecloth | None = None,
+        lighting: Lighting | None = None,
+        camera: CameraSettings | None = None,
+        floor_color: RGBA = (0.55, 0.52, 0.48, 1.0),
+        timestep: float = 1.0 / 240.0,
+    ) -> None:
+        self.client = p.connect(p.DIRECT)
+        if self.client < 0:
+            raise SimulationError("could not start a PyBullet physics server")
+        self.timestep = timestep
+        self.lighting = lighting or Lighting()
+        self.camera = camera or CameraSettings()
+        self.objects: dict[str, ObjectHandle] = {}
+        self._textures = tempfile.TemporaryDirectory(prefix="assistant-textures-")
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        p.setTimeStep(timestep, physicsClientId=self.client)
+        self.floor = self._build_floor(floor_color)
+        self.table, self.table_top = self._build_table()
+        self.tablecloth = tablecloth or TABLECLOTHS["white"]
+        self.set_tablecloth(self.tablecloth)
+
+    # -- lifetime ------------------------------------------------------------------------
+    def close(self) -> None:
+        if self.client >= 0:
+            p.disconnect(physicsClientId=self.client)
+            self.client = -1
+            self._textures.cleanup()
+
+    def __enter__(self) -> "World":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- static furniture ----------------------------------------------------------------
+    def _build_floor(self, color: RGBA) -> int:
+        collision = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.client)
+        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[6, 6, 0.001], rgbaColor=list(color),
+                                     physicsClientId=self.client)
+        return p.createMultiBody(0, collision, visual, [0, 0, 0], physicsClientId=self.client)
+
+    def _build_table(self) -> tuple[int, int]:
+        sx, sy = TABLE_TOP_SIZE
+        thickness = 0.04
+        cx, cy = TABLE_TOP_CENTER
+        top_half = [sx / 2, sy / 2, thickness / 2]
+        top_collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=top_half, physicsClientId=self.client)
+        top_visual = p.createVisualShape(p.GEOM_BOX, halfExtents=top_half, physicsClientId=self.client)
+        top = p.createMultiBody(0, top_collision, top_visual, [cx, cy, TABLE_HEIGHT - thickness / 2],
+                                physicsClientId=self.client)
+        leg_height = TABLE_HEIGHT - thickness
+        leg_half = [0.03, 0.03, leg_height / 2]
+        leg_visual = p.createVisualShape(p.GEOM_BOX, halfExtents=leg_half, rgbaColor=[0.3, 0.25, 0.2, 1],
+                                         physicsClientId=self.client)
+        for dx in (-1, 1):
+            for dy in (-1, 1):
+                p.createMultiBody(0, -1, leg_visual, [cx + dx * (sx / 2 - 0.06), cy + dy * (sy / 2 - 0.06), leg_height / 2],
+                                  physicsClientId=self.client)
+        return top, top
+
+    def set_tablecloth(self, tablecloth: Tablecloth, rng: np.random.Generator | None = None) -> None:
+        """Texture the table top with a tablecloth (the texture file lives as long as the world)."""
+        path = Path(self._textures.name) / f"{tablecloth.name.replace(' ', '_')}_{len(list(Path(self._textures.name).iterdir()))}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(tablecloth.texture(rng), cv2.COLOR_RGB2BGR))
+        texture = p.loadTexture(str(path), physicsClientId=self.client)
+        p.changeVisualShape(self.table_top, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1],
+                            physicsClientId=self.client)
+        self.tablecloth = tablecloth
+
+    # -- objects -------------------------------------------------------------------------
+    def add_object(
+        self,
+        name: str,
+        position: tuple[float, float],
+        yaw: float = 0.0,
+        *,
+        color: RGBA | None = None,
+        bottom_z: float | None = None,
+        drop: float = 0.004,
+    ) -> ObjectHandle:
+        """Put a catalog object at (x, y), turned by `yaw`, resting on whatever is below it.
+
+        `bottom_z` overrides the height of the object's bottom; by default it is the top of the
+        surface under (x, y) (table, an object's top, or a container's floor) plus `drop`.
+        """
+        if name in self.objects:
+            raise SimulationError(f"the scene already holds a {name!r}; each object type may appear once")
+        otype = get_object_type(name)
+        extents = body_extents(otype)
+        if bottom_z is None:
+            bottom_z = self.surface_height(position)
+        center = (float(position[0]), float(position[1]), float(bottom_z + drop + extents[2] / 2))
+        orientation = p.getQuaternionFromEuler((0.0, 0.0, float(yaw)))
+        body = build_body(otype, center, orientation, self.client)
+        rgba = tuple(color) if color is not None else otype.colors[0]
+        p.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=self.client)
+        handle = ObjectHandle(name, body, otype, rgba, tuple(float(e) for e in extents))
+        self.objects[name] = handle
+        return handle
+
+    def remove_object(self, name: str) -> None:
+        handle = self.objects.pop(name)
+        p.removeBody(handle.body, physicsClientId=self.client)
+
+    def name_of_body(self, body: int) -> str | None:
+        for handle in self.objects.values():
+            if handle.body == body:
+                return handle.name
+        return None
+
+    def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and rotation matrix world_R_object (3, 3) of an object."""
+        position, quaternion = p.getBasePositionAndOrientation(self.objects[name].body, physicsClientId=self.client)
+        rotation = np.array(p.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+        return np.array(position), rotation
+
+    def yaw(self, name: str) -> float:
+        _, rotation = self.pose(name)
+        return math.atan2(rotation[1, 0], rotation[0, 0])
+
+    def geometry(self, name: str) -> ObjectGeometry:
+        """The object's current box (and interior), as the oracle sees it."""
+        handle = self.objects[name]
+        position, rotation = self.pose(name)
+        extents = np.asarray(handle.extents)
+        box = OrientedBox(position, rotation, extents / 2)
+        interior = None
+        if handle.otype.container:
+            ix, iy, depth = handle.otype.interior_size
+            scale = 0.8 if handle.otype.shape == "round_container" else 1.0  # a round rim's inner square-ish region
+            half = np.array([ix / 2 * scale, iy / 2 * scale, depth / 2])
+            offset = rotation @ np.array([0.0, 0.0, -extents[2] / 2 + handle.otype.wall + depth / 2])
+            interior = OrientedBox(position + offset, rotation, half)
+        return ObjectGeometry(name, box, interior, support=handle.otype.support, container=handle.otype.container)
+
+    def geometries(self) -> dict[str, ObjectGeometry]:
+        return {name: self.geometry(name) for name in self.objects}
+
+    def surface_height(self, position: tuple[float, float], exclude: str | None = None) -> float:
+        """Height of the highest surface under (x, y): the table, an object's top or a container's floor."""
+        point = np.asarray(position, float)[None, :]
+        height = TABLE_HEIGHT
+        for name in self.objects:
+            if name == exclude:
+                continue
+            geometry = self.geometry(name)
+            if signed_distance_to_polygon(point, geometry.footprint())[0] > 0:
+                continue
+            if geometry.interior is not None and signed_distance_to_polygon(point, geometry.interior.footprint())[0] <= 0:
+                height = max(height, geometry.interior.z_min)
+            else:
+                height = max(height, geometry.z_max)
+        return height
+
+    def overlapping(self, name: str, margin: float = 0.0) -> list[str]:
+        """Other objects whose collision shapes come within `margin` of this one."""
+        body = self.objects[name].body
+        hits = []
+        for other, handle in self.objects.items():
+            if other == name:
+                continue
+            if p.getClosestPoints(body, handle.body, distance=margin, physicsClientId=self.client):
+                hits.append(other)
+        return hits
+
+    # -- physics and rendering -------------------------------------------------------------
+    def step(self, steps: int = 1) -> None:
+        for _ in range(steps):
+            p.stepSimulation(physicsClientId=self.client)
+
+    def settle(self, max_seconds: float = 2.0, speed_tolerance: float = 0.01) -> SettleReport:
+        """Run physics until every object is at rest (or time runs out)."""
+        steps_per_check = 12
+        elapsed = 0.0
+        calm_checks = 0
+        while elapsed < max_seconds:
+            self.step(steps_per_check)
+            elapsed += steps_per_check * self.timestep
+            fastest = 0.0
+            for handle in self.objects.values():
+                linear, angular = p.getBaseVelocity(handle.body, physicsClientId=self.client)
+                fastest = max(fastest, float(np.linalg.norm(linear)), float(np.linalg.norm(angular)) * 0.05)
+            calm_checks = calm_checks + 1 if fastest < speed_tolerance else 0
+            if calm_checks >= 3:
+                return SettleReport(True, elapsed)
+        return SettleReport(False, elapsed)
+
+    def render(self, viewpoint: Viewpoint) -> Observation:
+        return render(self.client, viewpoint, self.camera, self.lighting)
