@@ -9,6 +9,7 @@ attempt is thrown away and the next one is tried.
 
 from __future__ import annotations
 
+import colorsys
 import math
 from dataclasses import dataclass
 
@@ -182,6 +183,7 @@ class SceneGenerator:
             viewpoint=named_viewpoints(TABLE_HEIGHT)["oblique"],
             tablecloth=self.surfaces[rng.integers(len(self.surfaces))].name,
             lighting=Lighting.random(rng),
+            floor=_room_floor(rng),
         )
         return spec, subject.name, reference.name
 
@@ -216,13 +218,20 @@ def _settled_spec(spec: SceneSpec, world: World) -> SceneSpec:
     for obj in spec.objects:
         position, _ = world.pose(obj.name)
         objects.append(PlacedObject(obj.name, (float(position[0]), float(position[1])), world.yaw(obj.name), obj.color))
-    return SceneSpec(tuple(objects), spec.viewpoint, spec.tablecloth, spec.lighting, spec.held)
+    return SceneSpec(tuple(objects), spec.viewpoint, spec.tablecloth, spec.lighting, spec.held, spec.floor)
 
 
 def _in_view(xy: tuple[float, float], slack: float = 0.06) -> bool:
     """Inside the workspace (with some slack): seen by every viewpoint, within the arm's reach."""
     (x_lo, x_hi), (y_lo, y_hi) = WORKSPACE
     return x_lo - slack <= xy[0] <= x_hi + slack and y_lo - slack <= xy[1] <= y_hi + slack
+
+
+def _room_floor(rng: np.random.Generator):
+    """A floor colour of a random room: greys, wood browns, muted blues and greens."""
+    hue, saturation, value = rng.uniform(0, 1), rng.uniform(0.05, 0.45), rng.uniform(0.25, 0.8)
+    r, g, b = colorsys.hsv_to_rgb(hue, saturation, value)
+    return (float(r), float(g), float(b), 1.0)
 
 
 def _color(rng: np.random.Generator, otype: ObjectType):

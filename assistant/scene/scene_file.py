@@ -26,6 +26,7 @@ Format (version "assistant-scene/1"):
 * `tablecloth`: a name from `assistant.scene.surfaces.TABLECLOTHS` (default "white").
 * `lighting`: optional object (direction, color, ambient, diffuse, specular, shadow).
 * `held`: optional catalog name of a graspable object in the robot's gripper (not on the table).
+* `floor`: optional RGB colour of the floor around the table.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from assistant.errors import SceneFileError, UnknownObjectError
 from assistant.scene.camera import CameraSettings, Viewpoint, named_viewpoints
 from assistant.scene.catalog import CATALOG, RGBA
 from assistant.scene.surfaces import TABLECLOTHS, Lighting
-from assistant.scene.world import TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
+from assistant.scene.world import DEFAULT_FLOOR, TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
 
 SCENE_FORMAT = "assistant-scene/1"
 
@@ -73,6 +74,8 @@ class SceneSpec:
     tablecloth: str = "white"
     lighting: Lighting = field(default_factory=Lighting)
     held: str | None = None
+    floor: RGBA = DEFAULT_FLOOR
+    """Colour of the floor around the table (the "room")."""
 
     def to_json(self) -> dict:
         data: dict[str, Any] = {
@@ -81,6 +84,7 @@ class SceneSpec:
             "viewpoint": self.viewpoint.to_json(),
             "tablecloth": self.tablecloth,
             "lighting": self.lighting.to_json(),
+            "floor": [round(c, 4) for c in self.floor],
         }
         if self.held is not None:
             data["held"] = self.held
@@ -88,7 +92,8 @@ class SceneSpec:
 
     def build(self, camera: CameraSettings | None = None, settle: bool = True) -> World:
         """A world holding this scene, settled under physics. The caller closes it."""
-        world = World(tablecloth=TABLECLOTHS[self.tablecloth], lighting=self.lighting, camera=camera)
+        world = World(tablecloth=TABLECLOTHS[self.tablecloth], lighting=self.lighting, camera=camera,
+                      floor_color=self.floor)
         try:
             for obj in self.objects:
                 world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z)
@@ -143,10 +148,11 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
     version = data.get("format", SCENE_FORMAT)
     if version != SCENE_FORMAT:
         raise SceneFileError(f"{where}: field 'format' is {version!r}; this version reads {SCENE_FORMAT!r}")
-    unknown_fields = set(data) - {"format", "objects", "viewpoint", "tablecloth", "lighting", "held", "seed"}
+    unknown_fields = set(data) - {"format", "objects", "viewpoint", "tablecloth", "lighting", "held", "floor",
+                                  "primary", "attempts"}
     if unknown_fields:
         raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
-                             "allowed: format, objects, viewpoint, tablecloth, lighting, held")
+                             "allowed: format, objects, viewpoint, tablecloth, lighting, held, floor")
     raw_objects = data.get("objects")
     if not isinstance(raw_objects, list) or not raw_objects:
         raise SceneFileError(f"{where}: field 'objects' must be a non-empty list of objects")
@@ -167,6 +173,9 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
         except (KeyError, TypeError, ValueError) as error:
             raise SceneFileError(f"{where}: field 'lighting' is malformed ({error}); it needs direction, color, "
                                  "ambient, diffuse, specular, shadow") from None
+    floor = DEFAULT_FLOOR
+    if "floor" in data:
+        floor = _parse_color(data["floor"], f"{where}: field 'floor'")
     held = data.get("held")
     if held is not None:
         if not isinstance(held, str):
@@ -178,7 +187,8 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
             raise SceneFileError(f"{where}: field 'held' is {held!r}, which the gripper cannot hold; graspable: {graspable}")
         if held in names:
             raise SceneFileError(f"{where}: field 'held' is {held!r}, which is also on the table; use another object")
-    return SceneSpec(objects=objects, viewpoint=viewpoint, tablecloth=tablecloth, lighting=lighting, held=held)
+    return SceneSpec(objects=objects, viewpoint=viewpoint, tablecloth=tablecloth, lighting=lighting, held=held,
+                     floor=floor)
 
 
 def _number(value: Any, field_name: str) -> float:
@@ -208,21 +218,22 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
         raise SceneFileError(f"{where}.position [{x}, {y}] is off the table (x {x_lo:.2f}..{x_hi:.2f}, "
                              f"y {y_lo:.2f}..{y_hi:.2f})")
     yaw = _number(item.get("yaw", 0.0), f"{where}.yaw")
-    color = None
-    if "color" in item:
-        raw = item["color"]
-        if not isinstance(raw, list) or len(raw) not in (3, 4):
-            raise SceneFileError(f"{where}.color must be [r, g, b] or [r, g, b, a] in 0..1")
-        values = [_number(v, f"{where}.color") for v in raw]
-        if any(v < 0 or v > 1 for v in values):
-            raise SceneFileError(f"{where}.color values must lie in 0..1")
-        color = tuple(values + [1.0] * (4 - len(values)))
+    color = _parse_color(item["color"], f"{where}.color") if "color" in item else None
     z = None
     if "z" in item:
         z = _number(item["z"], f"{where}.z")
         if z < TABLE_HEIGHT - 1e-6:
             raise SceneFileError(f"{where}.z is {z}, below the table top at {TABLE_HEIGHT}")
     return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z)
+
+
+def _parse_color(raw: Any, where: str) -> RGBA:
+    if not isinstance(raw, list) or len(raw) not in (3, 4):
+        raise SceneFileError(f"{where} must be [r, g, b] or [r, g, b, a] in 0..1")
+    values = [_number(v, where) for v in raw]
+    if any(v < 0 or v > 1 for v in values):
+        raise SceneFileError(f"{where} values must lie in 0..1")
+    return tuple(values + [1.0] * (4 - len(values)))
 
 
 def _parse_viewpoint(raw: Any, where: str) -> Viewpoint:

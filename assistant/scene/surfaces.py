@@ -21,8 +21,8 @@ class Tablecloth:
     pattern: str  # solid | checker | stripes | gingham | dots | noise | wood
     primary: RGB
     secondary: RGB
-    cell: int = 16
-    """Pattern period in texels (the texture is 512 x 512 over the whole table top)."""
+    cell: int = 6
+    """Pattern period in texels of the 512 x 512 texture (the renderer stretches it: 10 texels ~ 7 cm)."""
     held_out: bool = False
 
     def texture(self, rng: np.random.Generator | None = None, size: int = 512) -> np.ndarray:
@@ -60,21 +60,21 @@ TABLECLOTHS: dict[str, Tablecloth] = {
     for t in (
         Tablecloth("white", "solid", (235, 235, 230), (235, 235, 230)),
         Tablecloth("grey", "solid", (150, 150, 155), (150, 150, 155)),
-        Tablecloth("oak", "wood", (170, 120, 70), (120, 80, 45), cell=24),
-        Tablecloth("walnut", "wood", (100, 65, 40), (70, 45, 30), cell=18),
-        Tablecloth("red checker", "checker", (200, 40, 40), (240, 240, 240), cell=32),
-        Tablecloth("blue checker", "checker", (40, 70, 170), (230, 230, 230), cell=24),
-        Tablecloth("green stripes", "stripes", (60, 140, 70), (220, 230, 200), cell=20),
-        Tablecloth("beige stripes", "stripes", (210, 190, 150), (180, 160, 120), cell=12),
-        Tablecloth("slate", "noise", (90, 95, 105), (120, 125, 135), cell=8),
-        Tablecloth("sand", "noise", (200, 180, 140), (225, 205, 165), cell=16),
+        Tablecloth("oak", "wood", (170, 120, 70), (120, 80, 45), cell=10),
+        Tablecloth("walnut", "wood", (100, 65, 40), (70, 45, 30), cell=7),
+        Tablecloth("red checker", "checker", (200, 40, 40), (240, 240, 240), cell=13),
+        Tablecloth("blue checker", "checker", (40, 70, 170), (230, 230, 230), cell=10),
+        Tablecloth("green stripes", "stripes", (60, 140, 70), (220, 230, 200), cell=8),
+        Tablecloth("beige stripes", "stripes", (210, 190, 150), (180, 160, 120), cell=5),
+        Tablecloth("slate", "noise", (90, 95, 105), (120, 125, 135), cell=3),
+        Tablecloth("sand", "noise", (200, 180, 140), (225, 205, 165), cell=6),
         Tablecloth("navy", "solid", (30, 40, 80), (30, 40, 80)),
         Tablecloth("mint", "solid", (170, 220, 190), (170, 220, 190)),
         # held out: only test images show these
-        Tablecloth("yellow gingham", "gingham", (240, 200, 60), (250, 245, 225), cell=20, held_out=True),
-        Tablecloth("polka", "dots", (200, 90, 140), (250, 230, 240), cell=28, held_out=True),
-        Tablecloth("teak", "wood", (150, 90, 50), (190, 130, 80), cell=40, held_out=True),
-        Tablecloth("charcoal", "noise", (50, 50, 55), (80, 80, 85), cell=12, held_out=True),
+        Tablecloth("yellow gingham", "gingham", (240, 200, 60), (250, 245, 225), cell=8, held_out=True),
+        Tablecloth("polka", "dots", (200, 90, 140), (250, 230, 240), cell=11, held_out=True),
+        Tablecloth("teak", "wood", (150, 90, 50), (190, 130, 80), cell=16, held_out=True),
+        Tablecloth("charcoal", "noise", (50, 50, 55), (80, 80, 85), cell=5, held_out=True),
     )
 }
 

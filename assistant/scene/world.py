@@ -31,6 +31,7 @@ TABLE_TOP_CENTER = (0.45, 0.0)
 TABLE_TOP_SIZE = (1.1, 1.5)
 WORKSPACE = ((0.30, 0.70), (-0.28, 0.28))
 """x and y ranges where scenes put objects: on the table, in view of every named viewpoint."""
+DEFAULT_FLOOR = (0.55, 0.52, 0.48, 1.0)
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class World:
         tablecloth: Tablecloth | None = None,
         lighting: Lighting | None = None,
         camera: CameraSettings | None = None,
-        floor_color: RGBA = (0.55, 0.52, 0.48, 1.0),
+        floor_color: RGBA = DEFAULT_FLOOR,
         timestep: float = 1.0 / 240.0,
     ) -> None:
         self.client = p.connect(p.DIRECT)

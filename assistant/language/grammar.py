@@ -1,0 +1,204 @@
+"""Load grammar/vocabulary.toml and compile it for every consumer (JSGF, Vosk, the parser).
+
+One source, several compiled forms (the rhasspy-nlu / wyoming-vosk pattern): the decoder can only
+hear what the parser can read, and a test checks that they agree.
+
+    vocabulary = load_vocabulary()
+    jsgf = compile_jsgf(vocabulary)          # PocketSphinx
+    phrases = compile_vosk_phrases(vocabulary)  # Vosk KaldiRecognizer grammar
+    table = compile_phrase_table(vocabulary)    # parser keyword tables
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from assistant.language.errors import GrammarError
+from assistant.relation import Relation
+
+VOCABULARY_FILE = "vocabulary.toml"
+_TOKEN = re.compile(r"[a-z']+")
+
+
+def default_grammar_dir() -> Path:
+    """The repository's grammar/ folder (the package is installed editable from the repo)."""
+    return Path(__file__).resolve().parents[2] / "grammar"
+
+
+def tokenize(text: str) -> tuple[str, ...]:
+    """Lower-case word tokens; punctuation and digits separate words and are dropped."""
+    return tuple(_TOKEN.findall(text.lower().replace("-", " ")))
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """Everything a person may say, as typed data (phrases are normalised token strings).
+
+    objects: canonical catalog name -> spoken phrases (the name itself first, then synonyms).
+    relations: relation -> spoken phrases.
+    """
+
+    objects: dict[str, tuple[str, ...]]
+    relations: dict[Relation, tuple[str, ...]]
+    verbs: tuple[str, ...]
+    articles: tuple[str, ...]
+    fillers: tuple[str, ...]
+
+    def object_phrases(self) -> tuple[str, ...]:
+        return tuple(p for phrases in self.objects.values() for p in phrases)
+
+    def relation_phrases(self) -> tuple[str, ...]:
+        return tuple(p for phrases in self.relations.values() for p in phrases)
+
+    def phrases(self) -> tuple[str, ...]:
+        """Every phrase of every kind, in file order."""
+        return (
+            self.verbs + self.articles + self.fillers + self.object_phrases()
+            + self.relation_phrases()
+        )
+
+    def words(self) -> tuple[str, ...]:
+        """Sorted distinct words: what a recognizer's dictionary must pronounce."""
+        return tuple(sorted({w for p in self.phrases() for w in p.split()}))
+
+
+def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
+    """Read and validate a vocabulary file (default: grammar/vocabulary.toml of this repo)."""
+    path = Path(path) if path is not None else default_grammar_dir() / VOCABULARY_FILE
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GrammarError(f"vocabulary file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise GrammarError(f"cannot read vocabulary file {path}: {error}") from None
+
+    def phrase_list(value: object, where: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise GrammarError(f"{path}: {where} must be a non-empty list of strings")
+        phrases = tuple(" ".join(tokenize(v)) for v in value)
+        if any(not p for p in phrases):
+            raise GrammarError(f"{path}: {where} contains an empty phrase")
+        return phrases
+
+    def table(key: str) -> dict:
+        value = data.get(key)
+        if not isinstance(value, dict) or not value:
+            raise GrammarError(f"{path}: missing table [{key}]")
+        return value
+
+    relations: dict[Relation, tuple[str, ...]] = {}
+    for key, value in table("relations").items():
+        try:
+            relation = Relation.parse(key)
+        except ValueError as error:
+            raise GrammarError(f"{path}: [relations] {error}") from None
+        relations[relation] = phrase_list(value, f"relations.{key}")
+    objects = {
+        " ".join(tokenize(name)): phrase_list(value, f"objects.{name!r}")
+        for name, value in table("objects").items()
+    }
+    return Vocabulary(
+        objects=objects,
+        relations=relations,
+        verbs=phrase_list(data.get("verbs"), "verbs"),
+        articles=phrase_list(data.get("articles"), "articles"),
+        fillers=phrase_list(data.get("fillers"), "fillers"),
+    )
+
+
+# --- JSGF for PocketSphinx -----------------------------------------------------------------
+
+
+def compile_jsgf(vocabulary: Vocabulary) -> str:
+    """A JSGF grammar in the fixed order fillers, verb, subject, relation, reference, fillers.
+
+    The order is what keeps similar-sounding objects apart: the decoder never has to choose
+    between "box" and "ball" in a position where a verb or a relation could also fit.
+    """
+
+    def alternatives(phrases: tuple[str, ...]) -> str:
+        return " | ".join(phrases)
+
+    relation_rules = [
+        f"<{relation.value}> = {alternatives(phrases)};"
+        for relation, phrases in vocabulary.relations.items()
+    ]
+    lines = [
+        "#JSGF V1.0;",
+        "grammar instruction;",
+        "public <instruction> = <filler>* <verb> <object> <relation> <object> <filler>*;",
+        f"<filler> = {alternatives(vocabulary.fillers)};",
+        f"<verb> = {alternatives(vocabulary.verbs)};",
+        f"<object> = [{alternatives(vocabulary.articles)}] ({alternatives(vocabulary.object_phrases())});",
+        "<relation> = " + " | ".join(f"<{r.value}>" for r in vocabulary.relations) + ";",
+        *relation_rules,
+    ]
+    return "\n".join(lines) + "\n"
+
+
+# --- Vosk phrase list ----------------------------------------------------------------------
+
+
+UNKNOWN_WORD = "[unk]"
+
+
+def compile_vosk_phrases(vocabulary: Vocabulary) -> list[str]:
+    """Vosk's runtime grammar: every phrase, plus "[unk]" so out-of-vocabulary speech shows up."""
+    return sorted(set(vocabulary.phrases())) + [UNKNOWN_WORD]
+
+
+# --- parser tables -------------------------------------------------------------------------
+
+
+class PhraseKind(str, Enum):
+    OBJECT = "object"
+    RELATION = "relation"
+    VERB = "verb"
+    ARTICLE = "article"
+    FILLER = "filler"
+
+
+@dataclass(frozen=True)
+class Phrase:
+    """One entry of the keyword table: what kind of phrase, and its canonical value."""
+
+    kind: PhraseKind
+    value: str  # canonical object name, relation id, or the phrase itself
+
+
+@dataclass(frozen=True)
+class PhraseTable:
+    """Token tuple -> Phrase, with the longest phrase length for longest-match spotting."""
+
+    entries: dict[tuple[str, ...], Phrase]
+    longest: int
+
+
+def compile_phrase_table(vocabulary: Vocabulary) -> PhraseTable:
+    """Index every phrase by its tokens; one token sequence may mean only one thing."""
+    entries: dict[tuple[str, ...], Phrase] = {}
+
+    def add(phrase: str, entry: Phrase) -> None:
+        key = tuple(phrase.split())
+        if key in entries and entries[key] != entry:
+            raise GrammarError(f"phrase {phrase!r} is both {entries[key]} and {entry}")
+        entries[key] = entry
+
+    for name, phrases in vocabulary.objects.items():
+        for phrase in phrases:
+            add(phrase, Phrase(PhraseKind.OBJECT, name))
+    for relation, phrases in vocabulary.relations.items():
+        for phrase in phrases:
+            add(phrase, Phrase(PhraseKind.RELATION, relation.value))
+    for kind, phrases in (
+        (PhraseKind.VERB, vocabulary.verbs),
+        (PhraseKind.ARTICLE, vocabulary.articles),
+        (PhraseKind.FILLER, vocabulary.fillers),
+    ):
+        for phrase in phrases:
+            add(phrase, Phrase(kind, phrase))
+    return PhraseTable(entries=entries, longest=max(len(k) for k in entries))
