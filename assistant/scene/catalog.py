@@ -11,6 +11,7 @@ out: only the test split uses them, as the paper's test set used unseen objects.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from assistant.errors import UnknownObjectError
@@ -53,11 +54,16 @@ class ObjectType:
 
     @property
     def interior_size(self) -> tuple[float, float, float]:
-        """Full extent of a container's free interior (x, y, depth); zeros for non-containers."""
+        """Full extent of a container's free interior box (x, y, depth); zeros for non-containers.
+
+        For round containers it is the square inscribed in the inner rim, so every point of the
+        box really is inside the container.
+        """
         if not self.container:
             return (0.0, 0.0, 0.0)
         x, y, z = self.size
-        return (x - 2 * self.wall, y - 2 * self.wall, z - self.wall)
+        shrink = 1 / math.sqrt(2) if self.shape == "round_container" else 1.0
+        return ((x - 2 * self.wall) * shrink, (y - 2 * self.wall) * shrink, z - self.wall)
 
 
 def _palette(*hex_colors: str) -> tuple[RGBA, ...]:

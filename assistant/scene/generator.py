@@ -57,9 +57,7 @@ def canonical_viewer() -> ViewerFrame:
 
 
 def _fits_inside(subject: ObjectType, container: ObjectType) -> bool:
-    ix, iy, depth = container.interior_size
-    if container.shape == "round_container":
-        ix = iy = ix * 0.8
+    ix, iy, _ = container.interior_size
     sx, sy, _ = subject.size
     return max(sx, sy) < min(ix, iy) - 0.01 and not subject.container
 
@@ -106,8 +104,6 @@ class SceneGenerator:
         if relation in (Relation.INSIDE, Relation.ON_TOP):
             if relation is Relation.INSIDE:
                 ix, iy, _ = reference.interior_size
-                if reference.shape == "round_container":
-                    ix = iy = ix * 0.8
             else:
                 ix, iy = reference.size[0], reference.size[1]
             slack = np.maximum((np.array([ix, iy]) - max(subject.size[0], subject.size[1])) / 2 - 0.005, 0.0)

@@ -14,8 +14,9 @@ Definitions (subject S, reference R; all thresholds live in `OracleConfig`):
   S's bottom is below R's rim and not below R's bottom.
 * on_top: S's bottom is within `vertical_tolerance` of R's top and S's footprint centre lies
   in R's footprint; only if S is not inside R (inside takes precedence).
-* left / right / behind / in_front: neither of the above; S and R overlap in height (they stand
-  side by side, so S stacked on R or R on S forms no direction); S's centre is outside R's
+* left / right / behind / in_front: neither of the above; S and R overlap in height by more than
+  `vertical_tolerance` or, for thin objects, half the thinner one's height (they stand side by
+  side, so S stacked on R or R on S forms no direction); S's centre is outside R's
   footprint; the gap between their footprints is below `far_gap`; and the direction from R's
   footprint centre to S's, in the viewer frame, is within 45 degrees of the relation's axis
   (right = 0, behind = 90, left = 180, in_front = -90 degrees). Each direction owns a 90-degree
@@ -207,7 +208,10 @@ def _relation_scores(
     x_v = offset @ viewer.right
     y_v = offset @ viewer.forward
     theta = np.degrees(np.arctan2(y_v, x_v))
-    side_by_side = (z_min < ref_top - config.vertical_tolerance) & (ref_bottom < z_max - config.vertical_tolerance)
+    # the height overlap must exceed the tolerance, capped at half the thinner object's height so
+    # that thin items (plate, tablet, domino) standing on the same table still count as side by side
+    margin = np.minimum(config.vertical_tolerance, 0.5 * np.minimum(z_max - z_min, ref_top - ref_bottom))
+    side_by_side = (z_min < ref_top - margin) & (ref_bottom < z_max - margin)
     eligible = side_by_side & ~inside & ~on_top & (c_top <= 0)
     proximity = np.clip(1.0 - (gap - config.near_gap) / (config.far_gap - config.near_gap), 0.0, 1.0)
     beyond = np.clip(1.0 - (gap - config.far_gap) / config.far_gap, 0.0, 1.0)

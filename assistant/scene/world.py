@@ -186,8 +186,7 @@ class World:
         interior = None
         if handle.otype.container:
             ix, iy, depth = handle.otype.interior_size
-            scale = 0.8 if handle.otype.shape == "round_container" else 1.0  # a round rim's inner square-ish region
-            half = np.array([ix / 2 * scale, iy / 2 * scale, depth / 2])
+            half = np.array([ix / 2, iy / 2, depth / 2])
             offset = rotation @ np.array([0.0, 0.0, -extents[2] / 2 + handle.otype.wall + depth / 2])
             interior = OrientedBox(position + offset, rotation, half)
         return ObjectGeometry(name, box, interior, support=handle.otype.support, container=handle.otype.container)

@@ -1,0 +1,177 @@
+"""The dataset writer: format, determinism, resumption, splits and its refusals."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from assistant.dataset.format import DATASET_FORMAT, SEGMENTATION_TABLE, Dataset, ImageRecord, read_manifest
+from assistant.dataset.generate import GenerationRequest, generate_dataset
+from assistant.errors import DatasetError
+from assistant.relation import Relation
+from assistant.scene.catalog import CATALOG
+from assistant.scene.surfaces import TABLECLOTHS
+
+SMALL = dict(width=96, height=72)
+
+
+def _generate(out: Path, scenes: int = 3, views: int = 2, split: str = "train", seed: int = 5, workers: int = 1):
+    return generate_dataset(GenerationRequest(out=out, split=split, scenes=scenes, views=views, seed=seed,
+                                              workers=workers, **SMALL), progress=False)
+
+
+def _content(folder: Path) -> dict[str, object]:
+    """Every file of a dataset except the manifest, decoded where it is an image."""
+    dataset = Dataset(folder)
+    content: dict[str, object] = {}
+    for image_id in dataset.image_ids:
+        content[f"{image_id}.json"] = (folder / "annotations" / f"{image_id}.json").read_text()
+        content[f"{image_id}.rgb"] = dataset.rgb(image_id).tobytes()
+        content[f"{image_id}.depth"] = dataset.depth(image_id).tobytes()
+        content[f"{image_id}.seg"] = dataset.segmentation(image_id).tobytes()
+    for scene in sorted((folder / "scenes").glob("*.json")):
+        content[scene.name] = scene.read_text()
+    return content
+
+
+@pytest.fixture(scope="module")
+def train_set(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("train")
+    _generate(out, scenes=6, views=2)
+    return out
+
+
+def test_records_round_trip_and_match_the_images(train_set: Path):
+    """Every annotation parses back into an ImageRecord equal in content, and matches its image files."""
+    dataset = Dataset(train_set)
+    assert len(dataset) == 12
+    for image_id in dataset.image_ids:
+        raw = json.loads((train_set / "annotations" / f"{image_id}.json").read_text())
+        record = ImageRecord.from_json(raw)
+        assert record.to_json() == raw
+        assert raw["format"] == DATASET_FORMAT
+        rgb, depth, seg = dataset.rgb(image_id), dataset.depth(image_id), dataset.segmentation(image_id)
+        assert rgb.shape == (72, 96, 3) and depth.shape == (72, 96) and seg.shape == (72, 96)
+        assert record.intrinsics.width == 96 and record.intrinsics.height == 72
+        assert (seg == SEGMENTATION_TABLE).any(), "the table is visible"
+        for k, obj in enumerate(record.objects, start=1):
+            rows, cols = np.nonzero(seg == k)
+            assert len(rows) == obj.pixels
+            assert (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1) == (obj.box.u0, obj.box.v0, obj.box.u1, obj.box.v1)
+        names = {o.name for o in record.objects}
+        assert len(record.pairs) == len(names) * (len(names) - 1), "every ordered pair of visible objects is recorded"
+        for pair in record.pairs:
+            assert set(pair.relations) == {r for r in Relation if pair.scores[r] > 0.5}
+
+
+def test_primary_relations_are_balanced_and_hold(train_set: Path):
+    """Scenes cycle through the six relations, and the oracle confirms each scene's primary pair."""
+    dataset = Dataset(train_set)
+    primaries = {}
+    for record in dataset.records():
+        primaries[record.scene] = record.primary[2]
+        subject, reference, relation = record.primary
+        if relation in (Relation.INSIDE, Relation.ON_TOP):  # view-independent relations
+            names = {o.name for o in record.objects}
+            if {subject, reference} <= names:
+                pair = next(p for p in record.pairs if p.subject == subject and p.reference == reference)
+                assert relation in pair.relations
+    assert sorted(primaries.values(), key=list(Relation).index) == list(Relation)
+
+
+def test_generation_is_deterministic_whatever_the_workers(train_set: Path, tmp_path: Path):
+    """The same seed gives the same files with one worker or two, scene by scene."""
+    other = tmp_path / "again"
+    _generate(other, scenes=6, views=2, workers=2)
+    assert _content(other) == _content(train_set)
+
+
+def test_resume_finishes_an_interrupted_run_with_the_same_content(train_set: Path, tmp_path: Path):
+    """A scene without its completion marker is redone; finished scenes are kept; the result equals a clean run."""
+    out = tmp_path / "resumed"
+    _generate(out, scenes=4, views=2)
+    (out / "scenes" / "000002.json").unlink()  # as if killed before scene 2 was marked done
+    (out / "annotations" / "000002_1.json").unlink()
+    report = _generate(out, scenes=6, views=2)
+    assert (report.scenes_made, report.scenes_resumed) == (3, 3)
+    assert _content(out) == _content(train_set)
+    assert read_manifest(out).complete
+
+
+@pytest.mark.slow
+def test_sigkill_mid_run_then_rerun_gives_the_full_dataset(train_set: Path, tmp_path: Path):
+    """Killing the generator (SIGKILL) and running it again yields exactly the clean dataset."""
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "assistant", "dataset", "generate", "--scenes", "6", "--views", "2", "--seed", "5",
+               "--out", str(out), "--workers", "1", "--width", "96", "--height", "72", "--quiet"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list((out / "scenes").glob("*.json"))) < 2:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert len(list((out / "scenes").glob("*.json"))) < 6
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert _content(out) == _content(train_set)
+
+
+def test_test_split_uses_held_out_objects_and_tablecloths_and_carries_ground_truth(tmp_path: Path):
+    """The test split shows only unseen object types and table surfaces, and has a ground-truth file per image."""
+    out = tmp_path / "test"
+    _generate(out, scenes=2, views=1, split="test")
+    dataset = Dataset(out)
+    for record in dataset.records():
+        assert record.has_ground_truth
+        assert all(CATALOG[o.name].held_out for o in record.objects)
+        assert TABLECLOTHS[record.tablecloth].held_out
+        truth = dataset.ground_truth(record.image_id)
+        assert set(truth.references) == {o.name for o in record.objects}
+        assert truth.scores.shape == (len(truth.references), 6, 72, 96)
+    train = tmp_path / "train"
+    _generate(train, scenes=2, views=1, split="train")
+    for record in Dataset(train).records():
+        assert not record.has_ground_truth
+        assert not any(CATALOG[o.name].held_out for o in record.objects)
+        with pytest.raises(DatasetError, match="only test splits"):
+            Dataset(train).ground_truth(record.image_id)
+
+
+def test_refuses_a_folder_of_another_format_version(tmp_path: Path):
+    """An output folder holding a dataset of another format version is refused with the fix in the message."""
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"format": "assistant-dataset/0", "split": "train"}))
+    with pytest.raises(DatasetError, match=r"assistant-dataset/0.*regenerate it into an empty folder"):
+        _generate(out)
+
+
+def test_refuses_other_settings_and_foreign_folders(train_set: Path, tmp_path: Path):
+    """Resuming with another seed or view count, or writing into a non-dataset folder, is refused."""
+    with pytest.raises(DatasetError, match="seed 5 .asked 6."):
+        _generate(train_set, scenes=6, views=2, seed=6)
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(DatasetError, match="not empty"):
+        _generate(foreign)
+    assert (foreign / "notes.txt").read_text() == "mine"
+
+
+def test_cli_reports_errors_without_traceback(tmp_path: Path):
+    """`assistant dataset generate` into a folder of another version exits non-zero with one clear line."""
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"format": "assistant-dataset/0"}))
+    result = subprocess.run([sys.executable, "-m", "assistant", "dataset", "generate", "--scenes", "1", "--out", str(out)],
+                            capture_output=True, text=True)
+    assert result.returncode == DatasetError.exit_code
+    assert "Traceback" not in result.stderr
+    assert "assistant-dataset/0" in result.stderr
