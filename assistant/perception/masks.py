@@ -2,15 +2,17 @@
 
 The paper: a(u, v) = 1 / (sigma sqrt(2 pi)) exp(-1/2 ((1 - d_uv) / sigma)^2), with d_uv "the
 distance transform between (u, v) and the bounding box center, based on the L2 norm", sigma = 2.
-Taken literally with d in pixels the mask would be ~0 everywhere but one ring, so d must be a
-normalised distance. Our choice: d_uv is the L2 distance to the box centre divided by the box's
-half diagonal, and the exponent uses (d_uv / sigma_rel) with the "1 -" folded in so the mask
-peaks at the centre: a = exp(-1/2 (d_uv / sigma_rel)^2), sigma_rel = 0.5 by default, then scaled
-to a peak of 1 (the 1 / (sigma sqrt(2 pi)) factor only rescales, which the network's first
-convolution absorbs). The result is 1 at the centre, ~0.14 at the box corners and fades outside
-the box, so the network sees both where and how large the object is.
-`paper_literal=True` keeps the paper's formula exactly (d in half-diagonals, sigma = 2, the
-1 - d term and the normalisation factor) for comparison.
+Read literally (d in pixels) the mask is ~0 everywhere but a ring one pixel from the centre; with
+d normalised by the box's half diagonal it peaks on a ring through the box corners and, with
+sigma = 2, is nearly flat (0.88 at the centre, 1 at the corners): it would carry almost no
+location. The intent is clearly a blob centred on the box, so our default is
+
+    a(u, v) = exp(-1/2 (d_uv / sigma_rel)^2),  d_uv = |(u, v) - centre| / half diagonal,
+
+with sigma_rel = 0.5: 1 at the centre, 0.14 at the box corners, fading outside, so the network sees
+where the object is and how large. The paper's constant factor only rescales (the first
+convolution absorbs it). `paper_literal=True` computes the formula as printed, with d in half
+diagonals and sigma = 2, for comparison.
 """
 
 from __future__ import annotations
