@@ -1,0 +1,58 @@
+"""Heatmap providers: where placing the subject would form each relation, per pixel.
+
+Two providers stand behind one interface: the oracle's dense map (an upper bound, and the
+placement source until Spatial-RelNet weights exist) and, later, Spatial-RelNet itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from assistant.evaluation.ground_truth import placement_region
+from assistant.perception.boxes import Box
+from assistant.relation import Relation
+from assistant.scene.camera import Observation
+from assistant.scene.relations import ViewerFrame
+from assistant.scene.world import World
+
+
+@dataclass(frozen=True)
+class Heatmaps:
+    """Six per-pixel placement maps in [0, 1], channel order of `Relation`."""
+
+    maps: np.ndarray
+    """float32 (6, H, W)."""
+    source: str
+
+    def of(self, relation: Relation) -> np.ndarray:
+        return self.maps[relation.channel]
+
+
+class HeatmapProvider(Protocol):
+    """Anything that turns a camera frame and a reference into six placement maps."""
+
+    name: str
+
+    def predict(self, observation: Observation, reference: str, reference_box: Box) -> Heatmaps: ...
+
+
+class OracleHeatmaps:
+    """The relation oracle evaluated at every free-surface pixel (knows the true 3-D scene).
+
+    A pixel's value is how clearly the relation would hold for a small subject set down there,
+    rescaled from the oracle's (0.5, 1] to (0, 1]; where the relation would not hold it is 0.
+    """
+
+    name = "oracle"
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+
+    def predict(self, observation: Observation, reference: str, reference_box: Box) -> Heatmaps:
+        viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+        scores = placement_region(observation, self.world.geometry(reference), self.world.objects[reference].body,
+                                  self.world.table, viewer)
+        return Heatmaps(np.clip((scores - 0.5) * 2.0, 0.0, 1.0).astype(np.float32), self.name)

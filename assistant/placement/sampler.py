@@ -1,0 +1,131 @@
+"""From a relation's heatmap to candidate 3-D targets the arm can reach and the object fits on.
+
+The heatmap says where the relation would hold; the placement mask says where the held object
+can physically go: on a free support surface (the table, or the reference's top / interior for
+on top / inside), with its whole footprint clear of other objects (and, for on top / inside, well
+inside the reference's outline: the paper's robot failed on borders of small references), and
+within the arm's reach. Candidates are drawn from heatmap x mask, best-first order is left to the
+draw, so the caller tries them in turn and falls back to the next when IK or planning fails.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistant.errors import AssistantError
+from assistant.perception.projection import depth_image_to_world
+from assistant.relation import Relation
+from assistant.scene.camera import Observation
+from assistant.scene.geometry import signed_distance_to_polygon
+from assistant.scene.world import World
+
+Reachability = Callable[[np.ndarray], np.ndarray]
+"""Maps world points (N, 3) to a boolean array (N,): can the arm place there?"""
+
+
+class NoPlacementError(AssistantError):
+    """No pixel is both likely for the relation and physically possible; the message says which part failed."""
+
+    exit_code = 5
+
+
+@dataclass(frozen=True)
+class PlacementMask:
+    """Why each pixel is or is not a possible place (all boolean (H, W))."""
+
+    surface: np.ndarray
+    clear: np.ndarray
+    reachable: np.ndarray
+
+    @property
+    def allowed(self) -> np.ndarray:
+        return self.surface & self.clear & self.reachable
+
+
+@dataclass(frozen=True)
+class PlacementCandidate:
+    """One drawn target: its pixel, the 3-D point where the object's bottom goes, and its probability."""
+
+    pixel: tuple[int, int]
+    point: tuple[float, float, float]
+    probability: float
+
+
+def placement_mask(
+    world: World,
+    observation: Observation,
+    reference: str,
+    relation: Relation,
+    held_radius: float,
+    reachable: Reachability | None = None,
+    clearance: float = 0.01,
+    held: str | None = None,
+) -> tuple[PlacementMask, np.ndarray]:
+    """The placement mask and the world point (H, W, 3) under every pixel (`held` is no obstacle)."""
+    points = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
+    seg = observation.segmentation
+    reference_body = world.objects[reference].body
+    stacked = relation in (Relation.ON_TOP, Relation.INSIDE)
+    surface = (seg == reference_body) if stacked else (seg == world.table)
+
+    flat = points.reshape(-1, 3)[:, :2]
+    clear = np.ones(seg.size, bool)
+    candidates = surface.reshape(-1)
+    for name in world.objects:
+        if name == held:
+            continue
+        geometry = world.geometry(name)
+        distance = signed_distance_to_polygon(flat[candidates], geometry.footprint())
+        if name == reference and stacked:
+            outline = geometry.interior.footprint() if relation is Relation.INSIDE and geometry.interior else geometry.footprint()
+            inside_by = -signed_distance_to_polygon(flat[candidates], outline)
+            clear[np.flatnonzero(candidates)] &= inside_by >= held_radius * 0.6
+        else:
+            clear[np.flatnonzero(candidates)] &= distance >= held_radius + clearance
+    clear = clear.reshape(seg.shape)
+
+    reach = np.ones(seg.shape, bool)
+    if reachable is not None:
+        possible = surface & clear
+        reach[:] = False
+        if possible.any():
+            reach[possible] = reachable(points[possible])
+    return PlacementMask(surface, clear, reach), points
+
+
+def sample_candidates(
+    heatmap: np.ndarray,
+    mask: PlacementMask,
+    points: np.ndarray,
+    rng: np.random.Generator,
+    count: int = 10,
+) -> list[PlacementCandidate]:
+    """Up to `count` distinct pixels drawn in proportion to heatmap x mask, in draw order."""
+    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0).reshape(-1)
+    total = float(weight.sum())
+    if total <= 0:
+        raise NoPlacementError(explain_empty(heatmap, mask))
+    nonzero = int((weight > 0).sum())
+    chosen = rng.choice(weight.size, size=min(count, nonzero), replace=False, p=weight / total)
+    height, width = heatmap.shape
+    candidates = []
+    for index in chosen:
+        v, u = divmod(int(index), width)
+        x, y, z = points[v, u]
+        candidates.append(PlacementCandidate((u, v), (float(x), float(y), float(z)), float(weight[index] / total)))
+    return candidates
+
+
+def explain_empty(heatmap: np.ndarray, mask: PlacementMask) -> str:
+    """Which requirement left no pixel: the relation's map, free surface, the footprint, or reach."""
+    likely = heatmap > 0
+    if not likely.any():
+        return "the heatmap gives this relation no support anywhere in the image"
+    if not (likely & mask.surface).any():
+        return "no free surface where the relation would hold (the spot is covered by other objects)"
+    if not (likely & mask.surface & mask.clear).any():
+        return "the held object does not fit anywhere the relation would hold (too little free space)"
+    return "every spot where the relation would hold is out of the arm's reach"
