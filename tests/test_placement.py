@@ -1,0 +1,81 @@
+"""The placement sampler: oracle heatmaps, the physical mask, and drawing candidates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assistant.perception.boxes import boxes_from_segmentation
+from assistant.placement.heatmaps import OracleHeatmaps
+from assistant.placement.sampler import NoPlacementError, placement_mask, sample_candidates
+from assistant.relation import Relation
+from assistant.scene.camera import CameraSettings
+from assistant.scene.geometry import ObjectGeometry, OrientedBox, polygon_gap
+from assistant.scene.relations import ViewerFrame, judge
+from assistant.scene.scene_file import parse_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    spec = parse_scene({"objects": [
+        {"name": "book", "position": [0.5, 0.1]},
+        {"name": "bowl", "position": [0.45, -0.15]},
+        {"name": "can", "position": [0.62, 0.0]},
+    ], "viewpoint": "high"})
+    world = spec.build(camera=CameraSettings(160, 120))
+    observation = world.render(spec.viewpoint)
+    boxes = boxes_from_segmentation(observation.segmentation, {n: h.body for n, h in world.objects.items()})
+    yield world, observation, boxes
+    world.close()
+
+
+@pytest.mark.parametrize("relation", list(Relation))
+def test_candidates_form_the_relation_and_are_free(scene, relation):
+    """Every drawn candidate, with a small object set down there, forms the relation and touches nothing else."""
+    world, observation, boxes = scene
+    reference = "bowl" if relation is Relation.INSIDE else "book"
+    heatmaps = OracleHeatmaps(world).predict(observation, reference, boxes[reference][0])
+    mask, points = placement_mask(world, observation, reference, relation, held_radius=0.025)
+    candidates = sample_candidates(heatmaps.of(relation), mask, points, np.random.default_rng(0), count=8)
+    assert len(candidates) == 8
+    assert len({c.pixel for c in candidates}) == 8
+    viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+    for candidate in candidates:
+        x, y, z = candidate.point
+        subject = ObjectGeometry("held", OrientedBox.upright((x, y, z + 0.025), (0.05, 0.05, 0.05)))
+        assert judge(subject, world.geometry(reference), viewer).holds(relation)
+        for other in world.objects:
+            if other != reference:
+                assert polygon_gap(subject.footprint(), world.geometry(other).footprint()) > 0.0
+
+
+def test_inside_a_non_container_is_refused_with_the_reason(scene):
+    """Asking for "inside the book" raises NoPlacementError that says the map is empty."""
+    world, observation, boxes = scene
+    heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
+    mask, points = placement_mask(world, observation, "book", Relation.INSIDE, held_radius=0.025)
+    with pytest.raises(NoPlacementError, match="no support anywhere"):
+        sample_candidates(heatmaps.of(Relation.INSIDE), mask, points, np.random.default_rng(0))
+
+
+def test_reachability_limits_the_candidates(scene):
+    """With a reach limit in x, no candidate lies beyond it; with no reach at all, the error says so."""
+    world, observation, boxes = scene
+    heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
+    mask, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025,
+                                  reachable=lambda p: p[:, 0] < 0.5)
+    for candidate in sample_candidates(heatmaps.of(Relation.LEFT), mask, points, np.random.default_rng(1)):
+        assert candidate.point[0] < 0.5
+    nothing, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025,
+                                     reachable=lambda p: np.zeros(len(p), bool))
+    with pytest.raises(NoPlacementError, match="out of the arm's reach"):
+        sample_candidates(heatmaps.of(Relation.LEFT), nothing, points, np.random.default_rng(1))
+
+
+def test_too_large_an_object_does_not_fit_on_a_small_top(scene):
+    """A held object wider than the can's top cannot go on top of the can."""
+    world, observation, boxes = scene
+    heatmaps = OracleHeatmaps(world).predict(observation, "can", boxes["can"][0])
+    mask, points = placement_mask(world, observation, "can", Relation.ON_TOP, held_radius=0.08)
+    with pytest.raises(NoPlacementError, match="does not fit"):
+        sample_candidates(heatmaps.of(Relation.ON_TOP), mask, points, np.random.default_rng(0))
