@@ -26,7 +26,7 @@ _UPRIGHT_RPY = (math.pi / 2, 0.0, 0.0)
 _MESH_FRAMES: dict[str, tuple[str, str, tuple[float, float, float], bool]] = {
     # asset: (visual obj, collision obj, rpy that makes it stand up, stretch to size per axis)
     "duck_vhacd.urdf": ("duck.obj", "duck_vhacd.obj", _UPRIGHT_RPY, False),
-    "teddy_vhacd.urdf": ("teddy2_VHACD_CHs.obj", "teddy2_VHACD_CHs.obj", (0.0, 0.0, 0.0), False),  # lies on its back: stable
+    "teddy_vhacd.urdf": ("teddy2_VHACD_CHs.obj", "teddy2_VHACD_CHs.obj", (0.0, 0.0, 0.0), False),  # lies back, settles ~25 deg tilted
     "bunny.obj": ("bunny.obj", "bunny.obj", _UPRIGHT_RPY, False),
     "torus/torus_textured.obj": ("torus/torus_textured.obj", "torus/torus_textured.obj", _UPRIGHT_RPY, False),
     "lego/lego.urdf": ("lego/lego.obj", "lego/lego.obj", _UPRIGHT_RPY, False),

@@ -27,11 +27,14 @@ Format (version "assistant-scene/1"):
 * `lighting`: optional object (direction, color, ambient, diffuse, specular, shadow).
 * `held`: optional catalog name of a graspable object in the robot's gripper (not on the table).
 * `floor`: optional RGB colour of the floor around the table.
+* `primary`, `attempts`: informational, written by the dataset generator (the pair the scene was
+  built around, and how many draws it took); ignored when reading.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -152,7 +155,8 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
                                   "primary", "attempts"}
     if unknown_fields:
         raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
-                             "allowed: format, objects, viewpoint, tablecloth, lighting, held, floor")
+                             "allowed: format, objects, viewpoint, tablecloth, lighting, held, floor (and the generator's "
+                             "primary, attempts)")
     raw_objects = data.get("objects")
     if not isinstance(raw_objects, list) or not raw_objects:
         raise SceneFileError(f"{where}: field 'objects' must be a non-empty list of objects")
@@ -194,6 +198,8 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
 def _number(value: Any, field_name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SceneFileError(f"{field_name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise SceneFileError(f"{field_name} must be a finite number, got {value!r}")
     return float(value)
 
 
