@@ -46,7 +46,14 @@ class Vocabulary:
     relations: dict[Relation, tuple[str, ...]]
     verbs: tuple[str, ...]
     articles: tuple[str, ...]
-    fillers: tuple[str, ...]
+    fillers_before: tuple[tuple[str, ...], ...]  # optional slots before the verb, in order
+    fillers_after: tuple[tuple[str, ...], ...]  # optional slots after the reference, in order
+
+    @property
+    def fillers(self) -> tuple[str, ...]:
+        """Every filler phrase, wherever it may stand (the parser ignores them anywhere)."""
+        slots = self.fillers_before + self.fillers_after
+        return tuple(dict.fromkeys(p for slot in slots for p in slot))
 
     def object_phrases(self) -> tuple[str, ...]:
         return tuple(p for phrases in self.objects.values() for p in phrases)
@@ -101,12 +108,23 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
         " ".join(tokenize(name)): phrase_list(value, f"objects.{name!r}")
         for name, value in table("objects").items()
     }
+    fillers = data.get("fillers")
+    if not isinstance(fillers, dict):
+        raise GrammarError(f"{path}: missing table [fillers] with lists 'before' and 'after'")
+
+    def slots(key: str) -> tuple[tuple[str, ...], ...]:
+        value = fillers.get(key, [])
+        if not isinstance(value, list):
+            raise GrammarError(f"{path}: fillers.{key} must be a list of phrase lists")
+        return tuple(phrase_list(v, f"fillers.{key}[{i}]") for i, v in enumerate(value))
+
     return Vocabulary(
         objects=objects,
         relations=relations,
         verbs=phrase_list(data.get("verbs"), "verbs"),
         articles=phrase_list(data.get("articles"), "articles"),
-        fillers=phrase_list(data.get("fillers"), "fillers"),
+        fillers_before=slots("before"),
+        fillers_after=slots("after"),
     )
 
 
@@ -116,12 +134,17 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
 def compile_jsgf(vocabulary: Vocabulary) -> str:
     """A JSGF grammar in the fixed order fillers, verb, subject, relation, reference, fillers.
 
-    The order is what keeps similar-sounding objects apart: the decoder never has to choose
-    between "box" and "ball" in a position where a verb or a relation could also fit.
+    The fixed order narrows every decision: an object word is only ever compared with other
+    object words, a relation phrase with relation phrases, and fillers sit in optional slots
+    rather than a free loop that could soak up noise.
     """
 
     def alternatives(phrases: tuple[str, ...]) -> str:
         return " | ".join(phrases)
+
+    before = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_before)
+    after = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_after)
+    body = " ".join(x for x in (before, "<verb> <object> <relation> <object>", after) if x)
 
     relation_rules = [
         f"<{relation.value}> = {alternatives(phrases)};"
@@ -130,8 +153,7 @@ def compile_jsgf(vocabulary: Vocabulary) -> str:
     lines = [
         "#JSGF V1.0;",
         "grammar instruction;",
-        "public <instruction> = <filler>* <verb> <object> <relation> <object> <filler>*;",
-        f"<filler> = {alternatives(vocabulary.fillers)};",
+        f"public <instruction> = {body};",
         f"<verb> = {alternatives(vocabulary.verbs)};",
         f"<object> = [{alternatives(vocabulary.articles)}] ({alternatives(vocabulary.object_phrases())});",
         "<relation> = " + " | ".join(f"<{r.value}>" for r in vocabulary.relations) + ";",

@@ -1,0 +1,181 @@
+"""`assistant parse`, `assistant listen` and `assistant bench asr`: the speech and language front end.
+
+    assistant parse "could you put the duck in the bowl please" --json
+    assistant parse --file lines.txt --json          # one JSON object per line
+    assistant listen --wav recordings/pos_000.wav --json
+    assistant listen --mic --engine auto
+    assistant bench asr --json
+
+Exit codes: 0 all understood; 5 something was not understood (please repeat); 2 bad input file;
+6 missing engine model or audio device.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from assistant.cli.output import print_json
+from assistant.errors import AssistantError, UsageError
+from assistant.language.errors import NotUnderstoodError
+from assistant.language.grammar import load_vocabulary
+from assistant.language.parser import Parser
+from assistant.speech.audio import read_wav
+from assistant.speech.engines import ENGINES, VOSK_MODEL_ENV, make_recognizer
+from assistant.speech.understanding import Heard, understand
+
+NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parse = subparsers.add_parser("parse", help="turn typed instructions into subject, relation, reference")
+    source = parse.add_mutually_exclusive_group(required=True)
+    source.add_argument("text", nargs="?", help='e.g. "put the mug to the left of the box"')
+    source.add_argument("--file", type=Path, help="a text file with one instruction per line")
+    parse.add_argument("--json", action="store_true", help="one JSON object per instruction")
+    parse.set_defaults(handler=run_parse)
+
+    listen = subparsers.add_parser("listen", help="recognize spoken instructions from WAV files or the microphone")
+    audio = listen.add_mutually_exclusive_group(required=True)
+    audio.add_argument("--wav", type=Path, nargs="+", metavar="FILE", help="WAV files (any rate, mono or stereo)")
+    audio.add_argument("--mic", action="store_true", help="listen on the default microphone until you stop speaking")
+    _add_engine_arguments(listen)
+    listen.add_argument("--timeout", type=float, default=8.0, help="--mic: seconds to wait for speech (default 8)")
+    listen.add_argument("--json", action="store_true", help="one JSON object per utterance")
+    listen.set_defaults(handler=run_listen)
+
+    add_asr_bench(bench_subparsers(subparsers))
+
+
+def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The `assistant bench` group's subparsers, created on first use so other modules can add to it.
+
+    Another command module adds `bench spatial` with
+    `bench_subparsers(subparsers).add_parser("spatial", ...)`, in whichever order modules register.
+    """
+    bench = subparsers.choices.get("bench")
+    if bench is None:
+        bench = subparsers.add_parser("bench", help="measure speed and accuracy of a stage")
+        bench.set_defaults(bench_subcommands=bench.add_subparsers(dest="bench", metavar="BENCH", required=True))
+    return bench.get_default("bench_subcommands")
+
+
+def add_asr_bench(bench: argparse._SubParsersAction) -> None:
+    asr = bench.add_parser("asr", help="real-time factor, latency and accuracy over recordings/")
+    asr.add_argument("--recordings", type=Path, default=None, help="folder with manifest.jsonl (default: recordings/)")
+    _add_engine_arguments(asr)
+    asr.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    asr.set_defaults(handler=run_bench_asr)
+
+
+def _add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--engine", choices=ENGINES, default="auto",
+                        help="recognizer (auto: vosk when a model is given, else pocketsphinx)")
+    parser.add_argument("--vosk-model", type=Path, metavar="DIR",
+                        help=f"Vosk model directory (default: ${VOSK_MODEL_ENV})")
+
+
+# --- parse -----------------------------------------------------------------------------------
+
+
+def run_parse(args: argparse.Namespace) -> int:
+    parser = Parser(load_vocabulary())
+    if args.file is not None:
+        try:
+            lines = [line for line in args.file.read_text(encoding="utf-8").splitlines() if line.strip()]
+        except (OSError, UnicodeDecodeError) as error:
+            raise UsageError(f"cannot read {args.file}: {error}") from None
+    else:
+        lines = [args.text]
+    failures = 0
+    for line in lines:
+        try:
+            instruction = parser.parse(line)
+        except NotUnderstoodError as error:
+            if len(lines) == 1 and not args.json:
+                raise
+            failures += 1
+            _report({"text": line, "ok": False, "error": str(error)}, args.json)
+            continue
+        _report({**instruction.to_json(), "ok": True, "error": None}, args.json)
+    return NOT_UNDERSTOOD_EXIT if failures else 0
+
+
+def _report(result: dict, as_json: bool) -> None:
+    if as_json:
+        print_json(result)
+    elif result["ok"]:
+        print(f"{result['subject']} -> {result['relation']} -> {result['reference']}")
+    else:
+        print(f"not understood: {result.get('text') or result.get('transcript', '')!r}: {result['error']}")
+
+
+# --- listen ----------------------------------------------------------------------------------
+
+
+def _heard_json(heard: Heard, source: str) -> dict:
+    r = heard.recognition
+    i = heard.instruction
+    return {
+        "source": source,
+        "transcript": r.transcript if r else "",
+        "subject": i.subject if i else None,
+        "reference": i.reference if i else None,
+        "relation": i.relation.value if i else None,
+        "ok": heard.ok,
+        "error": str(heard.error) if heard.error else None,
+        "engine": r.engine if r else None,
+        "confidence": r.confidence if r else None,
+        "seconds": round(heard.seconds, 4),
+    }
+
+
+def run_listen(args: argparse.Namespace) -> int:
+    vocabulary = load_vocabulary()
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
+    print(f"assistant: engine: {recognizer.name}", file=sys.stderr)
+    parser = Parser(vocabulary)
+    failures = 0
+    if args.mic:
+        from assistant.speech.microphone import record_utterance
+
+        print("assistant: listening... (speak now)", file=sys.stderr)
+        sources = [("microphone", lambda: record_utterance(timeout_seconds=args.timeout))]
+    else:
+        sources = [(str(path), lambda path=path: read_wav(path)) for path in args.wav]
+    for name, load in sources:
+        try:
+            audio = load()
+        except AssistantError as error:
+            if len(sources) == 1:
+                raise
+            failures += 1
+            _report({"source": name, "transcript": "", "ok": False, "error": str(error)}, args.json)
+            continue
+        heard = understand(audio, recognizer, parser)
+        failures += not heard.ok
+        if len(sources) == 1 and not args.json and heard.error is not None:
+            raise heard.error
+        _report(_heard_json(heard, name), args.json)
+    return NOT_UNDERSTOOD_EXIT if failures else 0
+
+
+# --- bench asr -------------------------------------------------------------------------------
+
+
+def run_bench_asr(args: argparse.Namespace) -> int:
+    from assistant.speech.evaluation import evaluate
+    from assistant.speech.manifest import load_manifest
+
+    vocabulary = load_vocabulary()
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
+    recordings = load_manifest(args.recordings)
+    summary = {"engine": recognizer.name, **evaluate(recordings, recognizer, Parser(vocabulary)).summary()}
+    if args.json:
+        print_json(summary)
+    else:
+        width = max(len(k) for k in summary)
+        for key, value in summary.items():
+            print(f"{key:<{width}}  {value}")
+    return 0

@@ -1,0 +1,1 @@
+"""Speech front end: audio sources (WAV, microphone), recognizers (PocketSphinx, Vosk), endpointing."""

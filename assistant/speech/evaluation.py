@@ -1,0 +1,100 @@
+"""Scoring a recognizer over the recordings: per-slot and full-instruction accuracy, rejection, timing.
+
+Two views, because a grammar decoder both mishears and refuses:
+- *decoded*: the transcript parsed as if accepted (what the decoder heard, before rejection);
+- *accepted*: what `understand` would act on (after the confidence check).
+"""
+
+from __future__ import annotations
+
+import statistics
+from dataclasses import dataclass
+
+from assistant.language.errors import NotUnderstoodError
+from assistant.language.parser import Parser
+from assistant.speech.audio import read_wav
+from assistant.speech.manifest import Recording
+from assistant.speech.recognizer import Recognizer
+from assistant.speech.understanding import Heard, understand
+
+
+@dataclass(frozen=True)
+class Outcome:
+    recording: Recording
+    heard: Heard
+    decoded: tuple[str, str, str] | None  # (subject, reference, relation) parsed from the transcript
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    outcomes: tuple[Outcome, ...]
+
+    def _positives(self) -> list[Outcome]:
+        return [o for o in self.outcomes if o.recording.expected is not None]
+
+    def _negatives(self) -> list[Outcome]:
+        return [o for o in self.outcomes if o.recording.expected is None]
+
+    def slot_accuracy(self) -> dict[str, float]:
+        """Fraction of positives whose decoded subject / reference / relation / all three are right."""
+        positives = self._positives()
+        counts = {"subject": 0, "reference": 0, "relation": 0, "full": 0}
+        for o in positives:
+            e = o.recording.expected
+            want = (e.subject, e.reference, e.relation.value)
+            got = o.decoded or (None, None, None)
+            counts["subject"] += got[0] == want[0]
+            counts["reference"] += got[1] == want[1]
+            counts["relation"] += got[2] == want[2]
+            counts["full"] += got == want
+        return {k: v / max(len(positives), 1) for k, v in counts.items()}
+
+    def accepted_rates(self) -> dict[str, float]:
+        """Of positives: accepted and right, accepted but wrong; of negatives: rejected."""
+        positives, negatives = self._positives(), self._negatives()
+
+        def right(o: Outcome) -> bool:
+            i, e = o.heard.instruction, o.recording.expected
+            return i is not None and (i.subject, i.reference, i.relation) == (
+                e.subject, e.reference, e.relation)
+
+        return {
+            "accepted_correct": sum(right(o) for o in positives) / max(len(positives), 1),
+            "accepted_wrong": sum(o.heard.ok and not right(o) for o in positives) / max(len(positives), 1),
+            "negatives_rejected": sum(not o.heard.ok for o in negatives) / max(len(negatives), 1),
+        }
+
+    def timing(self) -> dict[str, float]:
+        """Median real-time factor and end-of-speech latency (decode + parse) over decoded files."""
+        decoded = [o.heard for o in self.outcomes if o.heard.recognition is not None]
+        return {
+            "median_rtf": statistics.median(h.recognition.real_time_factor for h in decoded),
+            "median_latency_s": statistics.median(h.seconds for h in decoded),
+            "max_latency_s": max(h.seconds for h in decoded),
+        }
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "files": len(self.outcomes),
+            "positives": len(self._positives()),
+            "negatives": len(self._negatives()),
+            **{f"{k}_accuracy": round(v, 4) for k, v in self.slot_accuracy().items()},
+            **{k: round(v, 4) for k, v in self.accepted_rates().items()},
+            **{k: round(v, 4) for k, v in self.timing().items()},
+        }
+
+
+def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser) -> Evaluation:
+    """Run every recording through `understand` and parse its transcript for the decoded view."""
+    outcomes = []
+    for recording in recordings:
+        heard = understand(read_wav(recording.path), recognizer, parser)
+        decoded = None
+        if heard.recognition is not None and heard.recognition.transcript:
+            try:
+                i = parser.parse(heard.recognition.transcript)
+                decoded = (i.subject, i.reference, i.relation.value)
+            except NotUnderstoodError:
+                pass
+        outcomes.append(Outcome(recording, heard, decoded))
+    return Evaluation(tuple(outcomes))

@@ -1,0 +1,130 @@
+"""PocketSphinx, grammar-restricted: the embedded default engine (its US-English model ships in the wheel).
+
+Rejection. A grammar-restricted decoder always finds *some* grammar path, so its best
+hypothesis alone cannot say "this was not an instruction". Each utterance is therefore decoded
+twice: once with the JSGF grammar, once with an unrestricted phone loop (the `allphone` search
+over the same acoustic model). For in-grammar speech the grammar path scores almost as well as
+(or better than) the free phone sequence; for silence, noise and off-topic speech it scores
+clearly worse. The per-frame score margin is mapped to `confidence = 1 / (1 + exp(-margin))`
+and utterances below `min_confidence` are rejected. The default was chosen on
+recordings/manifest.jsonl so that every negative recording is rejected (see README).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from assistant.language.errors import GrammarError
+from assistant.language.grammar import Vocabulary, compile_jsgf
+from assistant.speech.audio import SAMPLE_RATE, Audio
+from assistant.speech.recognizer import Recognition
+
+GRAMMAR_SEARCH = "instruction"
+PHONE_SEARCH = "phones"
+
+
+@dataclass(frozen=True)
+class PocketSphinxConfig:
+    """Decoder settings; the defaults were measured on recordings/ (README "Speech accuracy")."""
+
+    language_weight: float = 15.0  # weight of grammar transitions vs acoustics (PocketSphinx -lw)
+    min_confidence: float = 0.75  # reject below this (margin 1.1 per frame, see module docstring)
+    dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
+
+
+def model_dir() -> Path:
+    import pocketsphinx
+
+    return Path(pocketsphinx.get_model_path())
+
+
+def dictionary_words(path: Path) -> set[str]:
+    """Words of a CMU-style dictionary ("word(2)" alternates folded into "word")."""
+    words = set()
+    with open(path, encoding="utf-8", errors="replace") as lines:
+        for line in lines:
+            if line.strip():
+                words.add(line.split(maxsplit=1)[0].split("(")[0].lower())
+    return words
+
+
+def missing_pronunciations(vocabulary: Vocabulary, dictionary: Path | None = None) -> list[str]:
+    """Grammar words the PocketSphinx dictionary cannot pronounce (empty when all are there)."""
+    dictionary = dictionary or model_dir() / "en-us" / "cmudict-en-us.dict"
+    known = dictionary_words(dictionary)
+    return [w for w in vocabulary.words() if w not in known]
+
+
+class PocketSphinxRecognizer:
+    """Decodes 16 kHz audio against the JSGF compiled from grammar/, with a phone-loop check."""
+
+    name = "pocketsphinx"
+
+    def __init__(self, vocabulary: Vocabulary, config: PocketSphinxConfig = PocketSphinxConfig()):
+        from pocketsphinx import Decoder
+
+        missing = missing_pronunciations(vocabulary)
+        if missing:
+            raise GrammarError(
+                "grammar words missing from PocketSphinx's dictionary: " + ", ".join(missing)
+            )
+        self.config = config
+        self._decoder = Decoder(
+            samprate=SAMPLE_RATE, lw=config.language_weight, loglevel="FATAL", dither=False
+        )
+        self._decoder.add_jsgf_string(GRAMMAR_SEARCH, compile_jsgf(vocabulary))
+        self._decoder.add_allphone_file(
+            PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
+        )
+        # The decoder adapts its cepstral mean across utterances; restoring the initial mean
+        # before each decode makes a file's result independent of what was decoded before it.
+        self._initial_cmn = self._decoder.get_cmn(False)
+
+    def _decode(self, search: str, pcm: bytes) -> tuple[str, float]:
+        """(hypothesis, natural-log path score) of one full-utterance decode."""
+        decoder = self._decoder
+        decoder.activate_search(search)
+        decoder.set_cmn(self._initial_cmn)
+        decoder.start_utt()
+        decoder.process_raw(pcm, full_utt=True)
+        decoder.end_utt()
+        hyp = decoder.hyp()
+        if hyp is None or hyp.score <= 0.0:
+            return "", -math.inf
+        return hyp.hypstr, math.log(hyp.score)
+
+    def recognize(self, audio: Audio) -> Recognition:
+        start = time.perf_counter()
+        rng = np.random.default_rng(self.config.dither_seed)
+        dithered = np.clip(
+            audio.samples.astype(np.int32) + rng.integers(-1, 2, len(audio.samples)), -32768, 32767
+        ).astype("<i2")
+        pcm = dithered.tobytes()
+        transcript, grammar_score = self._decode(GRAMMAR_SEARCH, pcm)
+        frames = max(self._decoder.n_frames(), 1)
+        rejection = None
+        confidence = 0.0
+        if not transcript:
+            rejection = "no instruction recognised (silence or noise?)"
+        else:
+            _, phone_score = self._decode(PHONE_SEARCH, pcm)
+            margin = (grammar_score - phone_score) * 1000.0 / frames
+            confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
+            if confidence < self.config.min_confidence:
+                rejection = (
+                    f"low confidence {confidence:.2f} < {self.config.min_confidence:.2f} "
+                    f"(heard {transcript!r})"
+                )
+        return Recognition(
+            transcript=transcript,
+            confidence=round(confidence, 4),
+            engine=self.name,
+            seconds=time.perf_counter() - start,
+            audio_seconds=audio.seconds,
+            rejection=rejection,
+        )

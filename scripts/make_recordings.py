@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""Regenerate recordings/ (synthetic spoken instructions + negatives) and its manifest, deterministically.
+
+Why synthetic: the regression tests need audio whose transcript is known exactly and that anyone
+can rebuild. espeak-ng (several English voices, variants, speeds and pitches) speaks sentences
+built from grammar/vocabulary.toml so that every verb, object phrase and relation phrase occurs;
+sox resamples to 16 kHz mono 16-bit, trims silence and synthesises noise (`sox -R`, repeatable),
+which is mixed in at a chosen SNR. Negatives (silence, noise only, off-topic speech) must be
+rejected by the recognizer.
+
+    apt-get install -y espeak-ng sox
+    python scripts/make_recordings.py            # writes recordings/*.wav + recordings/manifest.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from scipy.io import wavfile
+
+from assistant.language import load_vocabulary
+
+SEED = 20261213
+SAMPLE_RATE = 16000
+N_POSITIVE = 168
+# US and British English, male and female variants. The strong regional voices
+# (en-gb-x-gbclan, en-029, en-gb-scotland) are left out: PocketSphinx's US model gets only about
+# a quarter of them right, see README "Speech accuracy".
+VOICES = (
+    "en-us", "en-us+m3", "en-us+f2", "en-us+m7", "en-us+f4", "en-us+m1",
+    "en", "en-gb+m2", "en-gb+f3", "en-gb-x-rp+m5", "en+f1", "en-gb+m6",
+)
+SPEEDS = (140, 155, 170, 185)        # words per minute
+PITCHES = (35, 50, 65)               # espeak-ng 0..99
+NOISES = (None, None, ("whitenoise", 20), ("pinknoise", 15), ("brownnoise", 10), ("pinknoise", 20))
+OFF_TOPIC = (
+    "what is the weather like today",
+    "tell me a joke",
+    "good morning how are you",
+    "turn on the lights in the kitchen",
+    "the quick brown fox jumps over the lazy dog",
+    "i would like a cup of coffee",
+    "what time is it",
+    "thank you very much",
+)
+
+
+def run(*cmd: str) -> None:
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def synthesize(text: str, voice: str, speed: int, pitch: int, out: Path, tmp: Path) -> np.ndarray:
+    """espeak-ng -> sox (16 kHz mono, silence trimmed, 0.25 s padding) -> int16 samples."""
+    raw = tmp / "raw.wav"
+    run("espeak-ng", "-v", voice, "-s", str(speed), "-p", str(pitch), "-w", str(raw), text)
+    run("sox", "-R", str(raw), "-r", str(SAMPLE_RATE), "-c", "1", "-b", "16", str(out),
+        "silence", "1", "0.02", "0.5%", "reverse", "silence", "1", "0.02", "0.5%", "reverse",
+        "pad", "0.25", "0.25")
+    return wavfile.read(out)[1]
+
+
+def noise(kind: str, seconds: float, tmp: Path) -> np.ndarray:
+    """Repeatable sox noise of `kind` (whitenoise, pinknoise, brownnoise), float in [-1, 1]."""
+    path = tmp / f"{kind}.wav"
+    run("sox", "-R", "-n", "-r", str(SAMPLE_RATE), "-c", "1", "-b", "16", str(path),
+        "synth", f"{seconds:.3f}", kind)
+    return wavfile.read(path)[1].astype(np.float64) / 32768.0
+
+
+def mix(speech: np.ndarray, noise_signal: np.ndarray, snr_db: float) -> np.ndarray:
+    """Add noise scaled so that speech power / noise power = snr_db (speech power over the file)."""
+    s = speech.astype(np.float64) / 32768.0
+    n = noise_signal[: len(s)]
+    gain = np.sqrt(np.mean(s**2) / (np.mean(n**2) * 10 ** (snr_db / 10)))
+    y = s + gain * n
+    y *= min(1.0, 0.98 / np.max(np.abs(y)))
+    return np.round(y * 32767).astype(np.int16)
+
+
+def positive_sentences(rng: random.Random) -> list[dict]:
+    """Sentences cycling through every verb, relation phrase and object phrase (synonyms too)."""
+    vocabulary = load_vocabulary()
+    objects = [(p, name) for name, phrases in vocabulary.objects.items() for p in phrases]
+    relations = [(p, r.value) for r, phrases in vocabulary.relations.items() for p in phrases]
+    openings = ("", "", "", "please", "robot", "could you", "can you", "would you", "robot please")
+    closings = ("", "", "", "please", "for me", "for me please")
+    subjects = objects[:]
+    references = objects[:]
+    rng.shuffle(subjects)
+    rng.shuffle(references)
+    items = []
+    for i in range(N_POSITIVE):
+        verb = vocabulary.verbs[i % len(vocabulary.verbs)]
+        relation_phrase, relation = relations[i % len(relations)]
+        subject_phrase, subject = subjects[i % len(subjects)]
+        k = i
+        while references[k % len(references)][1] == subject:
+            k += 1
+        reference_phrase, reference = references[k % len(references)]
+        article = lambda: rng.choice(("the", "the", "the", "a", ""))  # noqa: E731
+        words = [rng.choice(openings), verb, article(), subject_phrase, relation_phrase,
+                 article(), reference_phrase, rng.choice(closings)]
+        text = " ".join(w for w in words if w)
+        items.append({"text": text, "subject": subject, "reference": reference,
+                      "relation": relation})
+    return items
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "recordings")
+    args = parser.parse_args(argv)
+    for tool in ("espeak-ng", "sox"):
+        if shutil.which(tool) is None:
+            print(f"error: {tool} not found; run: apt-get install -y espeak-ng sox", file=sys.stderr)
+            return 2
+    rng = random.Random(SEED)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for old in args.out.glob("*.wav"):
+        old.unlink()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        items = positive_sentences(rng)
+        items += [{"text": t, "subject": None, "reference": None, "relation": None} for t in OFF_TOPIC]
+        for i, item in enumerate(items):
+            voice, speed, pitch = rng.choice(VOICES), rng.choice(SPEEDS), rng.choice(PITCHES)
+            noise_spec = rng.choice(NOISES)
+            kind = "pos" if item["relation"] else "neg"
+            name = f"{kind}_{i:03d}.wav"
+            path = args.out / name
+            speech = synthesize(item["text"], voice, speed, pitch, path, tmp)
+            if noise_spec is not None:
+                noise_kind, snr = noise_spec
+                wavfile.write(path, SAMPLE_RATE, mix(speech, noise(noise_kind, len(speech) / SAMPLE_RATE + 0.1, tmp), snr))
+            rows.append({"file": name, **item, "voice": voice, "speed": speed, "pitch": pitch,
+                         "noise": noise_spec[0] if noise_spec else None,
+                         "snr_db": noise_spec[1] if noise_spec else None})
+        # Non-speech negatives: digital silence, and noise alone at two loudness levels.
+        for j, (noise_kind, level) in enumerate((
+            (None, 0.0), ("whitenoise", 0.05), ("pinknoise", 0.1), ("brownnoise", 0.3),
+            ("pinknoise", 0.3), ("whitenoise", 0.2),
+        )):
+            name = f"neg_{len(items) + j:03d}.wav"
+            seconds = 2.0
+            signal = np.zeros(int(seconds * SAMPLE_RATE)) if noise_kind is None else (
+                level * noise(noise_kind, seconds, tmp) / np.max(np.abs(noise(noise_kind, seconds, tmp))))
+            wavfile.write(args.out / name, SAMPLE_RATE, np.round(signal * 32767).astype(np.int16))
+            rows.append({"file": name, "text": "", "subject": None, "reference": None,
+                         "relation": None, "voice": None, "speed": None, "pitch": None,
+                         "noise": noise_kind or "silence", "snr_db": None})
+    with open(args.out / "manifest.jsonl", "w", encoding="utf-8") as manifest:
+        for row in rows:
+            manifest.write(json.dumps(row) + "\n")
+    total = sum(p.stat().st_size for p in args.out.glob("*.wav"))
+    print(f"wrote {len(rows)} recordings ({total / 1e6:.1f} MB) and manifest.jsonl to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""grammar/vocabulary.toml is the single source: it must agree with the enum, the catalog and the engines."""
+
+from __future__ import annotations
+
+import pytest
+
+from assistant.language.errors import GrammarError
+from assistant.language.grammar import (
+    UNKNOWN_WORD,
+    PhraseKind,
+    compile_jsgf,
+    compile_phrase_table,
+    compile_vosk_phrases,
+    load_vocabulary,
+)
+from assistant.relation import Relation
+from assistant.scene.catalog import GRAMMAR_OBJECTS
+from assistant.speech.pocketsphinx_engine import missing_pronunciations
+
+
+@pytest.fixture(scope="module")
+def vocabulary():
+    return load_vocabulary()
+
+
+def test_relation_ids_are_the_enum(vocabulary):
+    """Every relation has phrases, in enum order, and no other ids exist."""
+    assert list(vocabulary.relations) == list(Relation)
+
+
+def test_objects_are_the_catalog(vocabulary):
+    """The speakable objects are exactly the catalog's GRAMMAR_OBJECTS."""
+    assert tuple(vocabulary.objects) == GRAMMAR_OBJECTS
+
+
+@pytest.mark.parametrize("synonym, name", [("cup", "mug"), ("teddy", "teddy bear"), ("rubber duck", "duck")])
+def test_required_synonyms(vocabulary, synonym, name):
+    assert synonym in vocabulary.objects[name]
+
+
+def test_every_word_has_a_pocketsphinx_pronunciation(vocabulary):
+    """Fails by naming the grammar words cmudict-en-us.dict cannot pronounce."""
+    assert missing_pronunciations(vocabulary) == []
+
+
+def test_jsgf_compiles_in_pocketsphinx(vocabulary):
+    from pocketsphinx import Decoder
+
+    decoder = Decoder(samprate=16000, loglevel="FATAL")
+    decoder.add_jsgf_string("instruction", compile_jsgf(vocabulary))  # raises on a bad grammar
+
+
+def test_vosk_phrases_are_the_parser_phrases(vocabulary):
+    """Vosk may only hear what the parser can read, plus [unk] for everything else."""
+    table = compile_phrase_table(vocabulary)
+    phrases = compile_vosk_phrases(vocabulary)
+    assert phrases[-1] == UNKNOWN_WORD
+    assert {tuple(p.split()) for p in phrases[:-1]} == set(table.entries)
+
+
+def test_phrase_table_kinds(vocabulary):
+    table = compile_phrase_table(vocabulary)
+    assert table.entries[("on", "top", "of")].value == "on_top"
+    assert table.entries[("teddy",)].value == "teddy bear"
+    assert table.entries[("can", "you")].kind is PhraseKind.FILLER
+    assert table.entries[("can",)].kind is PhraseKind.OBJECT
+
+
+def test_bad_relation_id_is_named(tmp_path):
+    path = tmp_path / "v.toml"
+    path.write_text('verbs=["put"]\narticles=["the"]\n[fillers]\nbefore=[]\nafter=[]\n'
+                    '[objects]\nmug=["mug"]\n[relations]\nbeside=["beside"]\n')
+    with pytest.raises(GrammarError, match="beside"):
+        load_vocabulary(path)
+
+
+def test_missing_file_is_a_grammar_error(tmp_path):
+    with pytest.raises(GrammarError, match="not found"):
+        load_vocabulary(tmp_path / "none.toml")

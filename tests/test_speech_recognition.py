@@ -1,0 +1,85 @@
+"""The real recognizers over recordings/: accuracy and rejection pinned at what they measurably achieve.
+
+Thresholds are the measured values (README "Speech accuracy") minus a small margin; they guard
+against regressions, not against the engine's limits. If the grammar or decoder improves,
+raise them.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from assistant.language.grammar import load_vocabulary
+from assistant.language.parser import Parser
+from assistant.speech.audio import read_wav
+from assistant.speech.engines import VOSK_MODEL_ENV, make_recognizer
+from assistant.speech.evaluation import evaluate
+from assistant.speech.manifest import load_manifest
+from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
+from assistant.speech.understanding import understand
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def vocabulary():
+    return load_vocabulary()
+
+
+@pytest.fixture(scope="module")
+def pocketsphinx_evaluation(vocabulary):
+    return evaluate(load_manifest(), PocketSphinxRecognizer(vocabulary), Parser(vocabulary))
+
+
+def test_manifest_covers_the_grammar(vocabulary):
+    """Every verb, object phrase and relation phrase is spoken in at least one recording."""
+    texts = " | ".join(f" {r.text} " for r in load_manifest())
+    for phrase in vocabulary.verbs + vocabulary.object_phrases() + vocabulary.relation_phrases():
+        assert f" {phrase} " in texts, phrase
+    assert len(load_manifest()) >= 150
+
+
+def test_one_clean_recording_exactly(vocabulary):
+    """A clean US-English recording decodes to its exact words and slots."""
+    recording = next(r for r in load_manifest() if r.path.name == "pos_006.wav")
+    heard = understand(read_wav(recording.path), PocketSphinxRecognizer(vocabulary), Parser(vocabulary))
+    assert heard.recognition.transcript == recording.text
+    assert heard.instruction == recording.expected.__class__(
+        recording.expected.subject, recording.expected.reference, recording.expected.relation,
+        recording.text)
+
+
+def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
+    summary = pocketsphinx_evaluation.summary()
+    print("\nPocketSphinx over recordings/:", summary)
+    accuracy = pocketsphinx_evaluation.slot_accuracy()
+    assert accuracy["relation"] >= 0.85
+    assert accuracy["subject"] >= 0.80
+    assert accuracy["reference"] >= 0.80
+    assert accuracy["full"] >= 0.70
+    rates = pocketsphinx_evaluation.accepted_rates()
+    assert rates["accepted_correct"] >= 0.45
+    assert rates["accepted_wrong"] <= 0.12
+
+
+def test_pocketsphinx_rejects_every_negative(pocketsphinx_evaluation):
+    """Silence, noise and off-topic speech are all refused with a please-repeat error."""
+    accepted = [o.recording.path.name for o in pocketsphinx_evaluation.outcomes
+                if o.recording.expected is None and o.heard.ok]
+    assert accepted == []
+
+
+def test_pocketsphinx_is_faster_than_real_time(pocketsphinx_evaluation):
+    assert pocketsphinx_evaluation.timing()["median_rtf"] <= 0.25
+
+
+@pytest.mark.skipif(not os.environ.get(VOSK_MODEL_ENV),
+                    reason=f"no Vosk model: set {VOSK_MODEL_ENV} to an English model directory")
+def test_vosk_accuracy(vocabulary):
+    recognizer = make_recognizer("vosk", vocabulary)
+    evaluation = evaluate(load_manifest(), recognizer, Parser(vocabulary))
+    print("\nVosk over recordings/:", evaluation.summary())
+    assert evaluation.slot_accuracy()["full"] >= 0.90
+    assert evaluation.accepted_rates()["negatives_rejected"] == 1.0
