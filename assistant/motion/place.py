@@ -1,0 +1,265 @@
+"""Hold an object and place it top-down on a target: the staged place of the user study.
+
+The subject starts in the gripper (`Robot.hold`: a fixed constraint between the tool link and
+the object). `place` then runs, each stage with a typed outcome and its time:
+
+1. `ik`        top-down place pose (object bottom `release_clearance` above the target) and the
+               approach pose `approach_height` above it, same yaw; the first yaw whose place
+               pose, approach pose and straight descent are collision-free wins;
+2. `approach`  OMPL plan from the current configuration to the approach pose, then execution;
+3. `descend`   the straight joint segment down to the place pose, executed slowly;
+4. `release`   open the gripper, remove the constraint, let the object drop the clearance;
+5. `retreat`   straight back up to the approach pose (the placed object is not an obstacle yet);
+6. `home`      OMPL plan back to the home configuration and execution;
+7. `settle`    physics runs until everything rests; the error is measured.
+
+`target_xyz` is where the bottom centre of the object should come to rest: (x, y) on the support
+surface and z the height of that surface (table top, a box's top, a container's floor).
+`yaw_hint` is the yaw the object should end with (radians, world z), or None for any.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistant.errors import SimulationError
+from assistant.motion.execution import ExecutionResult, execute, time_parameterize
+from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_pose, top_down_yaws
+from assistant.motion.planning import (
+    DEFAULT_PLANNER,
+    MotionStatus,
+    get_collision_fn,
+    get_extend_fn,
+    plan_joint_motion,
+    segment_is_free,
+    world_obstacles,
+)
+from assistant.motion.robot import Robot
+from assistant.scene.world import World
+
+ROUND_SHAPES = ("cylinder", "sphere", "round_container", "bottle")
+"""Catalog shapes whose footprint does not depend on yaw."""
+
+
+class NotHeldError(SimulationError):
+    """`place` was asked to place an object that the robot does not hold."""
+
+
+@dataclass(frozen=True)
+class PlaceSettings:
+    approach_height: float = 0.10
+    """Height of the approach pose above the place pose, metres."""
+    release_clearance: float = 0.01
+    """Gap between the object's bottom and the target surface at release, metres."""
+    margin: float = 0.01
+    """Clearance the arm keeps from the table and the objects while moving, metres."""
+    held_margin: float = 0.004
+    """Clearance the held object keeps, metres (smaller: it must go close to its target)."""
+    planner: str = DEFAULT_PLANNER
+    plan_timeout: float = 2.0
+    resolution: float = 0.02
+    """Joint step between collision checks, radians."""
+    descend_speed: float = 0.4
+    """Joint speed limit of the descent and the retreat, rad/s."""
+    max_yaws: int = 4
+    """How many IK solutions (yaws) are checked for collisions before giving up."""
+    settle_seconds: float = 2.0
+    ik: IKSettings = IKSettings()
+
+
+@dataclass(frozen=True)
+class StageOutcome:
+    stage: str
+    status: MotionStatus
+    seconds: float
+    """Wall-clock time of the stage."""
+    message: str = ""
+
+    def to_json(self) -> dict:
+        return {"stage": self.stage, "status": self.status.value, "seconds": round(self.seconds, 4),
+                "message": self.message}
+
+
+@dataclass(frozen=True)
+class PlaceOutcome:
+    object_name: str
+    target: tuple[float, float, float]
+    stages: tuple[StageOutcome, ...]
+    final_position: tuple[float, float, float] | None = None
+    """Bottom centre of the object's box after settling."""
+    error: float = math.nan
+    """Horizontal distance between the resting object's bottom centre and the target, metres."""
+    yaw: float = math.nan
+    """TCP yaw used for the place."""
+
+    @property
+    def status(self) -> MotionStatus:
+        """The first stage that did not succeed, else OK."""
+        return next((s.status for s in self.stages if s.status is not MotionStatus.OK), MotionStatus.OK)
+
+    @property
+    def success(self) -> bool:
+        return self.status is MotionStatus.OK
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(s.seconds for s in self.stages))
+
+    def stage(self, name: str) -> StageOutcome | None:
+        return next((s for s in self.stages if s.stage == name), None)
+
+    def to_json(self) -> dict:
+        return {"object": self.object_name, "target": list(self.target), "status": self.status.value,
+                "success": self.success, "error": None if math.isnan(self.error) else round(self.error, 4),
+                "final_position": None if self.final_position is None else [round(v, 4) for v in self.final_position],
+                "stages": [s.to_json() for s in self.stages], "seconds": round(self.seconds, 4)}
+
+
+@dataclass(frozen=True)
+class PlacePoses:
+    """The joint configurations of one place: chosen by `place_poses`."""
+
+    place: np.ndarray
+    approach: np.ndarray
+    yaw: float
+
+
+def place_tcp_position(robot: Robot, target_xyz: np.ndarray, clearance: float) -> np.ndarray:
+    """TCP position that puts the held object's bottom centre `clearance` above `target_xyz`."""
+    held = robot.held
+    ez = robot.world.objects[held.name].extents[2]
+    hang = held.tcp_T_object[2, 3]  # object centre below the TCP along the TCP z (down)
+    return np.asarray(target_xyz, float) + np.array([0.0, 0.0, ez / 2 + clearance + hang])
+
+
+def candidate_yaws(robot: Robot, yaw_hint: float | None) -> list[float]:
+    """TCP yaws for the held object: its footprint fixes them up to the object's symmetry."""
+    held = robot.held
+    handle = robot.world.objects[held.name]
+    if yaw_hint is None or handle.otype.shape in ROUND_SHAPES:
+        return top_down_yaws(count=4)
+    ex, ey, _ = handle.extents
+    return top_down_yaws(yaw_hint, held.yaw_offset, square=abs(ex - ey) < 0.005)
+
+
+def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, settings: PlaceSettings,
+                obstacles: list[int]) -> tuple[PlacePoses | None, MotionStatus, str]:
+    """Collision-free place and approach configurations for the held object, best yaw first."""
+    kin = robot.kinematics
+    tcp = place_tcp_position(robot, target_xyz, settings.release_clearance)
+    solutions = solve_top_down(kin, tcp, candidate_yaws(robot, yaw_hint), prefer=robot.configuration(),
+                               settings=settings.ik)
+    if not solutions:
+        return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution at {np.round(tcp, 3).tolist()}"
+    extend = get_extend_fn(settings.resolution)
+    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+    reasons = []
+    for solution in solutions[:settings.max_yaws]:
+        approach_pose = top_down_pose(tcp + np.array([0, 0, settings.approach_height]), solution.yaw)
+        approach = solve_ik(kin, approach_pose, seeds=[solution.q], settings=settings.ik)
+        if not approach.success:
+            reasons.append("approach out of reach")
+            continue
+        if collision(solution.q):
+            reasons.append("place pose in collision")
+            continue
+        if not segment_is_free(approach.q, solution.q, extend, collision):
+            reasons.append("descent in collision")
+            continue
+        return PlacePoses(solution.q, approach.q, solution.yaw), MotionStatus.OK, ""
+    if all(r == "approach out of reach" for r in reasons):
+        return None, MotionStatus.OUT_OF_REACH, "the approach pose above the target is out of reach"
+    return None, MotionStatus.IN_COLLISION, "; ".join(sorted(set(reasons)))
+
+
+def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
+          settings: PlaceSettings = PlaceSettings()) -> PlaceOutcome:
+    """Place the held `object_name` with its bottom centre on `target_xyz`; see the module docstring."""
+    if robot.world is not world:
+        raise SimulationError("the robot stands in another world")
+    if robot.held is None or robot.held.name != object_name:
+        holding = "nothing" if robot.held is None else f"the {robot.held.name}"
+        raise NotHeldError(f"the robot holds {holding}, not the {object_name}; hold it first (Robot.hold)")
+    target = tuple(float(v) for v in target_xyz)
+    stages: list[StageOutcome] = []
+    kin = robot.kinematics
+
+    def done(yaw: float = math.nan) -> PlaceOutcome:
+        return PlaceOutcome(object_name, target, tuple(stages), yaw=yaw)
+
+    def run(path: np.ndarray, speed: float) -> ExecutionResult:
+        return execute(robot, time_parameterize(path, speed))
+
+    # 1. IK
+    started = time.perf_counter()
+    obstacles = world_obstacles(robot)
+    with robot.saved_state():
+        poses, status, message = place_poses(robot, np.array(target), yaw_hint, settings, obstacles)
+    stages.append(StageOutcome("ik", status, time.perf_counter() - started, message))
+    if poses is None:
+        return done()
+
+    # 2. approach: plan and execute
+    started = time.perf_counter()
+    with robot.saved_state():
+        collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+        plan = plan_joint_motion(robot.configuration(), poses.approach, lower=kin.lower, upper=kin.upper,
+                                 collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
+                                 resolution=settings.resolution)
+    stages.append(StageOutcome("plan_approach", plan.status, time.perf_counter() - started, plan.message))
+    if not plan.ok:
+        return done(poses.yaw)
+    started = time.perf_counter()
+    result = run(plan.path, robot.profile.max_joint_speed)
+    stages.append(StageOutcome("approach", result.status, time.perf_counter() - started, result.message))
+    if not result.ok:
+        return done(poses.yaw)
+
+    # 3. descend
+    started = time.perf_counter()
+    result = run(np.stack([robot.configuration(), poses.place]), settings.descend_speed)
+    stages.append(StageOutcome("descend", result.status, time.perf_counter() - started, result.message))
+    if not result.ok:
+        return done(poses.yaw)
+
+    # 4. release
+    started = time.perf_counter()
+    robot.release()
+    robot.set_gripper(robot.profile.gripper_open, teleport=False)
+    world.step(int(0.3 / world.timestep))
+    stages.append(StageOutcome("release", MotionStatus.OK, time.perf_counter() - started))
+
+    # 5. retreat (the placed object may touch the open fingers: it is no obstacle for this stage)
+    started = time.perf_counter()
+    result = run(np.stack([robot.configuration(), poses.approach]), settings.descend_speed)
+    stages.append(StageOutcome("retreat", result.status, time.perf_counter() - started, result.message))
+    if not result.ok:
+        return done(poses.yaw)
+
+    # 6. home
+    started = time.perf_counter()
+    with robot.saved_state():
+        collision = get_collision_fn(robot, world_obstacles(robot), margin=settings.margin)
+        plan = plan_joint_motion(robot.configuration(), kin.home, lower=kin.lower, upper=kin.upper,
+                                 collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
+                                 resolution=settings.resolution)
+    stages.append(StageOutcome("plan_home", plan.status, time.perf_counter() - started, plan.message))
+    if plan.ok:
+        started = time.perf_counter()
+        result = run(plan.path, robot.profile.max_joint_speed)
+        stages.append(StageOutcome("home", result.status, time.perf_counter() - started, result.message))
+
+    # 7. settle and measure
+    started = time.perf_counter()
+    report = world.settle(max_seconds=settings.settle_seconds)
+    position, rotation = world.pose(object_name)
+    extents = np.asarray(world.objects[object_name].extents)
+    bottom = position - rotation @ np.array([0.0, 0.0, extents[2] / 2])
+    error = float(np.hypot(bottom[0] - target[0], bottom[1] - target[1]))
+    stages.append(StageOutcome("settle", MotionStatus.OK, time.perf_counter() - started,
+                               "" if report.settled else "objects still moving"))
+    return PlaceOutcome(object_name, target, tuple(stages), tuple(float(v) for v in bottom), error, poses.yaw)

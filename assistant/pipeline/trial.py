@@ -1,0 +1,83 @@
+"""The record of one instruction carried out (or not): what `assistant run --json` prints."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from assistant.language.instruction import Instruction
+from assistant.study.rating import Rating
+
+TRIAL_FORMAT = "assistant-trial/1"
+
+
+@dataclass(frozen=True)
+class StageTiming:
+    """One stage of the pipeline: its name, outcome and wall time."""
+
+    stage: str
+    status: str
+    seconds: float
+    message: str = ""
+
+    def to_json(self) -> dict:
+        data = {"stage": self.stage, "status": self.status, "seconds": round(self.seconds, 4)}
+        if self.message:
+            data["message"] = self.message
+        return data
+
+
+@dataclass(frozen=True)
+class Trial:
+    """Everything about one instruction: slots, chosen place, per-stage outcomes, the rating."""
+
+    instruction: Instruction
+    robot: str
+    heatmaps: str
+    scene: str
+    """Where the scene came from: a file path, "seed N", or "default"."""
+    pixel: tuple[int, int] | None
+    target: tuple[float, float, float] | None
+    attempts: int
+    """How many drawn candidates the arm tried."""
+    stages: tuple[StageTiming, ...]
+    rating: Rating | None
+    transcript: str | None = None
+    final_position: tuple[float, float, float] | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def status(self) -> str:
+        """The first stage that did not succeed, else "ok"."""
+        return next((s.status for s in self.stages if s.status != "ok"), "ok")
+
+    @property
+    def success(self) -> bool:
+        return self.rating is not None and self.rating.success
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(s.seconds for s in self.stages))
+
+    def to_json(self) -> dict:
+        return {
+            "format": TRIAL_FORMAT,
+            "text": self.instruction.text,
+            "transcript": self.transcript,
+            "subject": self.instruction.subject,
+            "reference": self.instruction.reference,
+            "relation": self.instruction.relation.value,
+            "robot": self.robot,
+            "heatmaps": self.heatmaps,
+            "scene": self.scene,
+            "pixel": list(self.pixel) if self.pixel is not None else None,
+            "target": [round(v, 4) for v in self.target] if self.target is not None else None,
+            "final_position": [round(v, 4) for v in self.final_position] if self.final_position is not None else None,
+            "attempts": self.attempts,
+            "status": self.status,
+            "success": self.success,
+            "likert": self.rating.likert if self.rating is not None else None,
+            "rating": self.rating.to_json() if self.rating is not None else None,
+            "stages": [s.to_json() for s in self.stages],
+            "seconds": round(self.seconds, 3),
+            "notes": list(self.notes),
+        }

@@ -1,0 +1,86 @@
+"""Holding and the staged place: the cube goes from the gripper onto a table spot and rests there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assistant.motion.place import NotHeldError, PlaceOutcome, place
+from assistant.motion.planning import MotionStatus
+from assistant.motion.profiles import get_profile
+from assistant.motion.robot import Robot
+from assistant.scene.world import TABLE_HEIGHT, World
+
+STAGES = ["ik", "plan_approach", "approach", "descend", "release", "retreat", "plan_home", "home", "settle"]
+
+
+def _held_world(subject: str = "cube") -> tuple[World, Robot]:
+    world = World()
+    robot = Robot(world, get_profile("panda"))
+    world.add_object(subject, (0.5, 0.45))  # off the workspace; hold() takes it into the gripper
+    robot.hold(subject)
+    return world, robot
+
+
+def test_hold_puts_the_object_under_the_tcp():
+    """A held cube sits centred under the top-down TCP and follows the arm when it is teleported."""
+    world, robot = _held_world()
+    with world:
+        tcp = robot.world_T_tcp()[:3, 3]
+        position, _ = world.pose("cube")
+        assert np.hypot(*(position[:2] - tcp[:2])) < 1e-6
+        robot.set_configuration(robot.kinematics.seeds[0])
+        position, _ = world.pose("cube")
+        assert np.linalg.norm(position - robot.world_T_tcp()[:3, 3]) < 0.03
+
+
+def test_place_needs_the_object_in_the_gripper():
+    """Placing an object the robot does not hold is a typed error naming both objects."""
+    world, robot = _held_world()
+    with world:
+        world.add_object("ball", (0.5, 0.0))
+        with pytest.raises(NotHeldError, match="cube.*ball|ball.*cube"):
+            place(world, robot, "ball", (0.5, 0.1, TABLE_HEIGHT))
+
+
+def test_unreachable_target_is_out_of_reach():
+    """A target 1.5 m from the robot stops at the IK stage, and nothing moved."""
+    world, robot = _held_world()
+    with world:
+        outcome = place(world, robot, "cube", (-0.6, 0.0, TABLE_HEIGHT))
+        assert outcome.status is MotionStatus.OUT_OF_REACH
+        assert [s.stage for s in outcome.stages] == ["ik"]
+        assert robot.held is not None
+
+
+@pytest.mark.slow
+def test_place_a_cube_on_the_table():
+    """The full staged place ends with the cube resting within 2 cm of the target, upright, the
+    arm back home, every stage ok and timed."""
+    world, robot = _held_world()
+    with world:
+        target = (0.55, -0.12, TABLE_HEIGHT)
+        outcome = place(world, robot, "cube", target, yaw_hint=0.3)
+        assert isinstance(outcome, PlaceOutcome)
+        assert outcome.success, outcome.to_json()
+        assert [s.stage for s in outcome.stages] == STAGES
+        assert all(s.seconds >= 0 for s in outcome.stages)
+        assert outcome.error < 0.02
+        assert abs(outcome.final_position[2] - TABLE_HEIGHT) < 0.005
+        assert robot.held is None
+        assert np.max(np.abs(robot.configuration() - robot.kinematics.home)) < 0.02
+
+
+@pytest.mark.slow
+def test_place_next_to_another_object():
+    """A place beside a box (the box is an obstacle) succeeds and leaves the box where it was."""
+    world, robot = _held_world("block")
+    with world:
+        world.add_object("box", (0.45, 0.05))
+        world.settle()
+        before, _ = world.pose("box")
+        outcome = place(world, robot, "block", (0.45, -0.17, TABLE_HEIGHT), yaw_hint=0.0)
+        assert outcome.success, outcome.to_json()
+        assert outcome.error < 0.02
+        after, _ = world.pose("box")
+        assert np.linalg.norm(after - before) < 0.005

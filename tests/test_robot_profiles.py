@@ -1,0 +1,53 @@
+"""Robot profiles: every file in robots/ loads, and Pinocchio and PyBullet agree on its kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assistant.motion.profiles import PROFILES, UnknownRobotError, get_profile
+from assistant.motion.robot import Robot
+from assistant.scene.world import World
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "pr2"])
+def test_the_three_robots_have_profiles(name):
+    """The issue's three robots are known by name and their fields are consistent."""
+    profile = get_profile(name)
+    assert profile.name == name
+    assert len(profile.home) == profile.dof
+    assert all(len(seed) == profile.dof for seed in profile.ik_seeds)
+    assert len(profile.gripper_open) == len(profile.gripper_joints) == len(profile.gripper_closed)
+
+
+def test_unknown_robot_names_the_known_ones():
+    """An unknown robot is a usage error that lists the profiles in robots/."""
+    with pytest.raises(UnknownRobotError) as error:
+        get_profile("wall-e")
+    for name in PROFILES:
+        assert name in str(error.value)
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_pinocchio_and_pybullet_agree_on_the_tcp(name):
+    """FK of the TCP in both engines agrees to well under 1 mm at random configurations."""
+    with World() as world:
+        robot = Robot(world, get_profile(name))
+        rng = np.random.default_rng(0)
+        for _ in range(10):
+            q = rng.uniform(robot.kinematics.lower, robot.kinematics.upper)
+            robot.set_configuration(q)
+            np.testing.assert_allclose(robot.configuration(), q, atol=1e-9)
+            pin_pose, bullet_pose = robot.world_T_tcp(q), robot.bullet_world_T_tcp()
+            assert np.linalg.norm(pin_pose[:3, 3] - bullet_pose[:3, 3]) < 1e-3
+            assert np.abs(pin_pose[:3, :3] - bullet_pose[:3, :3]).max() < 1e-3
+
+
+@pytest.mark.parametrize("name", sorted(PROFILES))
+def test_home_is_inside_the_limits(name):
+    """Home and every IK seed respect the margin-reduced joint limits."""
+    with World() as world:
+        kinematics = Robot(world, get_profile(name)).kinematics
+        assert kinematics.within_limits(kinematics.home)
+        for seed in kinematics.seeds:
+            assert kinematics.within_limits(seed)
