@@ -16,6 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.errors import AssistantError, UsageError
 from assistant.language.errors import NotUnderstoodError
@@ -45,20 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listen.add_argument("--json", action="store_true", help="one JSON object per utterance")
     listen.set_defaults(handler=run_listen)
 
-    add_asr_bench(bench_subparsers(subparsers))
-
-
-def bench_subparsers(subparsers: argparse._SubParsersAction) -> argparse._SubParsersAction:
-    """The `assistant bench` group's subparsers, created on first use so other modules can add to it.
-
-    Another command module adds `bench spatial` with
-    `bench_subparsers(subparsers).add_parser("spatial", ...)`, in whichever order modules register.
-    """
-    bench = subparsers.choices.get("bench")
-    if bench is None:
-        bench = subparsers.add_parser("bench", help="measure speed and accuracy of a stage")
-        bench.set_defaults(bench_subcommands=bench.add_subparsers(dest="bench", metavar="BENCH", required=True))
-    return bench.get_default("bench_subcommands")
+    add_asr_bench(command_group(subparsers, "bench", "measure speed and accuracy of a stage"))
 
 
 def add_asr_bench(bench: argparse._SubParsersAction) -> None:

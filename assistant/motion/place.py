@@ -39,6 +39,7 @@ from assistant.motion.planning import (
     world_obstacles,
 )
 from assistant.motion.robot import Robot
+from assistant.scene.bullet import p
 from assistant.scene.world import World
 
 ROUND_SHAPES = ("cylinder", "sphere", "round_container", "bottle")
@@ -126,6 +127,12 @@ class PlacePoses:
     place: np.ndarray
     approach: np.ndarray
     yaw: float
+
+
+def _gripper_contacts(robot: Robot, body: int, enabled: bool) -> None:
+    """Switch contacts between the gripper links and one object on or off."""
+    for link in robot.gripper_link_ids | {robot.tool_link}:
+        p.setCollisionFilterPair(robot.body, body, link, -1, int(enabled), physicsClientId=robot.client)
 
 
 def place_tcp_position(robot: Robot, target_xyz: np.ndarray, clearance: float) -> np.ndarray:
@@ -228,7 +235,11 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
 
     # 4. release
     started = time.perf_counter()
+    released_body = robot.held.body
     robot.release()
+    # An object as wide as the open hand still touches the fingers; friction would carry it
+    # back up with them. The fingers let go of it (no contacts) until the retreat is over.
+    _gripper_contacts(robot, released_body, enabled=False)
     robot.set_gripper(robot.profile.gripper_open, teleport=False)
     world.step(int(0.3 / world.timestep))
     stages.append(StageOutcome("release", MotionStatus.OK, time.perf_counter() - started))
@@ -236,6 +247,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
     # 5. retreat (the placed object may touch the open fingers: it is no obstacle for this stage)
     started = time.perf_counter()
     result = run(np.stack([robot.configuration(), poses.approach]), settings.descend_speed)
+    _gripper_contacts(robot, released_body, enabled=True)
     stages.append(StageOutcome("retreat", result.status, time.perf_counter() - started, result.message))
     if not result.ok:
         return done(poses.yaw)

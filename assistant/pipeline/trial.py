@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from assistant.language.instruction import Instruction
 from assistant.study.rating import Rating
@@ -44,6 +44,10 @@ class Trial:
     transcript: str | None = None
     final_position: tuple[float, float, float] | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def with_rating(self, rating: Rating) -> "Trial":
+        """The same trial judged by another rater (e.g. the person at the keyboard)."""
+        return replace(self, rating=rating)
 
     @property
     def status(self) -> str:

@@ -29,7 +29,7 @@ Reachability = Callable[[np.ndarray], np.ndarray]
 class NoPlacementError(AssistantError):
     """No pixel is both likely for the relation and physically possible; the message says which part failed."""
 
-    exit_code = 5
+    exit_code = 9
 
 
 @dataclass(frozen=True)
@@ -102,9 +102,14 @@ def sample_candidates(
     points: np.ndarray,
     rng: np.random.Generator,
     count: int = 10,
+    sharpness: float = 1.0,
 ) -> list[PlacementCandidate]:
-    """Up to `count` distinct pixels drawn in proportion to heatmap x mask, in draw order."""
-    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0).reshape(-1)
+    """Up to `count` distinct pixels drawn in proportion to (heatmap x mask) ** sharpness, in draw order.
+
+    `sharpness` > 1 favours the map's clearest spots over its wide tails (the far end of "left"
+    covers more pixels than the spot next to the reference, so plain sampling lands far too often).
+    """
+    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0).reshape(-1) ** sharpness
     total = float(weight.sum())
     if total <= 0:
         raise NoPlacementError(explain_empty(heatmap, mask))

@@ -15,7 +15,8 @@ or fallen object scores 1.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import TextIO
 
 from assistant.relation import Relation
 from assistant.scene.relations import RelationJudgement
@@ -53,3 +54,34 @@ def rate_placement(judgement: RelationJudgement, relation: Relation, up_z: float
     else:
         likert = 1 + round(4 * min(max(score / 0.5, 0.0), 1.0))
     return Rating(success=success, likert=int(likert), score=score, upright=upright, on_table=on_table)
+
+
+def ask_human_rating(answers: TextIO, prompts: TextIO, suggested: Rating | None = None) -> Rating:
+    """Ask the person for a Likert score (1-10) and success (y/n), as the study's participants gave.
+
+    Invalid answers are asked again; end of input keeps what was answered so far and takes the
+    simulated rater's suggestion for the rest, so a closed stdin never loses the trial.
+    """
+    def ask(question: str, parse):
+        while True:
+            prompts.write(question)
+            prompts.flush()
+            line = answers.readline()
+            if not line:
+                return None
+            value = parse(line.strip().lower())
+            if value is not None:
+                return value
+            prompts.write("  please answer as asked\n")
+
+    def likert(text: str) -> int | None:
+        return int(text) if text.isdigit() and 1 <= int(text) <= 10 else None
+
+    def yes_no(text: str) -> bool | None:
+        return {"y": True, "yes": True, "n": False, "no": False}.get(text)
+
+    base = suggested or Rating(success=False, likert=1, score=0.0, upright=True, on_table=True)
+    score = ask("Your rating of this placement, 1 (bad) to 10 (perfect): ", likert)
+    success = ask("Was it a success? [y/n]: ", yes_no)
+    return replace(base, likert=score if score is not None else base.likert,
+                   success=success if success is not None else base.success, rater="human")

@@ -1,0 +1,182 @@
+"""`assistant run`: say or type an instruction and watch the simulated arm carry it out.
+
+    assistant run --text "place the mug to the right of the box"
+    assistant run --wav recordings/pos_006.wav --seed 4 --out runs/one --json
+    assistant run --mic --scene my_scene.json --robot ur5 --rate
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from assistant.cli.groups import command_group
+from assistant.cli.output import print_json
+from assistant.errors import AssistantError, UsageError
+from assistant.language.grammar import load_vocabulary
+from assistant.language.parser import Parser
+from assistant.motion.benchmark import bench_plan
+from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
+from assistant.pipeline.evaluate import evaluate_placements, placement_task
+from assistant.pipeline.run import HEATMAP_CHOICES, RunRequest, default_scene, run_instruction
+from assistant.scene.inspect import scene_from_seed
+from assistant.scene.scene_file import load_scene
+from assistant.speech.audio import read_wav
+from assistant.speech.engines import ENGINES, make_recognizer
+from assistant.speech.understanding import understand
+from assistant.study.rating import ask_human_rating
+
+
+class PlacementFailed(AssistantError):
+    """The arm finished, but the placement does not form the asked relation (or the arm could not finish)."""
+
+    exit_code = 7
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    run = subparsers.add_parser(
+        "run",
+        help="carry out one spoken or typed instruction with the simulated arm",
+        description="Understand an instruction, predict where the held object should go, place it with the arm "
+        "and rate the result. Without --scene or --seed, a default scene (box, bowl, book, plate, can) is used "
+        "and the instruction's subject starts in the gripper.",
+    )
+    source = run.add_mutually_exclusive_group(required=True)
+    source.add_argument("--text", help='the instruction, e.g. "place the mug to the right of the box"')
+    source.add_argument("--wav", type=Path, metavar="FILE", help="a recorded instruction (WAV, any rate)")
+    source.add_argument("--mic", action="store_true", help="listen on the microphone until you stop speaking")
+    scene = run.add_mutually_exclusive_group()
+    scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
+    scene.add_argument("--seed", type=int, help="a generated scene")
+    run.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES), help=f"robot profile (default {DEFAULT_ROBOT})")
+    run.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES,
+                     help="placement maps: Spatial-RelNet (model), the relation oracle, or auto (model when its "
+                     "weights exist)")
+    run.add_argument("--sample-seed", type=int, default=0, help="seed of the placement draw (default 0)")
+    run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
+    run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
+    run.add_argument("--engine", choices=ENGINES, default="auto", help="speech engine for --wav/--mic")
+    run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
+    run.add_argument("--json", action="store_true", help="print the trial record as JSON")
+    run.set_defaults(handler=_run)
+
+    evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
+    placements = evaluate.add_parser("placement", help="end-to-end place success per relation over seeded scenes")
+    placements.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
+    placements.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
+    placements.add_argument("--first-seed", type=int, default=0)
+    placements.add_argument("--json", action="store_true")
+    placements.set_defaults(handler=_eval_placement)
+
+    bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
+    plan = bench.add_parser("plan", help="IK, planning and end-to-end (text to release) times, medians")
+    plan.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
+    plan.add_argument("--trials", type=int, default=20, help="random places for IK/planning (default 20)")
+    plan.add_argument("--tasks", type=int, default=12, help="seeded instructions run end to end (default 12)")
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--json", action="store_true")
+    plan.set_defaults(handler=_bench_plan)
+
+
+def _instruction(args: argparse.Namespace):
+    vocabulary = load_vocabulary()
+    parser = Parser(vocabulary)
+    if args.text is not None:
+        return parser.parse(args.text), None
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
+    print(f"assistant: engine: {recognizer.name}", file=sys.stderr)
+    if args.mic:
+        from assistant.speech.microphone import record_utterance
+
+        print("assistant: listening... (speak now)", file=sys.stderr)
+        audio = record_utterance()
+    else:
+        audio = read_wav(args.wav)
+    heard = understand(audio, recognizer, parser)
+    instruction = heard.instruction_or_raise()
+    return instruction, heard.recognition.transcript if heard.recognition else None
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed must be zero or positive")
+    instruction, transcript = _instruction(args)
+    if args.scene is not None:
+        spec, label = load_scene(args.scene), str(args.scene)
+    elif args.seed is not None:
+        spec, label = scene_from_seed(args.seed), f"seed {args.seed}"
+    else:
+        spec, label = default_scene(), "default"
+    trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
+                                       seed=args.sample_seed, out=args.out, transcript=transcript))
+    if args.rate:
+        trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
+    for note in trial.notes:
+        print(f"assistant: note: {note}", file=sys.stderr)
+    if args.json:
+        print_json(trial.to_json())
+    else:
+        _print_summary(trial.to_json())
+    if args.out is not None:
+        print(f"assistant: wrote {args.out}/before.png, heatmap.png, after.png, trial.json", file=sys.stderr)
+    if not trial.success:
+        raise PlacementFailed(f"the placement failed ({trial.status}; likert {trial.to_json()['likert']})")
+    return 0
+
+
+def _eval_placement(args: argparse.Namespace) -> int:
+    if args.scenes < 1:
+        raise UsageError("--scenes must be at least 1")
+    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json).to_json()
+    if args.json:
+        print_json(report)
+        return 0
+    print(f"{report['robot']} with {report['heatmaps']} heatmaps: success {report['success']:.2f}, "
+          f"likert {report['likert']:.1f} over {report['trials']} tasks (median {report['median_seconds']:.1f} s)")
+    print("| relation | trials | success | likert |\n|---|---|---|---|")
+    for relation, row in report["per_relation"].items():
+        print(f"| {relation} | {row['trials']} | {row['success']:.2f} | {row['likert']:.1f} |")
+    if report["failures"]:
+        print("failures: " + ", ".join(f"{k} {v}" for k, v in report["failures"].items()))
+    return 0
+
+
+def _bench_plan(args: argparse.Namespace) -> int:
+    motion = bench_plan(args.robot, args.trials, args.seed).to_json()
+    end_to_end = []
+    parser = Parser(load_vocabulary())
+    for seed in range(args.seed, args.seed + args.tasks):
+        instruction, spec = placement_task(seed)
+        started = time.perf_counter()
+        instruction = parser.parse(instruction.text)  # from the text, as a user would type it
+        try:
+            trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=args.robot, heatmaps="oracle",
+                                               seed=seed))
+        except AssistantError:
+            continue
+        release = next((i for i, s in enumerate(trial.stages) if s.stage == "release"), None)
+        if release is not None:  # text -> release: everything up to and including the release stage
+            end_to_end.append(time.perf_counter() - started - sum(s.seconds for s in trial.stages[release + 1:]))
+    report = {**motion, "end_to_end_text_to_release_s_median": float(np.median(end_to_end)) if end_to_end else None,
+              "end_to_end_tasks": len(end_to_end)}
+    if args.json:
+        print_json(report)
+    else:
+        for key, value in report.items():
+            print(f"{key:40s} {value}")
+    return 0
+
+
+def _print_summary(record: dict) -> None:
+    relation = record["relation"].replace("_", " ")
+    verdict = "success" if record["success"] else "failure"
+    target = ", ".join(f"{v:.3f}" for v in record["target"]) if record["target"] else "-"
+    print(f"{record['subject']} {relation} {record['reference']}: {verdict}, likert {record['likert']} "
+          f"(pixel {record['pixel']}, target [{target}] m, {record['heatmaps']} heatmaps, {record['robot']}, "
+          f"{record['seconds']:.1f} s)")
+

@@ -1,0 +1,1 @@
+"""The whole instruction pipeline: from text to a rated placement."""

@@ -1,0 +1,58 @@
+"""Images of a trial for people: the camera view with the heatmap and the chosen pixel, before and after."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from assistant.pipeline.trial import Trial
+
+
+@dataclass(frozen=True)
+class TrialImages:
+    before: np.ndarray
+    """RGB camera image before the place."""
+    heatmap: np.ndarray
+    """(H, W) map of the asked relation."""
+    allowed: np.ndarray
+    """(H, W) boolean placement mask."""
+    chosen: tuple[int, int]
+    candidates: list[tuple[int, int]]
+    after: np.ndarray
+
+
+def heatmap_overlay(rgb: np.ndarray, heatmap: np.ndarray, alpha: float = 0.55) -> np.ndarray:
+    """The heatmap in the JET colour map blended over the image where it is non-zero (RGB in, RGB out)."""
+    peak = float(heatmap.max())
+    if peak <= 0:
+        return rgb.copy()
+    colours = cv2.applyColorMap(np.uint8(np.clip(heatmap / peak, 0, 1) * 255), cv2.COLORMAP_JET)[..., ::-1]
+    weight = (alpha * np.clip(heatmap / peak * 3.0, 0, 1))[..., None]
+    return (rgb * (1 - weight) + colours * weight).astype(np.uint8)
+
+
+def write_trial_images(out: Path, images: TrialImages, trial: Trial, scale: int = 2) -> None:
+    """Write before.png, heatmap.png (overlay, candidates, chosen pixel), after.png and trial.json into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def big(image: np.ndarray) -> np.ndarray:
+        return cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+    overlay = big(heatmap_overlay(images.before, images.heatmap))
+    dimmed = big((~images.allowed).astype(np.uint8))[..., None].astype(bool)
+    overlay = np.where(dimmed, (overlay * 0.75).astype(np.uint8), overlay)
+    for u, v in images.candidates:
+        cv2.circle(overlay, (u * scale, v * scale), 3, (255, 255, 255), 1, cv2.LINE_AA)
+    u, v = images.chosen
+    cv2.drawMarker(overlay, (u * scale, v * scale), (255, 0, 255), cv2.MARKER_CROSS, 18, 2, cv2.LINE_AA)
+    caption = f"{trial.instruction.relation.value} {trial.instruction.reference} ({trial.heatmaps})"
+    cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    for name, image in (("before.png", big(images.before)), ("heatmap.png", overlay), ("after.png", big(images.after))):
+        cv2.imwrite(str(out / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    (out / "trial.json").write_text(json.dumps(trial.to_json(), indent=1) + "\n")

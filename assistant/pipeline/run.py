@@ -1,0 +1,226 @@
+"""One instruction, end to end: scene -> camera -> heatmaps -> sampler -> IK/OMPL place -> rating.
+
+    instruction = Parser(load_vocabulary()).parse("place the mug right of the box")
+    trial = run_instruction(RunRequest(instruction, default_scene(), "default"))
+
+The subject starts in the gripper, as in the paper's study. A scene either names the object the
+robot holds (`held`) or leaves it open, in which case the instruction's subject is put in the
+gripper. Candidates are drawn from heatmap x placement mask (free surface, footprint); each is
+checked exactly for reach and collisions with the arm's IK (no precomputed workspace map: one
+instruction per process makes the exact check on the drawn candidates cheaper than building a
+map), and the arm tries the first `max_attempts` feasible ones until a place succeeds.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from assistant.errors import UsageError
+from assistant.language.instruction import Instruction
+from assistant.motion.place import PlaceSettings, place, place_poses
+from assistant.motion.planning import MotionStatus, world_obstacles
+from assistant.motion.profiles import get_profile
+from assistant.motion.robot import Robot
+from assistant.perception.boxes import boxes_from_segmentation
+from assistant.pipeline.images import TrialImages, write_trial_images
+from assistant.pipeline.trial import StageTiming, Trial
+from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps
+from assistant.placement.sampler import NoPlacementError, PlacementCandidate, placement_mask, sample_candidates
+from assistant.scene.catalog import CATALOG
+from assistant.scene.relations import ViewerFrame, judge
+from assistant.scene.scene_file import SceneSpec, parse_scene
+from assistant.scene.world import World
+from assistant.study.rating import rate_placement
+
+
+class SceneMismatchError(UsageError):
+    """The instruction names objects the scene does not have, or the robot holds something else."""
+
+    exit_code = 8
+
+
+class NothingReachableError(NoPlacementError):
+    """Candidates exist, but the arm can reach none of them."""
+
+
+HEATMAP_CHOICES = ("auto", "model", "oracle")
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    instruction: Instruction
+    scene: SceneSpec
+    scene_label: str
+    robot: str = "panda"
+    heatmaps: str = "auto"
+    seed: int = 0
+    out: Path | None = None
+    transcript: str | None = None
+    candidates: int = 40
+    """Pixels drawn from the map before the exact reach check."""
+    max_attempts: int = 4
+    """Feasible candidates the arm actually tries before giving up."""
+    sharpness: float = 3.0
+    """Sampling weight = heatmap ** sharpness: prefer the clearest spots (see `sample_candidates`)."""
+
+
+def default_scene() -> SceneSpec:
+    """The scene `assistant run` uses when given neither --scene nor --seed."""
+    text = resources.files("assistant.scene").joinpath("scenes/default.json").read_text()
+    return parse_scene(json.loads(text), where="default scene")
+
+
+def held_object_for(instruction: Instruction, scene: SceneSpec) -> str:
+    """The object the robot holds for this instruction, or a SceneMismatchError saying why none fits."""
+    on_table = [o.name for o in scene.objects]
+    if instruction.reference not in on_table:
+        raise SceneMismatchError(f"there is no {instruction.reference} on the table; the table has: {', '.join(on_table)}")
+    if scene.held is not None:
+        if scene.held != instruction.subject:
+            raise SceneMismatchError(f"the robot holds the {scene.held}, not the {instruction.subject}; "
+                                     f"say \"place the {scene.held} ...\"")
+        return scene.held
+    if instruction.subject in on_table:
+        raise SceneMismatchError(f"the {instruction.subject} stands on the table; the robot places the object in its "
+                                 "gripper: name an object that is not on the table")
+    if not CATALOG[instruction.subject].graspable:
+        graspable = ", ".join(sorted(n for n in CATALOG if CATALOG[n].graspable and n not in on_table))
+        raise SceneMismatchError(f"the gripper cannot hold the {instruction.subject}; it can hold: {graspable}")
+    return instruction.subject
+
+
+def make_provider(kind: str, world: World) -> tuple[HeatmapProvider, list[str]]:
+    """The heatmap provider for --heatmaps; "auto" is Spatial-RelNet when its weights exist, else the oracle."""
+    notes: list[str] = []
+    if kind not in HEATMAP_CHOICES:
+        raise UsageError(f"--heatmaps {kind!r}: choose one of {', '.join(HEATMAP_CHOICES)}")
+    if kind in ("model", "auto"):
+        try:
+            from assistant.placement.model_heatmaps import SpatialRelNetHeatmaps  # needs shipped weights
+        except ImportError:
+            if kind == "model":
+                raise UsageError("Spatial-RelNet is not available in this version yet; use --heatmaps oracle") from None
+            notes.append("Spatial-RelNet weights are not available yet: using the oracle's heatmaps")
+        else:
+            return SpatialRelNetHeatmaps.load(), notes
+    return OracleHeatmaps(world), notes
+
+
+def run_instruction(request: RunRequest) -> Trial:
+    """Carry out one instruction in a fresh world; expected failures raise typed errors."""
+    instruction = request.instruction
+    stages: list[StageTiming] = []
+    clock = time.perf_counter()
+
+    def stage(name: str, status: str = "ok", message: str = "") -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        stages.append(StageTiming(name, status, now - clock, message))
+        clock = now
+
+    subject = held_object_for(instruction, request.scene)
+    profile = get_profile(request.robot)
+    world = request.scene.build()
+    try:
+        robot = Robot(world, profile)
+        tcp = robot.world_T_tcp()[:3, 3]
+        world.add_object(subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
+        robot.hold(subject)
+        stage("scene")
+
+        observation = world.render(request.scene.viewpoint)
+        bodies = {name: handle.body for name, handle in world.objects.items() if name != subject}
+        visible = boxes_from_segmentation(observation.segmentation, bodies)
+        if instruction.reference not in visible:
+            raise SceneMismatchError(f"the {instruction.reference} is hidden from the camera; move it or the camera")
+        reference_box = visible[instruction.reference][0]
+        stage("perception")
+
+        provider, notes = make_provider(request.heatmaps, world)
+        heatmaps = provider.predict(observation, instruction.reference, reference_box)
+        stage("heatmaps")
+
+        extents = world.objects[subject].extents
+        held_radius = 0.5 * max(extents[0], extents[1])
+        mask, points = placement_mask(world, observation, instruction.reference, instruction.relation, held_radius,
+                                      held=subject)
+        rng = np.random.default_rng(request.seed)
+        try:
+            candidates = sample_candidates(heatmaps.of(instruction.relation), mask, points, rng,
+                                           count=request.candidates, sharpness=request.sharpness)
+        except NoPlacementError as error:
+            raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
+        stage("sampling")
+
+        settings = PlaceSettings()
+        feasible = _feasible(robot, candidates, settings, request.max_attempts)
+        if not feasible:
+            stage("reach", MotionStatus.OUT_OF_REACH.value, "no drawn candidate is reachable without collision")
+            raise NothingReachableError(f"no place {_phrase(instruction)} that the {profile.name} can reach without "
+                                        f"collisions ({len(candidates)} candidates checked)")
+        stage("reach")
+
+        outcome = None
+        attempts = 0
+        chosen: PlacementCandidate | None = None
+        for candidate in feasible:
+            attempts += 1
+            chosen = candidate
+            outcome = place(world, robot, subject, candidate.point, settings=settings)
+            for s in outcome.stages:
+                stages.append(StageTiming(s.stage, s.status.value, s.seconds, s.message))
+            clock = time.perf_counter()
+            if outcome.success or robot.held is None:  # done, or the object has left the gripper
+                break
+        assert outcome is not None and chosen is not None
+
+        viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+        verdict = judge(world.geometry(subject), world.geometry(instruction.reference), viewer)
+        _, rotation = world.pose(subject)
+        rating = rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
+        stage("rating")
+
+        trial = Trial(
+            instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
+            pixel=chosen.pixel, target=chosen.point, attempts=attempts, stages=tuple(stages),
+            rating=rating if outcome.success else _failed_rating(rating), transcript=request.transcript,
+            final_position=outcome.final_position, notes=tuple(notes),
+        )
+        if request.out is not None:
+            after = world.render(request.scene.viewpoint)
+            write_trial_images(request.out, TrialImages(observation.rgb, heatmaps.of(instruction.relation),
+                                                        mask.allowed, chosen.pixel, [c.pixel for c in candidates],
+                                                        after.rgb), trial)
+        return trial
+    finally:
+        world.close()
+
+
+def _phrase(instruction: Instruction) -> str:
+    return f"{instruction.relation.value.replace('_', ' ')} the {instruction.reference}"
+
+
+def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings, wanted: int) -> list[PlacementCandidate]:
+    """The first `wanted` candidates, in draw order, with collision-free place and approach poses."""
+    obstacles = world_obstacles(robot)
+    feasible = []
+    for candidate in candidates:
+        with robot.saved_state():
+            poses, _, _ = place_poses(robot, np.asarray(candidate.point), None, settings, obstacles)
+        if poses is not None:
+            feasible.append(candidate)
+            if len(feasible) >= wanted:
+                break
+    return feasible
+
+
+def _failed_rating(rating):
+    """A place the arm could not finish is a failure whatever the oracle says about where it ended."""
+    return replace(rating, success=False, likert=1)
+
