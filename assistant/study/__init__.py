@@ -1,0 +1,1 @@
+"""User studies: raters, trials, replays and reports."""

@@ -1,0 +1,109 @@
+"""`assistant run`: the whole pipeline from an instruction to a rated placement by the panda."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from assistant.language.grammar import load_vocabulary
+from assistant.language.parser import Parser
+from assistant.pipeline.run import RunRequest, SceneMismatchError, default_scene, held_object_for, run_instruction
+from assistant.relation import Relation
+from assistant.scene.scene_file import parse_scene
+
+PARSER = Parser(load_vocabulary())
+
+ONE_PER_RELATION = {
+    Relation.INSIDE: "put the duck into the bowl",
+    Relation.LEFT: "place the ball left of the box",
+    Relation.RIGHT: "place the mug to the right of the box",
+    Relation.IN_FRONT: "put the sponge in front of the plate",
+    Relation.BEHIND: "place the apple behind the can",
+    Relation.ON_TOP: "place the cube on top of the book",
+}
+
+
+def test_the_held_object_follows_the_instruction_or_the_scene():
+    """The subject goes into the gripper unless the scene says what is held; mismatches are refused by name."""
+    scene = default_scene()
+    assert held_object_for(PARSER.parse("place the mug right of the box"), scene) == "mug"
+    with pytest.raises(SceneMismatchError, match="no tray on the table"):
+        held_object_for(PARSER.parse("place the mug right of the tray"), scene)
+    with pytest.raises(SceneMismatchError, match="the box stands on the table"):
+        held_object_for(PARSER.parse("place the box left of the bowl"), scene)
+    with pytest.raises(SceneMismatchError, match="cannot hold the basket"):
+        held_object_for(PARSER.parse("place the basket left of the bowl"), scene)
+    holding = parse_scene({"objects": [{"name": "box", "position": [0.5, 0.0]}], "held": "duck"})
+    with pytest.raises(SceneMismatchError, match='holds the duck, not the mug; say "place the duck'):
+        held_object_for(PARSER.parse("place the mug right of the box"), holding)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("relation", list(Relation))
+def test_one_place_per_relation_with_the_oracle_heatmaps(relation: Relation, tmp_path: Path):
+    """The panda carries out an instruction of every relation on the default scene, and the oracle confirms it."""
+    instruction = PARSER.parse(ONE_PER_RELATION[relation])
+    trial = run_instruction(RunRequest(instruction, default_scene(), "default", heatmaps="oracle", out=tmp_path))
+    record = trial.to_json()
+    assert record["relation"] == relation.value
+    assert record["status"] == "ok", record["stages"]
+    assert record["success"] and record["rating"]["score"] > 0.5
+    assert 6 <= record["likert"] <= 10
+    x, y, _ = record["target"]
+    fx, fy, _ = record["final_position"]
+    assert abs(fx - x) < 0.02 and abs(fy - y) < 0.02, "the object rests where it was put"
+    for name in ("before.png", "heatmap.png", "after.png", "trial.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "trial.json").read_text()) == record
+
+
+def _cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "assistant", "run", *args], capture_output=True, text=True,
+                          input=stdin, timeout=300)
+
+
+@pytest.mark.slow
+def test_readme_instruction_works_from_the_command_line(tmp_path: Path):
+    """`assistant run --text "place the mug to the right of the box" --json` succeeds on the default scene."""
+    result = _cli("--text", "place the mug to the right of the box", "--json", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout)
+    assert (record["subject"], record["reference"], record["relation"]) == ("mug", "box", "right")
+    assert record["success"] is True
+    assert (tmp_path / "heatmap.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "message"),
+    [
+        (("--text", "place the spoon left of the box"), 5, "unknown object 'spoon'"),
+        (("--text", "hello robot"), 5, "please repeat"),
+        (("--text", "place the mug left of the tray"), 8, "no tray on the table"),
+        (("--text", "place the duck inside the book", "--heatmaps", "oracle"), 9, "no place inside the book"),
+        (("--text", "place the mug left of the box", "--scene", "missing.json"), 2, "does not exist"),
+        (("--wav", "missing.wav"), 2, "missing.wav"),
+    ],
+)
+def test_expected_failures_print_one_line_and_exit_non_zero(args, code, message):
+    """Not understood, object not in the scene, impossible relation, bad files: one line, a distinct exit code."""
+    result = _cli(*args)
+    assert result.returncode == code, result.stderr
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("assistant: error")]
+    assert len(errors) == 1
+
+
+@pytest.mark.slow
+def test_a_person_can_rate_the_placement(tmp_path: Path):
+    """With --rate the person's Likert score and success verdict replace the simulated rater's."""
+    result = _cli("--text", "put the duck into the bowl", "--rate", "--json", stdin="11\n4\nn\n")
+    record = json.loads(result.stdout)
+    assert record["rating"]["rater"] == "human"
+    assert record["likert"] == 4 and record["success"] is False
+    assert result.returncode == 7, "a placement the person calls a failure exits 7"
+    assert "please answer as asked" in result.stderr
