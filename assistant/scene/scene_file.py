@@ -17,7 +17,7 @@ Format (version "assistant-scene/1"):
 ```
 
 * `objects`: catalog names (`assistant scene objects` lists them), each at most once. `position`
-  is (x, y) in metres on the table (the robot stands near x = 0 and looks along +x; the workspace
+  is (x, y) in metres on the table (the camera looks along +x from near x = 0; the workspace
   is x 0.30..0.70, y -0.28..0.28). Objects are set down in file order on whatever is below them,
   so the duck above lands on the book. Optional: `yaw` (radians), `color` (RGB or RGBA in 0..1),
   `z` (height of the object's bottom, metres, to override the automatic stacking).

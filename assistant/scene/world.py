@@ -4,8 +4,10 @@ Nothing else in the package connects to PyBullet; code that needs the simulation
 `World` (or its `client` id) and passes the id on every call, so several worlds can live in one
 process (tests, worker pools) without sharing state.
 
-World layout (metres): z up; the table top is the plane z = TABLE_HEIGHT; the robot stands at the
-table edge near x = 0 and looks across the table along +x; objects stand in `WORKSPACE`.
+World layout (metres): z up; the table top is the plane z = TABLE_HEIGHT; the scene camera looks
+across the table along +x from behind its near edge (x < 0); the arm stands at the far edge
+(x ~ 0.95, facing the camera: at the near edge its base would hide the workspace from the camera,
+see robots/panda.toml); objects stand in `WORKSPACE`.
 """
 
 from __future__ import annotations
