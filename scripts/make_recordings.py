@@ -32,12 +32,15 @@ SEED = 20261213
 SAMPLE_RATE = 16000
 N_POSITIVE = 168
 # US and British English, male and female variants. The strong regional voices
-# (en-gb-x-gbclan, en-029, en-gb-scotland) are left out: PocketSphinx's US model gets only about
-# a quarter of them right, see README "Speech accuracy".
+# (en-gb-x-gbclan, en-029, en-gb-scotland) are kept out of the main set and written, with
+# --stress, as a separate, small stress subset (recordings/stress/): PocketSphinx's US model gets
+# only a minority of them right; it is reported separately and never counted in the main accuracy.
 VOICES = (
     "en-us", "en-us+m3", "en-us+f2", "en-us+m7", "en-us+f4", "en-us+m1",
     "en", "en-gb+m2", "en-gb+f3", "en-gb-x-rp+m5", "en+f1", "en-gb+m6",
 )
+STRESS_VOICES = ("en-gb-x-gbclan", "en-029", "en-gb-scotland")
+N_STRESS_PER_VOICE = 6
 SPEEDS = (140, 155, 170, 185)        # words per minute
 PITCHES = (35, 50, 65)               # espeak-ng 0..99
 NOISES = (None, None, ("whitenoise", 20), ("pinknoise", 15), ("brownnoise", 10), ("pinknoise", 20))
@@ -116,12 +119,21 @@ def positive_sentences(rng: random.Random) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "recordings")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default: recordings/, or recordings/stress/ with --stress)")
+    parser.add_argument("--stress", action="store_true",
+                        help=f"write the stress subset instead: {N_STRESS_PER_VOICE} clean positives "
+                             f"for each of {', '.join(STRESS_VOICES)}")
     args = parser.parse_args(argv)
+    recordings = Path(__file__).resolve().parents[1] / "recordings"
+    if args.out is None:
+        args.out = recordings / "stress" if args.stress else recordings
     for tool in ("espeak-ng", "sox"):
         if shutil.which(tool) is None:
             print(f"error: {tool} not found; run: apt-get install -y espeak-ng sox", file=sys.stderr)
             return 2
+    if args.stress:
+        return write_stress(args.out)
     rng = random.Random(SEED)
     args.out.mkdir(parents=True, exist_ok=True)
     for old in args.out.glob("*.wav"):
@@ -162,6 +174,32 @@ def main(argv: list[str] | None = None) -> int:
             manifest.write(json.dumps(row) + "\n")
     total = sum(p.stat().st_size for p in args.out.glob("*.wav"))
     print(f"wrote {len(rows)} recordings ({total / 1e6:.1f} MB) and manifest.jsonl to {args.out}")
+    return 0
+
+
+def write_stress(out: Path) -> int:
+    """The stress subset: the regional voices, no added noise, sentences from the same generator."""
+    rng = random.Random(SEED + 1)
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("*.wav"):
+        old.unlink()
+    items = positive_sentences(rng)
+    rng.shuffle(items)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        for i in range(N_STRESS_PER_VOICE * len(STRESS_VOICES)):
+            item = items[i]
+            voice = STRESS_VOICES[i % len(STRESS_VOICES)]
+            speed, pitch = rng.choice(SPEEDS), rng.choice(PITCHES)
+            name = f"stress_{i:03d}.wav"
+            synthesize(item["text"], voice, speed, pitch, out / name, tmp)
+            rows.append({"file": name, **item, "voice": voice, "speed": speed, "pitch": pitch,
+                         "noise": None, "snr_db": None, "subset": "stress"})
+    with open(out / "manifest.jsonl", "w", encoding="utf-8") as manifest:
+        for row in rows:
+            manifest.write(json.dumps(row) + "\n")
+    print(f"wrote {len(rows)} stress recordings and manifest.jsonl to {out}")
     return 0
 
 

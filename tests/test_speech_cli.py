@@ -57,10 +57,11 @@ def test_vosk_without_model_names_the_option(capsys, monkeypatch):
 
 
 def test_bench_group_accepts_more_subcommands():
-    """`bench` is a group: other modules can add `bench spatial` next to `bench asr`."""
+    """`bench` is a group: other modules add members next to `bench asr` (here `bench plan`)."""
     parser = build_parser()
     args = parser.parse_args(["bench", "asr", "--json"])
-    assert args.bench == "asr" and args.json
+    assert args.bench_command == "asr" and args.json
+    assert parser.parse_args(["bench", "plan"]).bench_command == "plan"
 
 
 @pytest.mark.slow

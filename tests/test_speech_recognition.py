@@ -16,7 +16,7 @@ from assistant.language.parser import Parser
 from assistant.speech.audio import read_wav
 from assistant.speech.engines import VOSK_MODEL_ENV, make_recognizer
 from assistant.speech.evaluation import evaluate
-from assistant.speech.manifest import load_manifest
+from assistant.speech.manifest import default_recordings_dir, load_manifest
 from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
 from assistant.speech.understanding import understand
 
@@ -55,13 +55,14 @@ def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
     summary = pocketsphinx_evaluation.summary()
     print("\nPocketSphinx over recordings/:", summary)
     accuracy = pocketsphinx_evaluation.slot_accuracy()
-    assert accuracy["relation"] >= 0.85
-    assert accuracy["subject"] >= 0.80
-    assert accuracy["reference"] >= 0.80
-    assert accuracy["full"] >= 0.70
+    # measured: relation 0.887, subject 0.929, reference 0.857, full 0.792, accepted 0.554 / 0.077
+    assert accuracy["relation"] >= 0.87
+    assert accuracy["subject"] >= 0.91
+    assert accuracy["reference"] >= 0.84
+    assert accuracy["full"] >= 0.77
     rates = pocketsphinx_evaluation.accepted_rates()
-    assert rates["accepted_correct"] >= 0.45
-    assert rates["accepted_wrong"] <= 0.12
+    assert rates["accepted_correct"] >= 0.53
+    assert rates["accepted_wrong"] <= 0.09
 
 
 def test_pocketsphinx_rejects_every_negative(pocketsphinx_evaluation):
@@ -73,6 +74,19 @@ def test_pocketsphinx_rejects_every_negative(pocketsphinx_evaluation):
 
 def test_pocketsphinx_is_faster_than_real_time(pocketsphinx_evaluation):
     assert pocketsphinx_evaluation.timing()["median_rtf"] <= 0.25
+
+
+def test_stress_subset_is_separate_and_pinned(vocabulary):
+    """Regional voices (recordings/stress/, not in the main manifest): reported on their own.
+
+    Measured full accuracy 0.444 (8/18), none accepted; this pins the decode, not a target.
+    """
+    stress = load_manifest(default_recordings_dir() / "stress")
+    assert len(stress) == 18 and {r.voice for r in stress} == {"en-gb-x-gbclan", "en-029", "en-gb-scotland"}
+    assert not {r.path.name for r in stress} & {r.path.name for r in load_manifest()}
+    evaluation = evaluate(stress, PocketSphinxRecognizer(vocabulary), Parser(vocabulary))
+    print("\nPocketSphinx over recordings/stress/:", evaluation.summary())
+    assert evaluation.slot_accuracy()["full"] >= 0.38
 
 
 @pytest.mark.skipif(not os.environ.get(VOSK_MODEL_ENV),

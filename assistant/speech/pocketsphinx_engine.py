@@ -32,8 +32,13 @@ PHONE_SEARCH = "phones"
 class PocketSphinxConfig:
     """Decoder settings; the defaults were measured on recordings/ (README "Speech accuracy")."""
 
-    language_weight: float = 15.0  # weight of grammar transitions vs acoustics (PocketSphinx -lw)
-    min_confidence: float = 0.75  # reject below this (margin 1.1 per frame, see module docstring)
+    language_weight: float = 8.0  # grammar decode -lw (15 -> 8: 75.0 -> 76.2 % full, README)
+    phone_language_weight: float = 15.0  # phone-loop decode -lw (kept: lower is slower, no gain)
+    # Frequency warping (VTLN, inverse_linear) of the front end. 0.92 was chosen on the even-indexed
+    # recordings (+2.4 pts there, +3.6 on the odd ones); 1.0 turns it off. It is a mild global
+    # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
+    warp: float = 0.92
+    min_confidence: float = 0.80  # reject below this: every negative in recordings/ (max 0.77)
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
 
 
@@ -74,22 +79,25 @@ class PocketSphinxRecognizer:
                 "grammar words missing from PocketSphinx's dictionary: " + ", ".join(missing)
             )
         self.config = config
-        self._decoder = Decoder(
-            samprate=SAMPLE_RATE, lw=config.language_weight, loglevel="FATAL", dither=False
-        )
-        self._decoder.add_jsgf_string(GRAMMAR_SEARCH, compile_jsgf(vocabulary))
-        self._decoder.add_allphone_file(
+        common = dict(samprate=SAMPLE_RATE, loglevel="FATAL", dither=False)
+        if config.warp != 1.0:
+            common.update(warp_type="inverse_linear", warp_params=f"{config.warp:g}")
+        # Two decoders, because -lw is per decoder: the grammar decode and the phone loop.
+        self._grammar = Decoder(lw=config.language_weight, **common)
+        self._grammar.add_jsgf_string(GRAMMAR_SEARCH, compile_jsgf(vocabulary))
+        self._grammar.activate_search(GRAMMAR_SEARCH)
+        self._phones = Decoder(lw=config.phone_language_weight, **common)
+        self._phones.add_allphone_file(
             PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
         )
+        self._phones.activate_search(PHONE_SEARCH)
         # The decoder adapts its cepstral mean across utterances; restoring the initial mean
         # before each decode makes a file's result independent of what was decoded before it.
-        self._initial_cmn = self._decoder.get_cmn(False)
+        self._initial_cmn = {id(d): d.get_cmn(False) for d in (self._grammar, self._phones)}
 
-    def _decode(self, search: str, pcm: bytes) -> tuple[str, float]:
+    def _decode(self, decoder, pcm: bytes) -> tuple[str, float]:
         """(hypothesis, natural-log path score) of one full-utterance decode."""
-        decoder = self._decoder
-        decoder.activate_search(search)
-        decoder.set_cmn(self._initial_cmn)
+        decoder.set_cmn(self._initial_cmn[id(decoder)])
         decoder.start_utt()
         decoder.process_raw(pcm, full_utt=True)
         decoder.end_utt()
@@ -105,14 +113,14 @@ class PocketSphinxRecognizer:
             audio.samples.astype(np.int32) + rng.integers(-1, 2, len(audio.samples)), -32768, 32767
         ).astype("<i2")
         pcm = dithered.tobytes()
-        transcript, grammar_score = self._decode(GRAMMAR_SEARCH, pcm)
-        frames = max(self._decoder.n_frames(), 1)
+        transcript, grammar_score = self._decode(self._grammar, pcm)
+        frames = max(self._grammar.n_frames(), 1)
         rejection = None
         confidence = 0.0
         if not transcript:
             rejection = "no instruction recognised (silence or noise?)"
         else:
-            _, phone_score = self._decode(PHONE_SEARCH, pcm)
+            _, phone_score = self._decode(self._phones, pcm)
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
             if confidence < self.config.min_confidence:
