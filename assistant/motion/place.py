@@ -56,6 +56,10 @@ class PlaceSettings:
     """Height of the approach pose above the place pose, metres."""
     release_clearance: float = 0.01
     """Gap between the object's bottom and the target surface at release, metres."""
+    min_tcp_height: float = 0.03
+    """Lowest TCP height above the target surface at release (the fingertips must clear it), metres."""
+    drop_heights: tuple[float, ...] = (0.0, 0.03, 0.06, 0.09)
+    """Extra release heights tried in turn when the hand collides lower down, metres."""
     margin: float = 0.01
     """Clearance the arm keeps from the table and the objects while moving, metres."""
     held_margin: float = 0.004
@@ -135,12 +139,17 @@ def _gripper_contacts(robot: Robot, body: int, enabled: bool) -> None:
         p.setCollisionFilterPair(robot.body, body, link, -1, int(enabled), physicsClientId=robot.client)
 
 
-def place_tcp_position(robot: Robot, target_xyz: np.ndarray, clearance: float) -> np.ndarray:
-    """TCP position that puts the held object's bottom centre `clearance` above `target_xyz`."""
+def place_tcp_position(robot: Robot, target_xyz: np.ndarray, clearance: float, min_tcp_height: float = 0.0) -> np.ndarray:
+    """TCP position that puts the held object's bottom centre `clearance` above `target_xyz`.
+
+    A flat object (a domino) is held at its middle, so the fingertips would reach the surface;
+    the TCP then stays `min_tcp_height` above the surface and the object drops the difference.
+    """
     held = robot.held
     ez = robot.world.objects[held.name].extents[2]
     hang = held.tcp_T_object[2, 3]  # object centre below the TCP along the TCP z (down)
-    return np.asarray(target_xyz, float) + np.array([0.0, 0.0, ez / 2 + clearance + hang])
+    height = max(ez / 2 + clearance + hang, min_tcp_height)
+    return np.asarray(target_xyz, float) + np.array([0.0, 0.0, height])
 
 
 def candidate_yaws(robot: Robot, yaw_hint: float | None) -> list[float]:
@@ -155,31 +164,38 @@ def candidate_yaws(robot: Robot, yaw_hint: float | None) -> list[float]:
 
 def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, settings: PlaceSettings,
                 obstacles: list[int]) -> tuple[PlacePoses | None, MotionStatus, str]:
-    """Collision-free place and approach configurations for the held object, best yaw first."""
+    """Collision-free place and approach configurations for the held object, best yaw first.
+
+    When every yaw collides at the usual release height (the hand hits the walls of a deep
+    container, say), the release is tried higher up (`settings.drop_heights`): the object then
+    drops the extra height, as a person drops a small thing into a basket.
+    """
     kin = robot.kinematics
-    tcp = place_tcp_position(robot, target_xyz, settings.release_clearance)
-    solutions = solve_top_down(kin, tcp, candidate_yaws(robot, yaw_hint), prefer=robot.configuration(),
-                               settings=settings.ik)
-    if not solutions:
-        return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution at {np.round(tcp, 3).tolist()}"
     extend = get_extend_fn(settings.resolution)
     collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
     reasons = []
-    for solution in solutions[:settings.max_yaws]:
-        approach_pose = top_down_pose(tcp + np.array([0, 0, settings.approach_height]), solution.yaw)
-        approach = solve_ik(kin, approach_pose, seeds=[solution.q], settings=settings.ik)
-        if not approach.success:
-            reasons.append("approach out of reach")
+    for drop in settings.drop_heights:
+        tcp = place_tcp_position(robot, target_xyz, settings.release_clearance + drop, settings.min_tcp_height + drop)
+        solutions = solve_top_down(kin, tcp, candidate_yaws(robot, yaw_hint), prefer=robot.configuration(),
+                                   settings=settings.ik)
+        if not solutions:
+            reasons.append("place pose out of reach")
             continue
-        if collision(solution.q):
-            reasons.append("place pose in collision")
-            continue
-        if not segment_is_free(approach.q, solution.q, extend, collision):
-            reasons.append("descent in collision")
-            continue
-        return PlacePoses(solution.q, approach.q, solution.yaw), MotionStatus.OK, ""
-    if all(r == "approach out of reach" for r in reasons):
-        return None, MotionStatus.OUT_OF_REACH, "the approach pose above the target is out of reach"
+        for solution in solutions[:settings.max_yaws]:
+            approach_pose = top_down_pose(tcp + np.array([0, 0, settings.approach_height]), solution.yaw)
+            approach = solve_ik(kin, approach_pose, seeds=[solution.q], settings=settings.ik)
+            if not approach.success:
+                reasons.append("approach out of reach")
+                continue
+            if collision(solution.q):
+                reasons.append("place pose in collision")
+                continue
+            if not segment_is_free(approach.q, solution.q, extend, collision):
+                reasons.append("descent in collision")
+                continue
+            return PlacePoses(solution.q, approach.q, solution.yaw), MotionStatus.OK, ""
+    if all(r.endswith("out of reach") for r in reasons):
+        return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution above {np.round(target_xyz, 3).tolist()}"
     return None, MotionStatus.IN_COLLISION, "; ".join(sorted(set(reasons)))
 
 

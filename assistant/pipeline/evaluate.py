@@ -23,11 +23,22 @@ from assistant.scene.generator import GeneratorConfig, SceneGenerator
 from assistant.scene.scene_file import SceneSpec
 
 
-def placement_task(seed: int) -> tuple[Instruction, SceneSpec]:
-    """The instruction and scene of task `seed` (see the module docstring)."""
+def placement_task(seed: int, gripper_width: float = 0.08) -> tuple[Instruction, SceneSpec]:
+    """The instruction and scene of task `seed` (see the module docstring).
+
+    Scenes whose subject is wider than `gripper_width` across its narrow side (the teddy bear for
+    a Panda hand) are redrawn from the same generator: a robot cannot be asked to place what it
+    cannot hold.
+    """
     relation = list(Relation)[seed % len(Relation)]
-    generated, world = SceneGenerator(GeneratorConfig()).generate(np.random.default_rng(seed), relation)
-    world.close()
+    rng = np.random.default_rng(seed)
+    generator = SceneGenerator(GeneratorConfig())
+    while True:
+        generated, world = generator.generate(rng, relation)
+        across = min(world.objects[generated.subject].extents[:2])
+        world.close()
+        if across <= gripper_width:
+            break
     spec = generated.spec
     objects = tuple(o for o in spec.objects if o.name != generated.subject)
     text = f"place the {generated.subject} {relation.phrase} the {generated.reference}"
@@ -73,6 +84,8 @@ class PlacementReport:
             "median_seconds": float(np.median(seconds)) if seconds else float("nan"),
             "per_relation": self.per_relation(),
             "failures": dict(Counter(r.status for r in self.results if not r.success)),
+            "results": [{"seed": r.seed, "relation": r.relation.value, "success": r.success, "likert": r.likert,
+                         "status": r.status, "seconds": round(r.seconds, 2)} for r in self.results],
         }
 
 
@@ -85,8 +98,8 @@ def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int =
         try:
             trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps, seed=seed))
         except AssistantError as error:
-            results.append(PlacementResult(seed, instruction.relation, False, None, type(error).__name__,
-                                           time.perf_counter() - started))
+            results.append(PlacementResult(seed, instruction.relation, False, None,
+                                           f"{type(error).__name__}: {error}", time.perf_counter() - started))
             continue
         status = trial.status if trial.status != "ok" or trial.success else "wrong_relation"
         results.append(PlacementResult(seed, instruction.relation, trial.success, trial.rating.likert if trial.rating else None,

@@ -5,10 +5,9 @@
 
 The subject starts in the gripper, as in the paper's study. A scene either names the object the
 robot holds (`held`) or leaves it open, in which case the instruction's subject is put in the
-gripper. Candidates are drawn from heatmap x placement mask (free surface, footprint); each is
-checked exactly for reach and collisions with the arm's IK (no precomputed workspace map: one
-instruction per process makes the exact check on the drawn candidates cheaper than building a
-map), and the arm tries the first `max_attempts` feasible ones until a place succeeds.
+gripper. Candidates are drawn from heatmap x placement mask (free surface, footprint, and the
+robot's cached coarse reach map), then each is checked exactly for reach and collisions with the
+arm's IK, and the arm tries the first `max_attempts` feasible ones until a place succeeds.
 """
 
 from __future__ import annotations
@@ -26,6 +25,7 @@ from assistant.language.instruction import Instruction
 from assistant.motion.place import PlaceSettings, place, place_poses
 from assistant.motion.planning import MotionStatus, world_obstacles
 from assistant.motion.profiles import get_profile
+from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.pipeline.images import TrialImages, write_trial_images
@@ -148,8 +148,9 @@ def run_instruction(request: RunRequest) -> Trial:
 
         extents = world.objects[subject].extents
         held_radius = 0.5 * max(extents[0], extents[1])
+        reach = load_reach_map(robot.kinematics)
         mask, points = placement_mask(world, observation, instruction.reference, instruction.relation, held_radius,
-                                      held=subject)
+                                      reachable=reach, held=subject)
         rng = np.random.default_rng(request.seed)
         try:
             candidates = sample_candidates(heatmaps.of(instruction.relation), mask, points, rng,
@@ -203,7 +204,7 @@ def run_instruction(request: RunRequest) -> Trial:
 
 
 def _phrase(instruction: Instruction) -> str:
-    return f"{instruction.relation.value.replace('_', ' ')} the {instruction.reference}"
+    return f"{instruction.relation.phrase} the {instruction.reference}"
 
 
 def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings, wanted: int) -> list[PlacementCandidate]:
