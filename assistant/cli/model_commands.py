@@ -1,0 +1,263 @@
+"""RelNet commands: `train relnet`, `eval relnet`, `cache teacher`, `hallucinate`.
+
+    assistant train relnet --variant full --data data/train --val data/val --out runs/relnet_full \
+        --steps 12000 --batch 32 --threads 2            # progress bar; Ctrl-C, then --resume
+    assistant eval relnet --data data/test --checkpoint runs/relnet_full/last.pt runs/relnet_binary/last.pt --json
+    assistant cache teacher --data data/train --checkpoint runs/relnet_full/last.pt --out cache/teacher
+    assistant hallucinate --data data/val --image 000003_1 --reference bowl --subject can --relation inside \
+        --checkpoint runs/relnet_full/last.pt --out inside.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from assistant.cli.groups import command_group
+from assistant.cli.output import print_json
+from assistant.errors import UsageError
+from assistant.models.relnet import VARIANTS
+from assistant.relation import Relation
+
+
+def _slice_size(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected HxW, e.g. 10x10") from None
+    return h, w
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    train = subparsers.add_parser("train", help="train networks").add_subparsers(dest="train_command", metavar="MODEL",
+                                                                                 required=True)
+    t = train.add_parser("relnet", help="train the RelNet relation classifier (resumable)",
+                         description="Train RelNet on the single-relation pairs of a dataset with class-balanced "
+                         "batches, SGD and checkpoints every --checkpoint-every steps.")
+    t.add_argument("--variant", choices=tuple(VARIANTS), default="full", help="Table I variant (default full)")
+    t.add_argument("--data", type=Path, required=True, help="training dataset folder")
+    t.add_argument("--val", type=Path, help="validation dataset folder, evaluated at every checkpoint")
+    t.add_argument("--out", type=Path, required=True, help="checkpoint folder")
+    t.add_argument("--steps", type=int, default=20000, help="optimizer steps (default 20000)")
+    t.add_argument("--batch", type=int, default=32, help="batch size (default 32)")
+    t.add_argument("--lr", type=float, default=1e-3, help="base learning rate (default 1e-3, the paper's)")
+    t.add_argument("--warmup", type=int, default=200, help="linear warm-up steps (default 200)")
+    t.add_argument("--checkpoint-every", type=int, default=500, help="steps between checkpoints (default 500)")
+    t.add_argument("--size", default="128x96", help="network input WxH, multiples of 8 (default 128x96)")
+    t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
+    t.add_argument("--init", type=Path, help="torchvision-format resnet18 state dict to start from (e.g. ImageNet)")
+    t.add_argument("--val-limit", type=int, help="evaluate only the first N validation pairs")
+    t.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t.add_argument("--stop-at", type=int, help="stop this invocation after step N (the schedule keeps --steps)")
+    t.add_argument("--json", action="store_true", help="print the result as JSON")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(handler=_train)
+
+    evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
+    e = evaluate.add_parser("relnet", help="per-relation accuracy of RelNet checkpoints (Table I layout)")
+    e.add_argument("--data", type=Path, required=True, help="dataset folder (e.g. data/test)")
+    e.add_argument("--checkpoint", type=Path, nargs="+", required=True, help="one checkpoint per variant")
+    e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    e.add_argument("--limit", type=int, help="evaluate only the first N pairs")
+    e.add_argument("--json", action="store_true", help="print JSON (one object, all checkpoints)")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(handler=_eval)
+
+    cache = subparsers.add_parser("cache", help="precomputed training signals").add_subparsers(
+        dest="cache_command", metavar="WHAT", required=True)
+    c = cache.add_parser("teacher", help="RelNet's hallucination posteriors at every grid cell (resumable)")
+    c.add_argument("--data", type=Path, required=True, help="dataset folder")
+    c.add_argument("--checkpoint", type=Path, required=True, help="frozen RelNet checkpoint")
+    c.add_argument("--out", type=Path, required=True, help="cache folder")
+    c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
+                   help="what the subject mask shows while hallucinating (default follow)")
+    c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
+    c.add_argument("--pairs-per-image", type=int, help="cache at most N (reference, subject) pairs per image")
+    c.add_argument("--max-images", type=int, help="only the first N images")
+    c.add_argument("--dtype", choices=("float16", "float32"), default="float16", help="stored precision")
+    c.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    c.add_argument("--benchmark", type=int, metavar="N", help="afterwards, time N cached pairs against "
+                   "hallucinating 120 sampled cells of each on the fly")
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(handler=_cache)
+
+    h = subparsers.add_parser("hallucinate", help="image of RelNet's posterior over every implant position",
+                              description="Implant the subject's features at every stride-8 grid cell and draw "
+                              "RelNet's posterior for one relation over the image.")
+    h.add_argument("--data", type=Path, required=True, help="dataset folder")
+    h.add_argument("--image", required=True, help="image id, e.g. 000003_1")
+    h.add_argument("--reference", required=True, help="reference object name")
+    h.add_argument("--subject", required=True, help="subject object name")
+    h.add_argument("--relation", required=True, help="relation id: " + ", ".join(r.value for r in Relation))
+    h.add_argument("--checkpoint", type=Path, required=True, help="RelNet checkpoint")
+    h.add_argument("--out", type=Path, required=True, help="output PNG")
+    h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow")
+    h.add_argument("--slice-size", type=_slice_size, help="resample the subject slice to HxW cells")
+    h.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    h.add_argument("--json", action="store_true", help="print a JSON summary")
+    h.set_defaults(handler=_hallucinate)
+
+
+def _mask_modes():
+    from assistant.models.hallucination import MaskMode
+
+    return list(MaskMode)
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size {text!r}: expected WxH, e.g. 128x96") from None
+    if w % 8 or h % 8 or w <= 0 or h <= 0:
+        raise UsageError(f"--size {text}: width and height must be positive multiples of 8")
+    return w, h
+
+
+def _train(args: argparse.Namespace) -> int:
+    from assistant.training.relnet_training import TrainConfig, train_relnet
+
+    width, height = _parse_size(args.size)
+    if args.steps <= 0 or args.batch <= 0 or args.checkpoint_every <= 0:
+        raise UsageError("--steps, --batch and --checkpoint-every must be positive")
+    config = TrainConfig(data=str(args.data), out=str(args.out), val=str(args.val) if args.val else None,
+                         variant=args.variant, width=width, height=height, steps=args.steps, batch=args.batch,
+                         lr=args.lr, warmup=args.warmup, checkpoint_every=args.checkpoint_every, seed=args.seed,
+                         threads=args.threads, augment=not args.no_augment,
+                         init=str(args.init) if args.init else None, val_limit=args.val_limit,
+                         max_images=args.max_images)
+    result = train_relnet(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
+    report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),
+              "images_per_second": round(result.images_per_second, 2), "last_loss": result.last_loss,
+              "train_pairs": result.class_counts, "val": result.metrics[-1] if result.metrics else None}
+    if args.json:
+        print_json(report)
+    else:
+        print(f"{result.checkpoint}: step {result.step}, {result.images_per_second:.1f} img/s, "
+              f"last loss {result.last_loss:.3f}; training pairs " + ", ".join(f"{k} {v}" for k, v in result.class_counts.items()))
+        if result.metrics:
+            print(f"validation mean accuracy {100 * result.metrics[-1]['mean']:.1f} %")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from assistant.dataset.format import Dataset
+    from assistant.models.checkpoint import load_relnet
+    from assistant.training.pairs import PairDataset
+    from assistant.training.relnet_eval import evaluate, table_markdown
+
+    torch.set_num_threads(max(1, args.threads))
+    dataset = Dataset(args.data)
+    rows, results, cached = [], [], {}
+    for path in args.checkpoint:
+        model, meta = load_relnet(path)
+        key = (model.config.variant, model.config.width, model.config.height)
+        if key not in cached:
+            cached[key] = PairDataset(dataset, model.config)
+        t0 = time.perf_counter()
+        s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet)
+        label = model.config.spec.label
+        rows.append((label, s))
+        results.append({"checkpoint": str(path), "variant": model.config.variant, "label": label,
+                        "step": meta.get("step"), "seconds": round(time.perf_counter() - t0, 1), **s.to_json()})
+    table = table_markdown(rows)
+    if args.json:
+        print_json({"data": str(args.data), "results": results, "markdown": table})
+    else:
+        print(f"RelNet on {args.data} ({sum(rows[0][1].counts.values())} pairs), accuracy in %:")
+        print(table)
+    return 0
+
+
+def _cache(args: argparse.Namespace) -> int:
+    from assistant.models.hallucination import MaskMode
+    from assistant.training.teacher_cache import CacheRequest, benchmark_cache, build_teacher_cache
+
+    request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
+                           slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
+                           max_images=args.max_images, dtype=args.dtype, threads=args.threads)
+    report = build_teacher_cache(request, progress=not args.quiet)
+    if args.benchmark:
+        report["benchmark"] = benchmark_cache(request, examples=args.benchmark)
+    if args.json:
+        print_json(report)
+    else:
+        print(f"{report['out']}: {report['images_made']} images made ({report['pairs_made']} pairs, "
+              f"{report['seconds_per_pair']} s/pair), {report['images_resumed']} already there")
+        if args.benchmark:
+            b = report["benchmark"]
+            print(f"per sampled location: on the fly {b['on_the_fly_ms_per_location']} ms, cached "
+                  f"{b['cached_ms_per_location']} ms ({b['speedup']}x faster), max difference {b['max_abs_difference']:.2e}")
+    return 0
+
+
+def _hallucinate(args: argparse.Namespace) -> int:
+    import cv2
+    import torch
+
+    from assistant.dataset.format import Dataset
+    from assistant.models.checkpoint import load_relnet
+    from assistant.models.hallucination import Hallucinator, MaskMode
+    from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+
+    try:
+        relation = Relation.parse(args.relation)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    torch.set_num_threads(max(1, args.threads))
+    dataset = Dataset(args.data)
+    if args.image not in dataset.image_ids:
+        raise UsageError(f"image {args.image!r} is not in {args.data} (ids look like {dataset.image_ids[0]})"
+                         if dataset.image_ids else f"{args.data} holds no images")
+    record = dataset.record_by_id(args.image)
+    boxes = {o.name: o.box for o in record.objects}
+    for role, name in (("reference", args.reference), ("subject", args.subject)):
+        if name not in boxes:
+            raise UsageError(f"--{role} {name!r} is not visible in image {args.image}; visible: {', '.join(boxes)}")
+    if args.reference == args.subject:
+        raise UsageError("--reference and --subject must be different objects")
+    model, _ = load_relnet(args.checkpoint)
+    cfg = model.config
+    rgb_full = dataset.rgb(args.image)
+    subject_box, reference_box = input_boxes([boxes[args.subject], boxes[args.reference]], dataset.manifest.width,
+                                             dataset.manifest.height, cfg)
+    x = encode(resize_rgb(rgb_full, cfg), reference_box, subject_box, cfg)
+    t0 = time.perf_counter()
+    field = Hallucinator(model, x, subject_box, MaskMode(args.mask_mode), args.slice_size).field().numpy()
+    seconds = time.perf_counter() - t0
+    channel = field[relation.channel]
+    height, width = rgb_full.shape[:2]
+    # Nearest upsampling shows the grid cells honestly; each cell covers 8 input pixels.
+    heat = cv2.resize(channel, (width, height), interpolation=cv2.INTER_NEAREST)
+    colour = cv2.applyColorMap((np.clip(heat, 0, 1) * 255).astype(np.uint8), cv2.COLORMAP_JET)
+    bgr = cv2.cvtColor(rgb_full, cv2.COLOR_RGB2BGR)
+    overlay = cv2.addWeighted(bgr, 0.5, colour, 0.5, 0)
+    for name, box, tint in ((args.reference, boxes[args.reference], (255, 255, 255)),
+                            (args.subject, boxes[args.subject], (0, 0, 0))):
+        cv2.rectangle(overlay, (box.u0, box.v0), (box.u1 - 1, box.v1 - 1), tint, 1)
+        cv2.putText(overlay, name, (box.u0, max(box.v0 - 3, 9)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, tint, 1, cv2.LINE_AA)
+    cv2.putText(overlay, f"P({relation.value}) max {channel.max():.2f}", (4, height - 6), cv2.FONT_HERSHEY_SIMPLEX,
+                0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), overlay):
+        raise UsageError(f"could not write {args.out}; check the folder and the .png suffix")
+    summary = {"out": str(args.out), "relation": relation.value, "max": float(channel.max()),
+               "mean": float(channel.mean()), "argmax_cell": [int(i) for i in np.unravel_index(channel.argmax(), channel.shape)[::-1]],
+               "grid": list(channel.shape), "seconds": round(seconds, 2)}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{args.out}: P({relation.value}) over {channel.shape[1]}x{channel.shape[0]} cells, max {summary['max']:.2f} "
+              f"at cell {summary['argmax_cell']}, computed in {seconds:.1f} s")
+    return 0

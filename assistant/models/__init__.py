@@ -1,0 +1,1 @@
+"""Networks: RelNet (the auxiliary relation classifier), implanting / hallucination, checkpoints."""

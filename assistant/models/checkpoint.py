@@ -1,0 +1,90 @@
+"""RelNet checkpoint files: one versioned format for training state and for frozen weights.
+
+A checkpoint is a `torch.save`d dict (format "assistant-relnet-checkpoint/1"):
+
+    format       "assistant-relnet-checkpoint/1"
+    config       RelNetConfig.to_json() (variant, input width/height, base width)
+    model        the state dict
+    step         optimizer steps taken
+    train        the TrainConfig as JSON (absent in weights-only files)
+    optimizer    SGD state dict                      (training checkpoints only)
+    scheduler    LR scheduler state dict             (training checkpoints only)
+    rng          torch / numpy / python RNG states   (training checkpoints only)
+    metrics      list of validation results so far
+
+`load_relnet` reads either kind and returns an eval-mode model; every expected failure (missing
+file, not a checkpoint, other format version, weights that do not fit) is a `UsageError` whose
+message says what to do.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from assistant.errors import UsageError
+from assistant.models.relnet import RelNet, RelNetConfig
+
+CHECKPOINT_FORMAT = "assistant-relnet-checkpoint/1"
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write atomically (a reader or a resumed run never sees a half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"format": CHECKPOINT_FORMAT, **payload}, tmp)
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The raw checkpoint dict, after checking that it is one of ours and of this version."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"checkpoint {path} does not exist; train one with: assistant train relnet --data DIR --out DIR")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises many types for a corrupt / foreign file
+        raise UsageError(f"{path} is not a readable checkpoint ({type(error).__name__}: {error})") from None
+    found = data.get("format") if isinstance(data, dict) else None
+    if found != CHECKPOINT_FORMAT:
+        raise UsageError(f"{path} is a checkpoint of format {found!r}, but this version reads {CHECKPOINT_FORMAT!r}; "
+                         "retrain with: assistant train relnet ...")
+    for key in ("config", "model"):
+        if key not in data:
+            raise UsageError(f"{path} lacks the field {key!r}; it is not a complete RelNet checkpoint")
+    return data
+
+
+def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> RelNet:
+    try:
+        config = RelNetConfig.from_json(data["config"])
+    except (TypeError, ValueError) as error:
+        raise UsageError(f"{where}: bad RelNet config ({error})") from None
+    model = RelNet(config)
+    try:
+        model.load_state_dict(data["model"])
+    except RuntimeError as error:
+        first = str(error).strip().splitlines()[0]
+        raise UsageError(f"{where}: the weights do not fit a RelNet of config {config.to_json()} ({first})") from None
+    return model
+
+
+def load_relnet(path: Path) -> tuple[RelNet, dict[str, Any]]:
+    """Eval-mode RelNet and the checkpoint's metadata (everything but the state dicts)."""
+    data = read_checkpoint(path)
+    model = model_from_checkpoint(data, where=str(path))
+    model.eval()
+    meta = {k: v for k, v in data.items() if k not in ("model", "optimizer", "scheduler", "rng")}
+    return model, meta
+
+
+def export_weights(checkpoint: Path, out: Path, half: bool = False) -> None:
+    """Weights-only file (model + config + step + metrics), optionally float16 to halve its size."""
+    data = read_checkpoint(checkpoint)
+    state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in data["model"].items()}
+    save_checkpoint(out, {"config": data["config"], "model": state, "step": data.get("step", 0),
+                          "train": data.get("train"), "metrics": data.get("metrics", [])})

@@ -1,0 +1,187 @@
+"""RelNet: the paper's auxiliary relation classifier (a ResNet-18 over RGB + two attention masks).
+
+Input: a (B, 5, H, W) tensor = RGB (ImageNet-normalised) + reference attention mask + subject
+attention mask (channel order fixed by `CHANNELS`). Output: six logits in `Relation` order.
+
+The forward pass is split where hallucination cuts in:
+
+    features(x)   stem + layer1 + layer2  -> (B, 128, H/8, W/8)   the paper's conv3_x, stride 8
+    head(m)       layer3 + layer4 + global average pool + fc -> (B, 6) logits
+
+so `head(features(x)) == forward(x)`. Layer names follow torchvision's `resnet18` exactly, so a
+torchvision state dict loads with `load_torchvision_init` (conv1 extended to the mask channels,
+fc left at its random initialisation because the 1000-way ImageNet head does not apply).
+
+Variants (the paper's Table I), see `VARIANTS`:
+    full          image + Gaussian attention masks (the paper's model)
+    image_binary  image + binary box masks
+    masks_only    Gaussian masks only. Choice: the network keeps its 5-channel input (so every
+                  variant has the same topology and the same --init path) and the RGB channels
+                  are zeroed by the input encoder (`RelNetConfig.uses_image`), for training and
+                  evaluation alike. The "masks only" model of the paper is described as "trained
+                  only on binary masks"; we keep Gaussian masks for it so that it differs from the
+                  full model only in the image; `mask_kind` makes the other pairing one line.
+
+Input resolution: 128 x 96 by default (feature grid 16 x 12), chosen for this CPU-only project
+(~42 training img/s on 2 threads vs ~30 at 160 x 120); `RelNetConfig.width/height` change it and
+are stored in every checkpoint, so evaluation and hallucination always use the trained size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+from assistant.relation import Relation
+
+CHANNELS = ("red", "green", "blue", "reference_mask", "subject_mask")
+NUM_CLASSES = len(Relation)
+FEATURE_STRIDE = 8
+FEATURE_CHANNELS = 128
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass(frozen=True)
+class VariantSpec:
+    """How a Table I variant encodes its input."""
+
+    mask_kind: str  # "gaussian" or "binary"
+    uses_image: bool
+    label: str  # row name in the Table I layout
+
+
+VARIANTS: dict[str, VariantSpec] = {
+    "masks_only": VariantSpec("gaussian", False, "Masks only"),
+    "image_binary": VariantSpec("binary", True, "Image + Masks"),
+    "full": VariantSpec("gaussian", True, "Full model"),
+}
+
+
+@dataclass(frozen=True)
+class RelNetConfig:
+    """Everything needed to rebuild a RelNet and its input encoding; stored in checkpoints."""
+
+    variant: str = "full"
+    width: int = 128
+    height: int = 96
+    base_width: int = 64
+    """Channels of the stem/layer1 (64 in ResNet-18; tests use tiny networks with e.g. 8)."""
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown RelNet variant {self.variant!r}: known variants are {', '.join(VARIANTS)}")
+        if self.width % FEATURE_STRIDE or self.height % FEATURE_STRIDE:
+            raise ValueError(f"input size {self.width}x{self.height} must be a multiple of {FEATURE_STRIDE}")
+
+    @property
+    def spec(self) -> VariantSpec:
+        return VARIANTS[self.variant]
+
+    @property
+    def feature_size(self) -> tuple[int, int]:
+        """(H/8, W/8): the grid on which subject features are implanted."""
+        return self.height // FEATURE_STRIDE, self.width // FEATURE_STRIDE
+
+    @property
+    def feature_channels(self) -> int:
+        return 2 * self.base_width
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(data: dict) -> "RelNetConfig":
+        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width") if k in data})
+
+
+def _conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
+    return nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False)
+
+
+class BasicBlock(nn.Module):
+    """torchvision's ResNet BasicBlock (two 3x3 convs, identity or 1x1 projection shortcut)."""
+
+    def __init__(self, cin: int, cout: int, stride: int = 1) -> None:
+        super().__init__()
+        self.conv1 = _conv3x3(cin, cout, stride)
+        self.bn1 = nn.BatchNorm2d(cout)
+        self.relu = nn.ReLU(inplace=True)
+        self.conv2 = _conv3x3(cout, cout)
+        self.bn2 = nn.BatchNorm2d(cout)
+        self.downsample = None
+        if stride != 1 or cin != cout:
+            self.downsample = nn.Sequential(nn.Conv2d(cin, cout, 1, stride=stride, bias=False), nn.BatchNorm2d(cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        identity = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return self.relu(out + identity)
+
+
+def _layer(cin: int, cout: int, blocks: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(BasicBlock(cin, cout, stride), *[BasicBlock(cout, cout) for _ in range(blocks - 1)])
+
+
+class RelNet(nn.Module):
+    """ResNet-18 (BasicBlock, [2, 2, 2, 2]) over 5 channels with a 6-way head, split at layer2."""
+
+    def __init__(self, config: RelNetConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or RelNetConfig()
+        w = self.config.base_width
+        self.conv1 = nn.Conv2d(len(CHANNELS), w, 7, stride=2, padding=3, bias=False)
+        self.bn1 = nn.BatchNorm2d(w)
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(3, stride=2, padding=1)
+        self.layer1 = _layer(w, w, 2, 1)
+        self.layer2 = _layer(w, 2 * w, 2, 2)
+        self.layer3 = _layer(2 * w, 4 * w, 2, 2)
+        self.layer4 = _layer(4 * w, 8 * w, 2, 2)
+        self.avgpool = nn.AdaptiveAvgPool2d(1)
+        self.fc = nn.Linear(8 * w, NUM_CLASSES)
+        for m in self.modules():  # torchvision's initialisation
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            elif isinstance(m, nn.BatchNorm2d):
+                nn.init.ones_(m.weight)
+                nn.init.zeros_(m.bias)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Stem + layer1 + layer2: (B, 5, H, W) -> M_o of shape (B, 2*base_width, H/8, W/8)."""
+        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
+        return self.layer2(self.layer1(x))
+
+    def head(self, features: torch.Tensor) -> torch.Tensor:
+        """layer3 + layer4 + pool + fc: feature maps (possibly hallucinated) -> (B, 6) logits."""
+        x = self.layer4(self.layer3(features))
+        return self.fc(torch.flatten(self.avgpool(x), 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+
+def load_torchvision_init(model: RelNet, state: dict[str, torch.Tensor]) -> list[str]:
+    """Copy a torchvision-format resnet18 state dict into `model` (the paper's ImageNet init).
+
+    conv1 (64, 3, 7, 7) is extended to the two mask channels with the mean of its RGB filters
+    (so a mask starts out seen like a grey image); fc is skipped (its 1000 ImageNet classes do
+    not apply). Returns the names that were not loaded. Raises ValueError on a shape mismatch.
+    """
+    own = model.state_dict()
+    skipped = []
+    for name, value in state.items():
+        if name.startswith("fc.") or name not in own:
+            skipped.append(name)
+            continue
+        if name == "conv1.weight" and value.shape[1] == 3 and own[name].shape[1] == len(CHANNELS):
+            extra = value.mean(dim=1, keepdim=True).expand(-1, len(CHANNELS) - 3, -1, -1)
+            value = torch.cat([value, extra], dim=1)
+        if own[name].shape != value.shape:
+            raise ValueError(f"{name}: expected shape {tuple(own[name].shape)}, the file has {tuple(value.shape)}")
+        own[name] = value.to(own[name].dtype)
+    model.load_state_dict(own)
+    return skipped

@@ -1,0 +1,1 @@
+"""Training: relation-pair datasets, the RelNet training loop and evaluation, the teacher field cache."""

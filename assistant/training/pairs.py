@@ -1,0 +1,152 @@
+"""Relation-pair examples for RelNet: every (image, subject, reference) with exactly one relation.
+
+An ordered pair of visible objects whose oracle verdict holds exactly one relation becomes one
+example (pairs with no relation or with two, e.g. "left" and "behind" at once, are left out:
+a softmax classifier has one right answer per example). Directional relations vastly outnumber
+`inside` / `on_top`, so training draws batches with `BalancedSampler`: each example's class is
+drawn uniformly, then an example of that class uniformly (with replacement).
+
+Images are decoded once and kept resized to the network's input size (uint8; 4500 images at
+128 x 96 take ~170 MB), masks are computed per example (cheap at that size).
+
+Augmentation (`augment=True`, training only), chosen to keep the labels exact:
+- horizontal flip with probability 1/2, swapping the labels `left` <-> `right` (relations are
+  from the camera's point of view, so a mirrored image mirrors them; the others are unchanged);
+- photometric jitter on the normalised RGB channels: contrast around each channel's mean and an
+  overall scale x U(0.8, 1.2), per-channel gain x U(0.95, 1.05).
+No crops or rotations: they would move boxes across the image border and change what "in front"
+looks like from an oblique camera.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from assistant.dataset.format import Dataset
+from assistant.errors import DatasetError
+from assistant.models.relnet import RelNetConfig
+from assistant.models.relnet_input import attention_mask, input_boxes, resize_rgb, rgb_channels
+from assistant.perception.boxes import Box
+from assistant.relation import Relation
+
+RELATIONS = list(Relation)
+FLIP_LABEL = np.array([RELATIONS.index({Relation.LEFT: Relation.RIGHT, Relation.RIGHT: Relation.LEFT}.get(r, r))
+                       for r in RELATIONS])
+
+
+@dataclass(frozen=True)
+class PairExample:
+    """One labelled pair; boxes at the network's input resolution."""
+
+    image: int  # index into PairDataset.image_ids
+    subject: str
+    reference: str
+    subject_box: Box
+    reference_box: Box
+    label: int  # Relation channel
+
+
+class PairDataset:
+    """All single-relation pairs of a dataset split, with images preloaded at input size."""
+
+    def __init__(self, dataset: Dataset, config: RelNetConfig, max_images: int | None = None) -> None:
+        self.config = config
+        self.folder = dataset.folder
+        ids = dataset.image_ids[:max_images] if max_images else dataset.image_ids
+        if not ids:
+            raise DatasetError(f"{dataset.folder} holds no images yet; generate the dataset first")
+        width, height = dataset.manifest.width, dataset.manifest.height
+        self.image_ids: list[str] = []
+        self.images: list[np.ndarray] = []
+        self.examples: list[PairExample] = []
+        self.skipped_multi = 0
+        self.skipped_none = 0
+        for image_id in ids:
+            record = dataset.record_by_id(image_id)
+            boxes = {o.name: o.box for o in record.objects}
+            kept = []
+            for pair in record.pairs:
+                if len(pair.relations) != 1:
+                    self.skipped_multi += len(pair.relations) > 1
+                    self.skipped_none += len(pair.relations) == 0
+                    continue
+                if pair.subject not in boxes or pair.reference not in boxes:
+                    continue
+                subject_box, reference_box = input_boxes([boxes[pair.subject], boxes[pair.reference]], width, height, config)
+                kept.append((pair, subject_box, reference_box))
+            if not kept:
+                continue
+            index = len(self.image_ids)
+            self.image_ids.append(image_id)
+            self.images.append(resize_rgb(dataset.rgb(image_id), config))
+            for pair, subject_box, reference_box in kept:
+                self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box,
+                                                 pair.relations[0].channel))
+        self.labels = np.array([e.label for e in self.examples], np.int64)
+
+    def __len__(self) -> int:
+        return len(self.examples)
+
+    def class_counts(self) -> dict[str, int]:
+        counts = Counter(self.labels.tolist())
+        return {r.value: int(counts.get(i, 0)) for i, r in enumerate(RELATIONS)}
+
+    def encode(self, index: int, rng: np.random.Generator | None = None) -> tuple[torch.Tensor, int]:
+        """(5, H, W) input and label of one example; augmented when an rng is given."""
+        example = self.examples[index]
+        rgb = self.images[example.image]
+        subject, reference, label = example.subject_box, example.reference_box, example.label
+        if rng is not None and rng.random() < 0.5:
+            rgb = rgb[:, ::-1]
+            subject, reference = _flip_box(subject, self.config.width), _flip_box(reference, self.config.width)
+            label = int(FLIP_LABEL[label])
+        image = rgb_channels(np.ascontiguousarray(rgb), self.config)
+        if rng is not None and self.config.spec.uses_image:
+            image = _jitter(image, rng)
+        channels = np.concatenate([image, attention_mask(reference, self.config)[None],
+                                   attention_mask(subject, self.config)[None]], axis=0)
+        return torch.from_numpy(channels), label
+
+    def batch(self, indices, rng: np.random.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        items = [self.encode(int(i), rng) for i in indices]
+        return torch.stack([x for x, _ in items]), torch.tensor([y for _, y in items], dtype=torch.int64)
+
+
+def _flip_box(box: Box, width: int) -> Box:
+    return Box(width - box.u1, box.v0, width - box.u0, box.v1)
+
+
+def _jitter(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Brightness / contrast / colour gain on the normalised image (applied around the mean)."""
+    brightness, contrast = rng.uniform(0.8, 1.2, size=2)
+    gain = rng.uniform(0.95, 1.05, size=(3, 1, 1))
+    mean = image.mean(axis=(1, 2), keepdims=True)
+    return (((image - mean) * contrast + mean) * brightness * gain).astype(np.float32)
+
+
+class BalancedSampler:
+    """Class-balanced batches that depend only on (seed, step): resuming reproduces them exactly.
+
+    Classes with no example are never drawn.
+    """
+
+    def __init__(self, labels: np.ndarray, seed: int) -> None:
+        self.seed = seed
+        self.by_class = [np.flatnonzero(labels == c) for c in range(len(RELATIONS))]
+        self.present = [c for c, idx in enumerate(self.by_class) if idx.size]
+        if not self.present:
+            raise DatasetError("no single-relation pairs to train on")
+
+    def rng(self, step: int) -> np.random.Generator:
+        """The generator for a step's batch and augmentation."""
+        return np.random.default_rng([self.seed, step])
+
+    def indices(self, step: int, batch: int) -> tuple[np.ndarray, np.random.Generator]:
+        rng = self.rng(step)
+        classes = rng.choice(self.present, size=batch)
+        picks = np.array([self.by_class[c][rng.integers(self.by_class[c].size)] for c in classes], np.int64)
+        return picks, rng

@@ -1,0 +1,219 @@
+"""The RelNet training loop: cross-entropy, SGD, class-balanced batches, resumable checkpoints.
+
+Optimisation (the paper: "SGD with a learning rate of 1e-3", from ImageNet weights):
+- SGD, momentum 0.9, weight decay 1e-4, base learning rate `lr` (default 1e-3, the paper's);
+- schedule: linear warm-up over `warmup` steps, then cosine decay to 0 at `steps`.
+  The paper fine-tunes a pretrained network; here random initialisation is the default (no
+  ImageNet weights can be downloaded), and from scratch 1e-3 is slow, so a run may set a larger
+  `lr` (the run reported in the README says which it used).
+- batches of `batch` examples drawn by `BalancedSampler` with the augmentation of `pairs.py`.
+
+Determinism: the batch and the augmentation of step t depend only on (seed, t), the model is
+initialised from `seed`, and a checkpoint stores model, optimizer, scheduler, step and all RNG
+states, so `resume=True` continues exactly as an uninterrupted run would (same thread count).
+
+Checkpoints (format in `assistant.models.checkpoint`) go to `out/step_NNNNNN.pt` every
+`checkpoint_every` steps and at the end, `out/last.pt` always points at the newest one; only the
+newest `keep` step files are kept. Each checkpoint is evaluated on `val` (when given) and the
+result appended to `out/metrics.jsonl`; `out/train_log.jsonl` holds the loss, learning rate and
+images/s every `log_every` steps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import random
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from assistant.dataset.format import Dataset
+from assistant.errors import UsageError
+from assistant.models.checkpoint import read_checkpoint, save_checkpoint
+from assistant.models.relnet import RelNet, RelNetConfig, load_torchvision_init
+from assistant.training.pairs import BalancedSampler, PairDataset
+from assistant.training.relnet_eval import evaluate
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: str
+    out: str
+    val: str | None = None
+    variant: str = "full"
+    width: int = 128
+    height: int = 96
+    base_width: int = 64
+    steps: int = 20000
+    batch: int = 32
+    lr: float = 1e-3
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    warmup: int = 200
+    checkpoint_every: int = 500
+    log_every: int = 25
+    keep: int = 3
+    seed: int = 0
+    threads: int = 2
+    augment: bool = True
+    init: str | None = None
+    val_limit: int | None = None
+    max_images: int | None = None
+    """Use only the first N images of `data` (smoke runs and tests)."""
+
+    @property
+    def model_config(self) -> RelNetConfig:
+        return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "batch", "seed", "augment", "data")
+
+
+@dataclass
+class TrainResult:
+    step: int
+    seconds: float
+    images_per_second: float
+    last_loss: float
+    checkpoint: str
+    metrics: list[dict] = field(default_factory=list)
+    class_counts: dict[str, int] = field(default_factory=dict)
+
+
+def lr_factor(step: int, warmup: int, total: int) -> float:
+    """Linear warm-up then cosine decay to 0 (multiplier of the base lr at optimizer step `step`)."""
+    if warmup and step < warmup:
+        return (step + 1) / warmup
+    span = max(total - warmup, 1)
+    return 0.5 * (1.0 + math.cos(math.pi * min(step - warmup, span) / span))
+
+
+def _rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def _set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = True,
+                 pairs: PairDataset | None = None, val_pairs: PairDataset | None = None,
+                 stop_at: int | None = None) -> TrainResult:
+    """Train (or continue training) a RelNet; returns where it got.
+
+    `stop_at` ends this invocation after that step (with a checkpoint) without changing the
+    schedule, which stays tied to `config.steps`: a later `resume=True` run continues it.
+    `pairs` / `val_pairs` may be passed in (tests, or to share one preloaded dataset).
+    """
+    torch.set_num_threads(max(1, config.threads))
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model_config = config.model_config
+    if pairs is None:
+        pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images)
+    if val_pairs is None and config.val:
+        val_pairs = PairDataset(Dataset(Path(config.val)), model_config)
+    sampler = BalancedSampler(pairs.labels, config.seed)
+
+    random.seed(config.seed)
+    np.random.seed(config.seed)
+    torch.manual_seed(config.seed)
+    model = RelNet(model_config)
+    if config.init:
+        try:
+            load_torchvision_init(model, torch.load(config.init, map_location="cpu", weights_only=True))
+        except (OSError, RuntimeError, ValueError) as error:
+            raise UsageError(f"--init {config.init}: not a torchvision resnet18 state dict ({error})") from None
+    optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
+                                weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
+    step, metrics = 0, []
+    last = out / "last.pt"
+    if resume:
+        if not last.exists():
+            raise UsageError(f"--resume: {last} does not exist; start without --resume")
+        state = read_checkpoint(last)
+        saved = state.get("train") or {}
+        changed = [k for k in RESUME_MUST_MATCH if k in saved and saved[k] != getattr(config, k)]
+        if changed:
+            raise UsageError(f"--resume: {last} was trained with other settings ({', '.join(changed)}); "
+                             "use the same settings or another --out")
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        step, metrics = int(state["step"]), list(state.get("metrics", []))
+        _set_rng_state(state["rng"])
+    elif last.exists():
+        raise UsageError(f"{out} already holds a training run ({last}); pass --resume to continue it or use another --out")
+
+    criterion = nn.CrossEntropyLoss()
+    model.train()
+    log = open(out / "train_log.jsonl", "a")
+    t_start, images, losses, window_t, window_images = time.perf_counter(), 0, [], time.perf_counter(), 0
+    last_loss = float("nan")
+    bar = tqdm(total=config.steps, initial=step, desc=f"train relnet/{config.variant}", unit="step",
+               disable=not progress, dynamic_ncols=True)
+    try:
+        end = config.steps if stop_at is None else min(stop_at, config.steps)
+        while step < end:
+            indices, rng = sampler.indices(step, config.batch)
+            x, y = pairs.batch(indices, rng if config.augment else None)
+            loss = criterion(model(x), y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            step += 1
+            images += len(y)
+            window_images += len(y)
+            last_loss = float(loss.detach())
+            losses.append(last_loss)
+            bar.update(1)
+            if step % config.log_every == 0 or step == end:
+                now = time.perf_counter()
+                rate = window_images / max(now - window_t, 1e-9)
+                entry = {"step": step, "loss": float(np.mean(losses)), "lr": scheduler.get_last_lr()[0],
+                         "images_per_second": round(rate, 2), "time": round(now - t_start, 1)}
+                log.write(json.dumps(entry) + "\n")
+                log.flush()
+                bar.set_postfix(loss=f"{entry['loss']:.3f}", img_s=f"{rate:.1f}")
+                losses, window_t, window_images = [], now, 0
+            if step % config.checkpoint_every == 0 or step == end:
+                if val_pairs is not None:
+                    s = evaluate(model, val_pairs, limit=config.val_limit)
+                    metrics.append({"step": step, "split": str(config.val), **s.to_json()})
+                    with open(out / "metrics.jsonl", "a") as f:
+                        f.write(json.dumps(metrics[-1]) + "\n")
+                    bar.write(f"step {step}: val mean accuracy {100 * s.mean:.1f} % "
+                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None))
+                _save(out, step, model, optimizer, scheduler, config, metrics)
+    finally:
+        bar.close()
+        log.close()
+    seconds = time.perf_counter() - t_start
+    return TrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9), last_loss=last_loss,
+                       checkpoint=str(last), metrics=metrics, class_counts=pairs.class_counts())
+
+
+def _save(out: Path, step: int, model, optimizer, scheduler, config: TrainConfig, metrics: list[dict]) -> None:
+    path = out / f"step_{step:06d}.pt"
+    save_checkpoint(path, {"config": config.model_config.to_json(), "model": model.state_dict(), "step": step,
+                           "train": config.to_json(), "optimizer": optimizer.state_dict(),
+                           "scheduler": scheduler.state_dict(), "rng": _rng_state(), "metrics": metrics})
+    tmp = out / "last.pt.tmp"
+    shutil.copyfile(path, tmp)
+    tmp.replace(out / "last.pt")
+    for old in sorted(out.glob("step_*.pt"))[:-config.keep] if config.keep > 0 else []:
+        old.unlink()

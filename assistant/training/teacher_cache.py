@@ -1,0 +1,233 @@
+"""The teacher field cache: RelNet's hallucination posteriors at every grid cell, computed once.
+
+RelNet is frozen while it supervises Spatial-RelNet and implants sit on the stride-8 grid, so for
+an (image, reference, subject) the posterior at every cell is a fixed (6, H/8, W/8) tensor.
+Spatial-RelNet training then looks the posterior of a sampled location up instead of running
+RelNet's head (and, in the default FOLLOW mask mode, its stem) for every sample.
+
+Layout of a cache folder (format "assistant-teacher-cache/1"):
+
+    manifest.json          format, checkpoint (path, step, config), mask mode, slice size, grid,
+                           dtype, the dataset folder, images done, complete flag
+    fields/<image_id>.npz  fields (P, 6, Hf, Wf) in `dtype`, references (P,) and subjects (P,)
+                           object names; pair p is "subject p implanted for reference p"
+
+Which pairs: every ordered pair (reference, subject) of distinct visible objects of the image,
+or at most `pairs_per_image` of them (a seeded choice, for a cheaper cache). An image's file is
+written atomically once all its pairs are done, so an interrupted build resumes where it stopped.
+
+Precision: float16 by default (fields are probabilities; the rounding error is below 5e-4 and
+halves the size); `dtype="float32"` stores exactly what the on-the-fly computation gives.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from assistant.dataset.format import Dataset, write_json_atomic
+from assistant.errors import DatasetError, UsageError
+from assistant.models.checkpoint import load_relnet
+from assistant.models.hallucination import Hallucinator, MaskMode
+from assistant.models.relnet import RelNet
+from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+
+CACHE_FORMAT = "assistant-teacher-cache/1"
+
+
+@dataclass(frozen=True)
+class CacheRequest:
+    data: Path
+    checkpoint: Path
+    out: Path
+    mask_mode: MaskMode = MaskMode.FOLLOW
+    slice_size: tuple[int, int] | None = None
+    pairs_per_image: int | None = None
+    max_images: int | None = None
+    dtype: str = "float16"
+    seed: int = 0
+    threads: int = 2
+    batch: int = 96
+
+
+def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
+    """(reference, subject) pairs of an image: all ordered pairs, or a seeded subset of `limit`."""
+    names = [o.name for o in record.objects]
+    pairs = [(r, s) for r in names for s in names if r != s]
+    if limit is not None and len(pairs) > limit:
+        rng = np.random.default_rng([seed, record.scene, record.view])
+        pairs = [pairs[i] for i in sorted(rng.choice(len(pairs), size=limit, replace=False))]
+    return pairs
+
+
+def image_fields(model: RelNet, dataset: Dataset, record, pairs: list[tuple[str, str]], mask_mode: MaskMode,
+                 slice_size: tuple[int, int] | None, batch: int = 96) -> np.ndarray:
+    """(P, 6, Hf, Wf) float32 fields of the given pairs of one image."""
+    cfg = model.config
+    rgb = resize_rgb(dataset.rgb(record.image_id), cfg)
+    boxes = {o.name: o.box for o in record.objects}
+    out = []
+    for reference, subject in pairs:
+        subject_box, reference_box = input_boxes([boxes[subject], boxes[reference]], dataset.manifest.width,
+                                                 dataset.manifest.height, cfg)
+        x = encode(rgb, reference_box, subject_box, cfg)
+        out.append(Hallucinator(model, x, subject_box, mask_mode, slice_size, batch=batch).field().numpy())
+    hf, wf = cfg.feature_size
+    return np.stack(out) if out else np.zeros((0, 6, hf, wf), np.float32)
+
+
+def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
+    """Compute (or resume) a cache; returns a report with counts and timings."""
+    torch.set_num_threads(max(1, request.threads))
+    if request.dtype not in ("float16", "float32"):
+        raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
+    dataset = Dataset(request.data)
+    model, meta = load_relnet(request.checkpoint)
+    out = Path(request.out)
+    (out / "fields").mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "format": CACHE_FORMAT, "checkpoint": str(request.checkpoint), "checkpoint_step": meta.get("step"),
+        "relnet": model.config.to_json(), "mask_mode": MaskMode(request.mask_mode).value,
+        "slice_size": list(request.slice_size) if request.slice_size else None,
+        "grid": list(model.config.feature_size), "dtype": request.dtype, "data": str(request.data),
+        "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
+    }
+    old = _read_manifest(out)
+    if old is not None:
+        differ = [k for k in ("checkpoint", "checkpoint_step", "relnet", "mask_mode", "slice_size", "dtype", "data",
+                              "pairs_per_image", "seed") if old.get(k) != manifest[k]]
+        if differ:
+            raise UsageError(f"{out} holds a teacher cache made with other settings ({', '.join(differ)}); "
+                             "use another --out or delete it")
+    write_json_atomic(out / "manifest.json", {**manifest, "images": 0})
+    ids = dataset.image_ids[:request.max_images] if request.max_images else dataset.image_ids
+    made = resumed = pairs_total = 0
+    t0 = time.perf_counter()
+    for image_id in tqdm(ids, desc="teacher cache", unit="img", disable=not progress, dynamic_ncols=True):
+        path = out / "fields" / f"{image_id}.npz"
+        if path.exists():
+            resumed += 1
+            continue
+        record = dataset.record_by_id(image_id)
+        pairs = image_pairs(record, request.pairs_per_image, request.seed)
+        fields = image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch)
+        tmp = path.with_name(path.stem + ".tmp.npz")
+        np.savez(tmp, fields=fields.astype(request.dtype), references=np.array([r for r, _ in pairs], dtype=str),
+                 subjects=np.array([s for _, s in pairs], dtype=str))
+        os.replace(tmp, path)
+        made += 1
+        pairs_total += len(pairs)
+    seconds = time.perf_counter() - t0
+    complete = bool(dataset.manifest.complete) and not request.max_images
+    write_json_atomic(out / "manifest.json", {**manifest, "images": made + resumed, "complete": complete})
+    return {"out": str(out), "images_made": made, "images_resumed": resumed, "pairs_made": pairs_total,
+            "seconds": round(seconds, 2), "seconds_per_pair": round(seconds / pairs_total, 4) if pairs_total else None,
+            "complete": complete}
+
+
+def _read_manifest(folder: Path) -> dict | None:
+    path = Path(folder) / "manifest.json"
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise DatasetError(f"{path} is not a readable teacher-cache manifest ({error})") from None
+    if data.get("format") != CACHE_FORMAT:
+        raise DatasetError(f"{folder} holds a cache of format {data.get('format')!r}; this version reads {CACHE_FORMAT!r}")
+    return data
+
+
+class TeacherCache:
+    """Read access: `field(image_id, reference, subject)` -> (6, Hf, Wf) float32; `lookup` at cells."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+        manifest = _read_manifest(self.folder)
+        if manifest is None:
+            raise DatasetError(f"{self.folder} holds no teacher cache; build one with: assistant cache teacher ...")
+        self.manifest = manifest
+        self._loaded: dict[str, tuple[np.ndarray, dict[tuple[str, str], int]]] = {}
+
+    def _image(self, image_id: str):
+        if image_id not in self._loaded:
+            path = self.folder / "fields" / f"{image_id}.npz"
+            if not path.exists():
+                raise DatasetError(f"the teacher cache {self.folder} has no fields for image {image_id}")
+            with np.load(path) as data:
+                index = {(r, s): i for i, (r, s) in enumerate(zip(data["references"].tolist(), data["subjects"].tolist()))}
+                self._loaded[image_id] = (data["fields"], index)
+        return self._loaded[image_id]
+
+    def field(self, image_id: str, reference: str, subject: str) -> np.ndarray:
+        fields, index = self._image(image_id)
+        try:
+            return fields[index[(reference, subject)]].astype(np.float32)
+        except KeyError:
+            raise DatasetError(f"the teacher cache has no pair (reference {reference!r}, subject {subject!r}) "
+                               f"for image {image_id}") from None
+
+    def lookup(self, image_id: str, reference: str, subject: str, cells: np.ndarray) -> np.ndarray:
+        """(N, 6) posteriors at cells (N, 2) of (u, v)."""
+        fields, index = self._image(image_id)
+        f = fields[index[(reference, subject)]]
+        cells = np.asarray(cells)
+        return f[:, cells[:, 1], cells[:, 0]].T.astype(np.float32)
+
+
+def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example: int = 120, seed: int = 0) -> dict:
+    """Seconds per sampled location: hallucinating on the fly vs looking it up in the built cache.
+
+    Mirrors Spatial-RelNet training: for each of `examples` random cached (image, reference,
+    subject), `cells_per_example` random cells (the paper: 20 samples x 6 maps = 120), computed
+    in one batch with the same frozen RelNet and mask mode as the cache, and read from the cache.
+    """
+    torch.set_num_threads(max(1, request.threads))
+    cache = TeacherCache(request.out)
+    dataset = Dataset(request.data)
+    model, _ = load_relnet(request.checkpoint)
+    cfg = model.config
+    hf, wf = cfg.feature_size
+    rng = np.random.default_rng(seed)
+    done = sorted(p.stem for p in (Path(request.out) / "fields").glob("*.npz"))
+    chosen = []
+    for image_id in rng.permutation(done):
+        with np.load(Path(request.out) / "fields" / f"{image_id}.npz") as data:
+            if len(data["references"]):
+                i = int(rng.integers(len(data["references"])))
+                chosen.append((str(image_id), str(data["references"][i]), str(data["subjects"][i])))
+        if len(chosen) == examples:
+            break
+    if not chosen:
+        raise DatasetError(f"{request.out} holds no cached pairs to benchmark")
+    live_s = cached_s = 0.0
+    worst = 0.0
+    for image_id, reference, subject in chosen:
+        cells = np.stack([rng.integers(0, wf, cells_per_example), rng.integers(0, hf, cells_per_example)], axis=1)
+        record = dataset.record_by_id(image_id)
+        boxes = {o.name: o.box for o in record.objects}
+        t0 = time.perf_counter()
+        rgb = resize_rgb(dataset.rgb(image_id), cfg)
+        sb, rb = input_boxes([boxes[subject], boxes[reference]], dataset.manifest.width, dataset.manifest.height, cfg)
+        hallucinator = Hallucinator(model, encode(rgb, rb, sb, cfg), sb, MaskMode(cache.manifest["mask_mode"]),
+                                    tuple(cache.manifest["slice_size"]) if cache.manifest["slice_size"] else None,
+                                    batch=request.batch)
+        live = hallucinator.posteriors(torch.from_numpy(cells)).numpy()
+        live_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fresh = TeacherCache(request.out)  # cold: includes opening the image's .npz
+        looked_up = fresh.lookup(image_id, reference, subject, cells)
+        cached_s += time.perf_counter() - t0
+        worst = max(worst, float(np.abs(looked_up - live).max()))
+    n = len(chosen) * cells_per_example
+    return {"examples": len(chosen), "cells_per_example": cells_per_example,
+            "on_the_fly_ms_per_location": round(1e3 * live_s / n, 4), "cached_ms_per_location": round(1e3 * cached_s / n, 5),
+            "speedup": round(live_s / max(cached_s, 1e-12), 1), "max_abs_difference": worst,
+            "mask_mode": cache.manifest["mask_mode"]}

@@ -1,0 +1,72 @@
+"""The RelNet commands end to end on a tiny dataset: train, resume, eval (Table I), cache, hallucinate, refusals."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+from assistant.cli import main
+from assistant.dataset.format import Dataset
+from assistant.dataset.generate import GenerationRequest, generate_dataset
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cli_pairs")
+    generate_dataset(GenerationRequest(out=out, split="train", scenes=3, views=1, seed=11, workers=1, width=96,
+                                       height=72), progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tiny, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("cli_run") / "run"
+    common = ["train", "relnet", "--data", str(tiny), "--out", str(out), "--steps", "2", "--batch", "4",
+              "--size", "32x24", "--threads", "1", "--checkpoint-every", "1", "--quiet"]
+    assert main(common + ["--stop-at", "1"]) == 0
+    assert main(common + ["--resume", "--val", str(tiny)]) == 0
+    return out / "last.pt"
+
+
+def test_eval_prints_table_one(tiny, checkpoint, capsys):
+    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--json", "--quiet"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    result = report["results"][0]
+    assert result["variant"] == "full" and result["step"] == 2
+    assert set(result["per_relation"]) == {"inside", "left", "right", "in_front", "behind", "on_top"}
+    assert report["markdown"].splitlines()[2].startswith("| Full model |")
+
+
+def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
+    assert main(["cache", "teacher", "--data", str(tiny), "--checkpoint", str(checkpoint), "--out", str(tmp_path / "c"),
+                 "--pairs-per-image", "2", "--quiet", "--json", "--benchmark", "2"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["images_made"] == 3
+    assert report["benchmark"]["max_abs_difference"] < 5e-4  # float16 cache vs on the fly
+    record = next(r for r in Dataset(tiny).records() if len(r.objects) >= 2)
+    png = tmp_path / "h.png"
+    assert main(["hallucinate", "--data", str(tiny), "--image", record.image_id, "--reference", record.objects[0].name,
+                 "--subject", record.objects[1].name, "--relation", "left", "--checkpoint", str(checkpoint),
+                 "--out", str(png), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["grid"] == [3, 4]
+    assert cv2.imread(str(png)).shape == (72, 96, 3)
+
+
+@pytest.mark.parametrize("argv,code,message", [
+    (["eval", "relnet", "--data", "{tiny}", "--checkpoint", "{tmp}/none.pt"], 2, "does not exist"),
+    (["eval", "relnet", "--data", "{tmp}/nodata", "--checkpoint", "{ckpt}"], 3, "no dataset"),
+    (["hallucinate", "--data", "{tiny}", "--image", "nope", "--reference", "a", "--subject", "b", "--relation", "left",
+      "--checkpoint", "{ckpt}", "--out", "{tmp}/x.png"], 2, "not in"),
+    (["hallucinate", "--data", "{tiny}", "--image", "000000_0", "--reference", "a", "--subject", "b",
+      "--relation", "near", "--checkpoint", "{ckpt}", "--out", "{tmp}/x.png"], 2, "unknown relation"),
+    (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--size", "30x20"], 2, "multiples of 8"),
+])
+def test_refusals_are_one_line(tiny, checkpoint, tmp_path, capsys, argv, code, message):
+    argv = [a.format(tiny=tiny, tmp=tmp_path, ckpt=checkpoint) for a in argv]
+    assert main(argv) == code
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err

@@ -1,0 +1,168 @@
+"""RelNet training: the pair dataset and its balance, a few steps learn, resume == uninterrupted, evaluation."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from assistant.dataset.format import Dataset
+from assistant.dataset.generate import GenerationRequest, generate_dataset
+from assistant.errors import UsageError
+from assistant.models.checkpoint import load_relnet
+from assistant.models.relnet import RelNetConfig
+from assistant.relation import Relation
+from assistant.training.pairs import FLIP_LABEL, BalancedSampler, PairDataset
+from assistant.training.relnet_eval import scores, table_markdown
+from assistant.training.relnet_training import TrainConfig, lr_factor, train_relnet
+
+MODEL = dict(width=64, height=48, base_width=8)
+
+
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("pairs")
+    generate_dataset(GenerationRequest(out=out, split="train", scenes=3, views=2, seed=11, workers=1, width=96,
+                                       height=72), progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pairs(tiny_set) -> PairDataset:
+    return PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL))
+
+
+def test_pairs_are_the_single_relation_pairs(tiny_set, pairs):
+    """Exactly the pairs with one holding relation become examples, labelled with it."""
+    expected = Counter()
+    for record in Dataset(tiny_set).records():
+        for p in record.pairs:
+            if len(p.relations) == 1:
+                expected[p.relations[0].value] += 1
+    assert pairs.class_counts() == {r.value: expected.get(r.value, 0) for r in Relation}
+    x, y = pairs.batch(range(4))
+    assert x.shape == (4, 5, 48, 64) and y.dtype == torch.int64
+
+
+def test_balanced_sampler_draws_classes_uniformly():
+    """With 100:1 imbalance, every present class gets ~1/k of the draws; absent classes never."""
+    labels = np.array([1] * 1000 + [2] * 1000 + [0] * 10 + [5] * 10)
+    sampler = BalancedSampler(labels, seed=3)
+    drawn = np.concatenate([labels[sampler.indices(step, 64)[0]] for step in range(100)])
+    share = np.bincount(drawn, minlength=6) / drawn.size
+    assert share[3] == share[4] == 0
+    assert np.allclose(share[[0, 1, 2, 5]], 0.25, atol=0.03)
+    assert np.array_equal(sampler.indices(7, 8)[0], BalancedSampler(labels, seed=3).indices(7, 8)[0])
+
+
+def test_flip_swaps_left_and_right_only():
+    assert [Relation.__members__[n].channel for n in ("LEFT", "RIGHT")] == [1, 2]
+    assert FLIP_LABEL.tolist() == [0, 2, 1, 3, 4, 5]
+
+
+def test_lr_schedule():
+    assert lr_factor(0, 10, 100) == pytest.approx(0.1)
+    assert lr_factor(10, 10, 100) == pytest.approx(1.0)
+    assert lr_factor(100, 10, 100) == pytest.approx(0.0)
+
+
+def _config(tmp: Path, data: Path, **kw) -> TrainConfig:
+    base = dict(data=str(data), out=str(tmp), steps=6, batch=8, lr=0.05, warmup=0, checkpoint_every=3, log_every=1,
+                threads=1, **MODEL)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_resume_continues_exactly(tmp_path, tiny_set, pairs):
+    """Stopping at step 3 and resuming gives the same weights at step 6 as an uninterrupted run."""
+    full = _config(tmp_path / "a", tiny_set)
+    train_relnet(full, progress=False, pairs=pairs)
+    part = _config(tmp_path / "b", tiny_set)
+    train_relnet(part, progress=False, pairs=pairs, stop_at=3)
+    assert load_relnet(tmp_path / "b" / "last.pt")[1]["step"] == 3
+    train_relnet(part, resume=True, progress=False, pairs=pairs)
+    a, meta_a = load_relnet(tmp_path / "a" / "last.pt")
+    b, meta_b = load_relnet(tmp_path / "b" / "last.pt")
+    assert meta_a["step"] == meta_b["step"] == 6
+    for (name, x), y in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.allclose(x.float(), y.float(), atol=1e-6), name
+
+
+def test_refusals(tmp_path, tiny_set, pairs):
+    """A second run into a used folder, or resuming with other settings, is a UsageError."""
+    cfg = _config(tmp_path, tiny_set, steps=1)
+    train_relnet(cfg, progress=False, pairs=pairs)
+    with pytest.raises(UsageError, match="--resume"):
+        train_relnet(cfg, progress=False, pairs=pairs)
+    with pytest.raises(UsageError, match="other settings"):
+        train_relnet(replace(cfg, seed=5, steps=2), resume=True, progress=False, pairs=pairs)
+    with pytest.raises(UsageError, match="does not exist"):
+        train_relnet(_config(tmp_path / "new", tiny_set), resume=True, progress=False, pairs=pairs)
+
+
+@pytest.mark.slow
+def test_a_few_steps_reduce_the_loss(tmp_path, tiny_set, pairs):
+    """Overfitting one fixed small set: the training loss falls well below its start (log(6) ~ 1.79)."""
+    import json
+
+    cfg = _config(tmp_path, tiny_set, steps=80, batch=16, lr=0.05, augment=False, checkpoint_every=80, log_every=10)
+    train_relnet(cfg, progress=False, pairs=pairs)
+    losses = [json.loads(line)["loss"] for line in (tmp_path / "train_log.jsonl").read_text().splitlines()]
+    assert losses[-1] < 0.7 * losses[0]
+
+
+def test_scores_and_table():
+    """Per-relation accuracy is per-class recall; mean skips absent classes; the table has Table I's columns."""
+    true = np.array([0, 0, 1, 1, 1, 2])
+    pred = np.array([0, 1, 1, 1, 2, 2])
+    s = scores(pred, true)
+    assert s.per_relation["inside"] == 0.5 and s.per_relation["left"] == pytest.approx(2 / 3)
+    assert s.per_relation["on_top"] is None
+    assert s.mean == pytest.approx((0.5 + 2 / 3 + 1.0) / 3)
+    table = table_markdown([("Full model", s)])
+    assert table.splitlines()[0] == "| Model | Mean | Inside | Left | Right | In Front | Behind | On Top |"
+    assert "| Full model | 72.2 | 50.0 | 66.7 | 100.0 | - | - | - |" in table
+
+
+@pytest.mark.parametrize("dtype,atol", [("float32", 1e-5), ("float16", 5e-4)])
+def test_teacher_cache_equals_on_the_fly(tmp_path, tiny_set, dtype, atol):
+    """Cached posteriors at sampled cells == hallucinating there on the fly with the same frozen RelNet."""
+    from assistant.models.checkpoint import save_checkpoint
+    from assistant.models.hallucination import Hallucinator, MaskMode
+    from assistant.models.relnet import RelNet
+    from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+    from assistant.training.teacher_cache import CacheRequest, TeacherCache, build_teacher_cache, image_pairs
+
+    torch.manual_seed(0)
+    model = RelNet(RelNetConfig(**MODEL)).eval()
+    ckpt = tmp_path / "relnet.pt"
+    save_checkpoint(ckpt, {"config": model.config.to_json(), "model": model.state_dict(), "step": 1})
+    request = CacheRequest(data=tiny_set, checkpoint=ckpt, out=tmp_path / "cache", pairs_per_image=3, max_images=4,
+                           dtype=dtype, threads=1, batch=17)
+    report = build_teacher_cache(request, progress=False)
+    dataset = Dataset(tiny_set)
+    expected_pairs = [image_pairs(dataset.record(i), 3, 0) for i in range(4)]
+    assert report["images_made"] == 4 and report["pairs_made"] == sum(map(len, expected_pairs)) > 0
+    assert build_teacher_cache(request, progress=False)["images_resumed"] == 4  # resumes, recomputes nothing
+    cache = TeacherCache(tmp_path / "cache")
+    rng = np.random.default_rng(0)
+    for image_id, pairs_of_image in zip(dataset.image_ids[:4], expected_pairs):
+        record = dataset.record_by_id(image_id)
+        with np.load(tmp_path / "cache" / "fields" / f"{image_id}.npz") as data:
+            stored = list(zip(data["references"].tolist(), data["subjects"].tolist()))
+            assert stored == pairs_of_image
+            assert data["fields"].shape == (len(stored), 6, 6, 8) and data["fields"].dtype == np.dtype(dtype)
+        boxes = {o.name: o.box for o in record.objects}
+        rgb = resize_rgb(dataset.rgb(image_id), model.config)
+        for reference, subject in stored:
+            sb, rb = input_boxes([boxes[subject], boxes[reference]], 96, 72, model.config)
+            h = Hallucinator(model, encode(rgb, rb, sb, model.config), sb, MaskMode.FOLLOW)
+            cells = np.stack([rng.integers(0, 8, 5), rng.integers(0, 6, 5)], axis=1)
+            live = h.posteriors(torch.from_numpy(cells)).numpy()
+            assert np.allclose(cache.lookup(image_id, reference, subject, cells), live, atol=atol)
+    with pytest.raises(UsageError, match="other settings"):
+        build_teacher_cache(replace(request, mask_mode=MaskMode.FIXED), progress=False)
