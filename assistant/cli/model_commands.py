@@ -19,7 +19,7 @@ import numpy as np
 from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
-from assistant.models.relnet import VARIANTS
+from assistant.models.variants import VARIANTS
 from assistant.relation import Relation
 
 

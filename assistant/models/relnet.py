@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from assistant.models.variants import VARIANTS, VariantSpec  # noqa: F401  (re-exported)
 from assistant.relation import Relation
 
 CHANNELS = ("red", "green", "blue", "reference_mask", "subject_mask")
@@ -42,22 +43,6 @@ FEATURE_STRIDE = 8
 FEATURE_CHANNELS = 128
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-
-
-@dataclass(frozen=True)
-class VariantSpec:
-    """How a Table I variant encodes its input."""
-
-    mask_kind: str  # "gaussian" or "binary"
-    uses_image: bool
-    label: str  # row name in the Table I layout
-
-
-VARIANTS: dict[str, VariantSpec] = {
-    "masks_only": VariantSpec("gaussian", False, "Masks only"),
-    "image_binary": VariantSpec("binary", True, "Image + Masks"),
-    "full": VariantSpec("gaussian", True, "Full model"),
-}
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.io import wavfile
-from scipy.signal import resample_poly
 
 from assistant.speech.errors import AudioInputError
 
@@ -46,6 +45,8 @@ def to_mono_16k(samples: np.ndarray, sample_rate: int, source: str = "") -> Audi
         y = y.mean(axis=1)
     if sample_rate != SAMPLE_RATE:
         g = math.gcd(SAMPLE_RATE, int(sample_rate))
+        from scipy.signal import resample_poly  # 0.7 s to import: only when resampling
+
         y = resample_poly(y, SAMPLE_RATE // g, int(sample_rate) // g)
     y = np.clip(np.nan_to_num(y), -1.0, 32767 / 32768)
     return Audio(np.round(y * 32768).astype(np.int16), SAMPLE_RATE, source)
