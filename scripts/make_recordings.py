@@ -54,6 +54,35 @@ OFF_TOPIC = (
     "what time is it",
     "thank you very much",
 )
+# Added later (appended after the original 182 files, drawn from their own random stream so every
+# earlier file stays byte-identical): near-miss and off-topic negatives for an honest rejection
+# threshold. Half calibrate the threshold, the other half measure it (assistant bench asr).
+NEAR_MISS = (
+    "what time is it now",
+    "place the",
+    "bring me coffee",
+    "the ball",
+    "box bowl book",
+    "put the spoon on the plate",
+    "place the hammer in the box",
+    "move the fork to the left of the cup",
+    "could you open the door",
+    "set an alarm for seven",
+    "put it there",
+    "the duck and the bottle",
+    "drop everything",
+    "play some music please",
+    "move the chair behind the table",
+    "put the knife into the basket",
+    "where is my phone",
+    "robot please stop",
+    "place the ball on top",
+    "how far is the moon",
+    "put the pencil in front of the mug",
+    "set the table for dinner",
+    "call my mother",
+    "the cube is red",
+)
 
 
 def run(*cmd: str) -> None:
@@ -169,6 +198,21 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({"file": name, "text": "", "subject": None, "reference": None,
                          "relation": None, "voice": None, "speed": None, "pitch": None,
                          "noise": noise_kind or "silence", "snr_db": None})
+        # Near-miss negatives, appended with their own random stream (earlier files unchanged).
+        extra = random.Random(SEED + 2)
+        for j, text in enumerate(NEAR_MISS):
+            voice, speed, pitch = extra.choice(VOICES), extra.choice(SPEEDS), extra.choice(PITCHES)
+            noise_spec = extra.choice(NOISES)
+            name = f"neg_{len(rows):03d}.wav"
+            path = args.out / name
+            speech = synthesize(text, voice, speed, pitch, path, tmp)
+            if noise_spec is not None:
+                noise_kind, snr = noise_spec
+                wavfile.write(path, SAMPLE_RATE, mix(speech, noise(noise_kind, len(speech) / SAMPLE_RATE + 0.1, tmp), snr))
+            rows.append({"file": name, "text": text, "subject": None, "reference": None,
+                         "relation": None, "voice": voice, "speed": speed, "pitch": pitch,
+                         "noise": noise_spec[0] if noise_spec else None,
+                         "snr_db": noise_spec[1] if noise_spec else None, "set": "near_miss"})
     with open(args.out / "manifest.jsonl", "w", encoding="utf-8") as manifest:
         for row in rows:
             manifest.write(json.dumps(row) + "\n")
