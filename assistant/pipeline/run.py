@@ -96,19 +96,16 @@ def held_object_for(instruction: Instruction, scene: SceneSpec) -> str:
 
 
 def make_provider(kind: str, world: World) -> tuple[HeatmapProvider, list[str]]:
-    """The heatmap provider for --heatmaps; "auto" is Spatial-RelNet when its weights exist, else the oracle."""
-    notes: list[str] = []
+    """The heatmap provider for --heatmaps, with notes for the user.
+
+    "auto" is meant to pick Spatial-RelNet once its weights ship with the package; this version
+    has none yet, so "auto" uses the oracle (and says so) and "model" is refused.
+    """
     if kind not in HEATMAP_CHOICES:
         raise UsageError(f"--heatmaps {kind!r}: choose one of {', '.join(HEATMAP_CHOICES)}")
-    if kind in ("model", "auto"):
-        try:
-            from assistant.placement.model_heatmaps import SpatialRelNetHeatmaps  # needs shipped weights
-        except ImportError:
-            if kind == "model":
-                raise UsageError("Spatial-RelNet is not available in this version yet; use --heatmaps oracle") from None
-            notes.append("Spatial-RelNet weights are not available yet: using the oracle's heatmaps")
-        else:
-            return SpatialRelNetHeatmaps.load(), notes
+    if kind == "model":
+        raise UsageError("this version ships no Spatial-RelNet weights yet; use --heatmaps oracle (or auto)")
+    notes = [] if kind == "oracle" else ["no Spatial-RelNet weights ship with this version yet: using the oracle's heatmaps"]
     return OracleHeatmaps(world), notes
 
 
