@@ -108,3 +108,13 @@ def test_a_person_can_rate_the_placement(tmp_path: Path):
     assert record["likert"] == 4 and record["success"] is False
     assert result.returncode == 7, "a placement the person calls a failure exits 7"
     assert "please answer as asked" in result.stderr
+
+
+@pytest.mark.slow
+def test_a_spoken_instruction_from_the_readme_is_carried_out():
+    """`assistant run --wav recordings/pos_033.wav` hears "bunny on top of the plate" and places it."""
+    result = _cli("--wav", "recordings/pos_033.wav", "--json")
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout)
+    assert (record["subject"], record["relation"], record["reference"]) == ("bunny", "on_top", "plate")
+    assert record["transcript"] and record["success"] is True
