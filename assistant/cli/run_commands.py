@@ -59,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--sample-seed", type=int, default=0, help="seed of the placement draw (default 0)")
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
+    run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
     run.add_argument("--engine", choices=ENGINES, default="auto", help="speech engine for --wav/--mic")
     run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
     run.add_argument("--json", action="store_true", help="print the trial record as JSON")
@@ -113,7 +114,8 @@ def _run(args: argparse.Namespace) -> int:
     else:
         spec, label = default_scene(), "default"
     trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
-                                       seed=args.sample_seed, out=args.out, transcript=transcript))
+                                       seed=args.sample_seed, out=args.out, transcript=transcript,
+                                       gui=args.gui))
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
     for note in trial.notes:

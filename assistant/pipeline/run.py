@@ -64,6 +64,8 @@ class RunRequest:
     transcript: str | None = None
     candidates: int = 40
     """Pixels drawn from the map before the exact reach check."""
+    gui: bool = False
+    """Show the simulation in PyBullet's window (needs a display)."""
     max_attempts: int = 4
     """Feasible candidates the arm actually tries before giving up."""
     sharpness: float = 3.0
@@ -123,7 +125,7 @@ def run_instruction(request: RunRequest) -> Trial:
 
     subject = held_object_for(instruction, request.scene)
     profile = get_profile(request.robot)
-    world = request.scene.build()
+    world = request.scene.build(gui=request.gui)
     try:
         robot = Robot(world, profile)
         tcp = robot.world_T_tcp()[:3, 3]

@@ -93,10 +93,10 @@ class SceneSpec:
             data["held"] = self.held
         return data
 
-    def build(self, camera: CameraSettings | None = None, settle: bool = True) -> World:
+    def build(self, camera: CameraSettings | None = None, settle: bool = True, gui: bool = False) -> World:
         """A world holding this scene, settled under physics. The caller closes it."""
         world = World(tablecloth=TABLECLOTHS[self.tablecloth], lighting=self.lighting, camera=camera,
-                      floor_color=self.floor)
+                      floor_color=self.floor, gui=gui)
         try:
             for obj in self.objects:
                 world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z)

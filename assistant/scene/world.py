@@ -13,7 +13,9 @@ see robots/panda.toml); objects stand in `WORKSPACE`.
 from __future__ import annotations
 
 import math
+import os
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +23,7 @@ import cv2
 import numpy as np
 from assistant.scene.bullet import p
 
-from assistant.errors import SimulationError
+from assistant.errors import SimulationError, UsageError
 from assistant.scene.assets import body_extents, build_body
 from assistant.scene.camera import CameraSettings, Observation, Viewpoint, render
 from assistant.scene.catalog import RGBA, ObjectType, get_object_type
@@ -64,10 +66,16 @@ class World:
         camera: CameraSettings | None = None,
         floor_color: RGBA = DEFAULT_FLOOR,
         timestep: float = 1.0 / 240.0,
+        gui: bool = False,
     ) -> None:
-        self.client = p.connect(p.DIRECT)
+        """`gui=True` opens PyBullet's window (needs a display) and runs physics in real time."""
+        if gui and not os.environ.get("DISPLAY"):
+            raise UsageError("--gui needs a display, and DISPLAY is not set; run without --gui "
+                             "(the images in --out show the result) or under xvfb-run")
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
         if self.client < 0:
-            raise SimulationError("could not start a PyBullet physics server")
+            raise SimulationError("could not start a PyBullet physics server" + (" with a window" if gui else ""))
+        self.realtime = gui
         self.timestep = timestep
         self.lighting = lighting or Lighting()
         self.camera = camera or CameraSettings()
@@ -227,6 +235,8 @@ class World:
     def step(self, steps: int = 1) -> None:
         for _ in range(steps):
             p.stepSimulation(physicsClientId=self.client)
+            if self.realtime:  # a person is watching the window
+                time.sleep(self.timestep)
 
     def settle(self, max_seconds: float = 2.0, speed_tolerance: float = 0.01) -> SettleReport:
         """Run physics until every object is at rest (or time runs out)."""
