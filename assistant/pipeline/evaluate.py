@@ -101,7 +101,6 @@ def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int =
             results.append(PlacementResult(seed, instruction.relation, False, None,
                                            f"{type(error).__name__}: {error}", time.perf_counter() - started))
             continue
-        status = trial.status if trial.status != "ok" or trial.success else "wrong_relation"
         results.append(PlacementResult(seed, instruction.relation, trial.success, trial.rating.likert if trial.rating else None,
-                                       status, time.perf_counter() - started))
+                                       trial.status, time.perf_counter() - started))
     return PlacementReport(robot, heatmaps, tuple(results))

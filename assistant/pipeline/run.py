@@ -186,10 +186,14 @@ def run_instruction(request: RunRequest) -> Trial:
         rating = rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
         stage("rating")
 
+        if not outcome.success:
+            rating, status = _failed_rating(rating), outcome.status.value
+        else:
+            status = "ok" if rating.success else "wrong_relation"
         trial = Trial(
             instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
             pixel=chosen.pixel, target=chosen.point, attempts=attempts, stages=tuple(stages),
-            rating=rating if outcome.success else _failed_rating(rating), transcript=request.transcript,
+            rating=rating, status=status, transcript=request.transcript,
             final_position=outcome.final_position, notes=tuple(notes),
         )
         if request.out is not None:

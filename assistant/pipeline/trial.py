@@ -41,18 +41,19 @@ class Trial:
     """How many drawn candidates the arm tried."""
     stages: tuple[StageTiming, ...]
     rating: Rating | None
+    status: str = "ok"
+    """How it ended: "ok", the failing stage status of the last attempt (no_path, ...), or
+    "wrong_relation" when the arm finished but the rater says the relation does not hold."""
     transcript: str | None = None
     final_position: tuple[float, float, float] | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def with_rating(self, rating: Rating) -> "Trial":
         """The same trial judged by another rater (e.g. the person at the keyboard)."""
-        return replace(self, rating=rating)
-
-    @property
-    def status(self) -> str:
-        """The first stage that did not succeed, else "ok"."""
-        return next((s.status for s in self.stages if s.status != "ok"), "ok")
+        status = self.status
+        if status in ("ok", "wrong_relation"):  # the arm finished: the rater's verdict decides
+            status = "ok" if rating.success else "wrong_relation"
+        return replace(self, rating=rating, status=status)
 
     @property
     def success(self) -> bool:
