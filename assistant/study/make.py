@@ -1,0 +1,224 @@
+"""`assistant study make`: a scripted study like the paper's protocol, deterministic from a seed.
+
+Protocol (Mees et al., ICRA 2020, Sec. V-D): each participant places a different subject
+relative to a reference item put at a random spot, one of the six relations per trial, in their
+own words. Here, for each trial:
+
+* relation: every participant cycles through the six relations from an offset, shuffled, so each
+  participant's counts and the study's totals differ by at most one between relations;
+* subject (in the gripper): a nameable, graspable catalog object whose narrow side, as built in
+  the simulator, fits the gripper (`gripper_width`, 8 cm for the Panda hand and the PR2);
+* reference: a different nameable object that can take the subject for the relation: for
+  "inside" a container whose free interior is larger than the subject's footprint, for "on top"
+  a support whose top is larger than it (2 cm spare each way); any other object for the four
+  directional relations;
+* scene: the reference at a random spot and yaw, and 2-3 distractors that overlap neither the
+  reference nor the free spot the relation needs next to it; that spot lies in the workspace
+  (the region every viewpoint sees and the arm reaches), so each trial is feasible in principle;
+* phrasing: a verb, optional fillers, an article, a synonym of each object and one of the
+  relation's phrases, drawn from grammar/vocabulary.toml; each phrasing is parsed back and must
+  give the trial's slots.
+
+Directions follow the relation oracle's convention for the named viewpoints (camera looking along
++x): left = +y, right = -y, in front = -x, behind = +x.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+from assistant.errors import UsageError
+from assistant.language.grammar import Vocabulary
+from assistant.language.parser import Parser
+from assistant.relation import Relation
+from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
+from assistant.scene.scene_file import PlacedObject, SceneSpec
+from assistant.scene.camera import named_viewpoints
+from assistant.scene.world import TABLE_HEIGHT, WORKSPACE, World
+from assistant.study.study_file import Participant, Study, StudyTrial, Voice
+
+VOICES = ("en-us", "en-us+m3", "en-us+f2", "en-us+m7", "en-us+f4", "en-us+m1",
+          "en", "en-gb+m2", "en-gb+f3", "en-gb-x-rp+m5", "en+f1", "en-gb+m6")
+"""English espeak-ng voices PocketSphinx's US model copes with (as in scripts/make_recordings.py)."""
+SPEEDS = (140, 155, 170)
+PITCHES = (35, 50, 65)
+DIRECTIONS = {Relation.LEFT: (0.0, 1.0), Relation.RIGHT: (0.0, -1.0),
+              Relation.IN_FRONT: (-1.0, 0.0), Relation.BEHIND: (1.0, 0.0)}
+SPARE = 0.02
+"""Metres of room left around the subject: in a container, on a support, and at the free spot."""
+
+
+@dataclass(frozen=True)
+class MakeSettings:
+    participants: int = 11
+    trials: int = 20
+    seed: int = 0
+    gripper_width: float = 0.08
+    distractors: tuple[int, int] = (2, 3)
+    filler_probability: float = 0.25
+
+
+def footprints(names: tuple[str, ...]) -> dict[str, tuple[float, float]]:
+    """(x, y) extents of each object as the simulator builds it (meshes differ from nominal sizes)."""
+    world = World()
+    try:
+        out = {}
+        for i, name in enumerate(names):
+            world.add_object(name, (0.3 + 0.12 * (i % 4), -0.25 + 0.12 * (i // 4)))
+            extents = world.objects[name].extents
+            out[name] = (float(extents[0]), float(extents[1]))
+        return out
+    finally:
+        world.close()
+
+
+def subjects_for(gripper_width: float) -> tuple[str, ...]:
+    graspable = tuple(n for n in GRAMMAR_OBJECTS if CATALOG[n].graspable)
+    sizes = footprints(graspable)
+    return tuple(n for n in graspable if min(sizes[n]) <= gripper_width + 1e-6)
+
+
+def _fits(inner: tuple[float, float], outer: tuple[float, float]) -> bool:
+    a, b = sorted(inner)
+    c, d = sorted(outer)
+    return a + 2 * SPARE <= c and b + 2 * SPARE <= d
+
+
+def _top(name: str) -> tuple[float, float]:
+    """Usable top of a support (a round one: the inscribed square)."""
+    t = CATALOG[name]
+    x, y = t.size[0], t.size[1]
+    return (x / math.sqrt(2), y / math.sqrt(2)) if t.shape == "cylinder" else (x, y)
+
+
+def references_for(relation: Relation, subject: str, subject_size: tuple[float, float]) -> list[str]:
+    others = [n for n in GRAMMAR_OBJECTS if n != subject]
+    if relation is Relation.INSIDE:
+        return [n for n in others if CATALOG[n].container and _fits(subject_size, CATALOG[n].interior_size[:2])]
+    if relation is Relation.ON_TOP:
+        return [n for n in others if CATALOG[n].support and _fits(subject_size, _top(n))]
+    return others
+
+
+def _radius(name: str) -> float:
+    x, y = CATALOG[name].size[:2]
+    return 0.5 * math.hypot(x, y)
+
+
+def _inside_workspace(x: float, y: float, hx: float, hy: float) -> bool:
+    (x_lo, x_hi), (y_lo, y_hi) = WORKSPACE
+    return x_lo + hx <= x <= x_hi - hx and y_lo + hy <= y <= y_hi - hy
+
+
+def _half_extents(name: str, yaw: float) -> tuple[float, float]:
+    """Half extents (x, y) of the object's bounding box on the table at `yaw`."""
+    sx, sy = CATALOG[name].size[:2]
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    return 0.5 * (c * sx + s * sy), 0.5 * (s * sx + c * sy)
+
+
+def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
+           settings: MakeSettings) -> SceneSpec | None:
+    """The reference at a random spot with room for the relation, plus distractors that leave that room free.
+
+    None when 200 random spots give no room (a large reference and a relation towards a near
+    edge): the caller then picks another reference.
+    """
+    r_sub = 0.5 * max(CATALOG[subject].size[:2])
+    for _ in range(200):
+        x, y, yaw = rng.uniform(*WORKSPACE[0]), rng.uniform(*WORKSPACE[1]), rng.uniform(-0.4, 0.4)
+        hx, hy = _half_extents(reference, yaw)
+        if not _inside_workspace(x, y, hx, hy):
+            continue
+        if relation in DIRECTIONS:
+            dx, dy = DIRECTIONS[relation]
+            gap = abs(dx) * hx + abs(dy) * hy + r_sub + SPARE
+            spot = (x + dx * gap, y + dy * gap)
+            if not _inside_workspace(*spot, r_sub, r_sub):
+                continue
+        else:
+            spot = (x, y)
+        break
+    else:
+        return None
+    r_ref = math.hypot(hx, hy)
+    objects = [PlacedObject(reference, (x, y), yaw, color=rng.choice(CATALOG[reference].colors))]
+    taken = [((x, y), r_ref), (spot, r_sub + SPARE)]
+    pool = [n for n in GRAMMAR_OBJECTS if n not in (subject, reference)]
+    wanted = rng.randint(*settings.distractors)
+    for name in rng.sample(pool, len(pool)):
+        if len(objects) > wanted:
+            break
+        r = _radius(name)
+        for _ in range(60):
+            p = (rng.uniform(*WORKSPACE[0]), rng.uniform(*WORKSPACE[1]))
+            if _inside_workspace(*p, r * 0.5, r * 0.5) and all(math.dist(p, q) >= r + rq + SPARE for q, rq in taken):
+                objects.append(PlacedObject(name, p, rng.uniform(-math.pi, math.pi), color=rng.choice(CATALOG[name].colors)))
+                taken.append((p, r))
+                break
+    viewpoint = named_viewpoints(TABLE_HEIGHT)["oblique"]
+    return SceneSpec(objects=tuple(objects), viewpoint=viewpoint, tablecloth=rng.choice(("white", "oak")), held=subject)
+
+
+def phrasing(rng: random.Random, vocabulary: Vocabulary, subject: str, relation: Relation, reference: str,
+             filler_probability: float) -> str:
+    """One way a participant might say it, from the grammar's verbs, fillers, synonyms and relation phrases."""
+    def article(word: str) -> str:
+        if rng.random() < 0.85:
+            return "the"
+        return "an" if word[0] in "aeiou" else "a"
+
+    words = [rng.choice(slot) for slot in vocabulary.fillers_before if rng.random() < filler_probability]
+    words.append(rng.choice(vocabulary.verbs))
+    subject_word = rng.choice(vocabulary.objects[subject])
+    reference_word = rng.choice(vocabulary.objects[reference])
+    words += [article(subject_word), subject_word, rng.choice(vocabulary.relations[relation]),
+              article(reference_word), reference_word]
+    words += [rng.choice(slot) for slot in vocabulary.fillers_after if rng.random() < filler_probability]
+    return " ".join(words)
+
+
+def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = "") -> Study:
+    if settings.participants < 1 or settings.trials < 1:
+        raise UsageError("--participants and --trials must be at least 1")
+    rng = random.Random(settings.seed)
+    parser = Parser(vocabulary)
+    subjects = subjects_for(settings.gripper_width)
+    if not subjects:
+        raise UsageError(f"no nameable object fits a {settings.gripper_width * 100:.0f} cm gripper")
+    sizes = footprints(subjects)
+    relations = list(Relation)
+    participants = []
+    for p in range(settings.participants):
+        order = [relations[(p * settings.trials + i) % len(relations)] for i in range(settings.trials)]
+        rng.shuffle(order)
+        voice = Voice(rng.choice(VOICES), rng.choice(SPEEDS), rng.choice(PITCHES))
+        trials = []
+        for index, relation in enumerate(order):
+            while True:
+                subject = rng.choice(subjects)
+                references = references_for(relation, subject, sizes[subject])
+                if references:
+                    break
+            while True:
+                reference = rng.choice(references)
+                scene = _scene(rng, relation, subject, reference, settings)
+                if scene is not None:
+                    break
+                references.remove(reference)
+                if not references:  # pragma: no cover (small references always fit)
+                    raise UsageError(f"no reference leaves room {relation.phrase} it for the {subject}")
+            for _ in range(50):
+                text = phrasing(rng, vocabulary, subject, relation, reference, settings.filler_probability)
+                parsed = parser.parse(text)
+                if (parsed.subject, parsed.reference, parsed.relation) == (subject, reference, relation):
+                    break
+            else:  # pragma: no cover
+                raise UsageError(f"the grammar cannot phrase {subject} {relation.value} {reference}")
+            trials.append(StudyTrial(index, rng.randrange(2**31), relation, subject, reference, text, scene))
+        participants.append(Participant(f"P{p + 1:02d}", tuple(trials), voice))
+    made_by = {"command": command, "seed": settings.seed, "participants": settings.participants,
+               "trials": settings.trials, "gripper_width": settings.gripper_width}
+    return Study(tuple(participants), made_by)

@@ -1,0 +1,201 @@
+"""`assistant study replay`: every trial of a study file through the real pipeline, resumable.
+
+    replay_study(load_study(Path("studies/paper.json")), Path("runs/paper"), ReplaySettings(speech="audio"))
+
+Output folder:
+
+* `replay.json`: what is being replayed (study fingerprint, speech mode, robot, heatmaps); a
+  rerun with other settings on the same folder is refused instead of mixing two replays;
+* `study.json`: a copy of the study file;
+* `trials.jsonl`: the trial log (`assistant.study.log`), one record per finished trial;
+* `audio/`: with `--speech audio`, the synthesized WAVs (`P01_03_try0.wav`, ...).
+
+Resume: trials are replayed in study order; on start the log is read (a torn last line from an
+interrupted write is cut away), and every trial whose (participant, index) is logged is skipped.
+A record is appended and fsynced only when its trial is complete, so a kill loses at most the
+trial in flight, which the rerun does again from scratch.
+
+Speech (`--speech audio`): the participant's phrasing is synthesized in their voice, recognized
+by PocketSphinx and parsed (`assistant.speech.understanding.understand`). When the assistant does
+not understand (silence, rejection, not an instruction), the participant repeats, as in the
+paper: up to `repeats` more times, each at a slightly different speed (-15, +15 words per
+minute). A well-formed but different instruction (misheard object or relation) is what a real
+robot would carry out; it is logged as a speech failure without running the arm.
+
+`--workers` is not offered: trials take about 2 s each, the log's order and resume rule are
+simplest with one writer, and PyBullet worlds are per-process anyway.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from tqdm import tqdm
+
+from assistant import __version__
+from assistant.errors import SimulationError, UsageError
+from assistant.language.errors import NotUnderstoodError
+from assistant.language.grammar import Vocabulary
+from assistant.language.instruction import Instruction
+from assistant.language.parser import Parser
+from assistant.pipeline.run import RunRequest, SceneMismatchError, run_instruction
+from assistant.placement.sampler import NoPlacementError
+from assistant.speech.audio import read_wav
+from assistant.speech.errors import NoSpeechError, RejectedSpeechError
+from assistant.speech.recognizer import Recognizer
+from assistant.speech.understanding import understand
+from assistant.study.log import TrialLog
+from assistant.study.records import SpeechTry, TrialRecord, failure_stage_of
+from assistant.study.study_file import Participant, Study, StudyTrial, Voice
+from assistant.study.synthesis import check_tools, synthesize
+
+REPLAY_FORMAT = "assistant-replay/1"
+SPEECH_MODES = ("text", "audio")
+REPEAT_SPEED_STEPS = (0, -15, 15)
+DEFAULT_VOICE = Voice("en-us", 155, 50)
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    speech: str = "text"
+    robot: str = "panda"
+    heatmaps: str = "auto"
+    repeats: int = 2
+    """How often a participant repeats an instruction the assistant did not understand."""
+
+    def to_json(self) -> dict:
+        return {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    done_before: int
+    ran: int
+    total: int
+    log: Path
+    repaired: bool
+    """A torn last line of an interrupted run was cut away."""
+
+
+def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: Vocabulary,
+                 recognizer_factory: Callable[[], Recognizer] | None = None, progress: bool = True) -> ReplayResult:
+    if settings.speech not in SPEECH_MODES:
+        raise UsageError(f"--speech {settings.speech!r}: choose one of {', '.join(SPEECH_MODES)}")
+    if not 0 <= settings.repeats <= len(REPEAT_SPEED_STEPS) - 1:
+        raise UsageError(f"repeats must be 0..{len(REPEAT_SPEED_STEPS) - 1}")
+    out.mkdir(parents=True, exist_ok=True)
+    _check_or_write_manifest(out, study, settings)
+    recognizer = None
+    if settings.speech == "audio":
+        check_tools()
+        if recognizer_factory is None:
+            raise UsageError("--speech audio needs a recognizer")
+        recognizer = recognizer_factory()
+    parser = Parser(vocabulary)
+    all_trials = study.trials()
+    with TrialLog.open(out / "trials.jsonl") as log:
+        done = {r.key for r in log.records}
+        todo = [(p, t) for p, t in all_trials if (p.id, t.index) not in done]
+        bar = tqdm(total=len(all_trials), initial=len(all_trials) - len(todo), desc="study replay", unit="trial",
+                   disable=not progress)
+        successes = sum(r.success for r in log.records)
+        for participant, trial in todo:
+            record = run_trial(participant, trial, settings, parser, recognizer, out)
+            log.append(record)
+            successes += record.success
+            bar.update(1)
+            bar.set_postfix(success=f"{successes}/{bar.n}")
+        bar.close()
+        return ReplayResult(len(all_trials) - len(todo), len(todo), len(all_trials), log.path, log.repaired)
+
+
+def _check_or_write_manifest(out: Path, study: Study, settings: ReplaySettings) -> None:
+    manifest = {"format": REPLAY_FORMAT, "study": study.digest(), **settings.to_json()}
+    path = out / "replay.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != manifest:
+            differs = ", ".join(k for k in manifest if old.get(k) != manifest[k])
+            raise UsageError(f"{out} holds a replay with other settings ({differs}); "
+                             "use another --out folder or the same study and options")
+        return
+    (out / "study.json").write_text(study.to_text())
+    path.write_text(json.dumps(manifest, indent=1) + "\n")
+
+
+def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySettings, parser: Parser,
+              recognizer: Recognizer | None, out: Path) -> TrialRecord:
+    """One trial, start to finish; every expected failure becomes a record, never an exception."""
+    started = time.perf_counter()
+    base = dict(participant=participant.id, trial=trial.index, text=trial.text, relation=trial.relation.value,
+                subject=trial.subject, reference=trial.reference, scene=trial.scene.to_json(),
+                speech_mode=settings.speech, robot=settings.robot, assistant_version=__version__, seed=trial.seed)
+
+    def failed(stage: str, message: str, **more) -> TrialRecord:
+        return TrialRecord(**base, heatmaps=settings.heatmaps, heatmap_model=None, success=False, likert=None,
+                           rater="none", failure_stage=stage, seconds=time.perf_counter() - started,
+                           message=message, **more)
+
+    tries: tuple[SpeechTry, ...] = ()
+    transcript = None
+    if settings.speech == "text":
+        try:
+            instruction = parser.parse(trial.text)
+        except NotUnderstoodError as error:
+            return failed("parsing", str(error))
+    else:
+        assert recognizer is not None
+        instruction, tries, error = _hear(participant, trial, settings.repeats, parser, recognizer, out)
+        transcript = tries[-1].transcript
+        if instruction is None:
+            stage = "speech" if isinstance(error, (NoSpeechError, RejectedSpeechError)) else "parsing"
+            return failed(stage, f"not understood after {len(tries)} tries: {error}", transcript=transcript,
+                          speech_tries=tries)
+    parsed = {"subject": instruction.subject, "reference": instruction.reference, "relation": instruction.relation.value}
+    if (instruction.subject, instruction.reference, instruction.relation) != (trial.subject, trial.reference, trial.relation):
+        return failed("speech", f"misheard: understood {parsed}", transcript=transcript, parsed=parsed,
+                      speech_tries=tries)
+    try:
+        result = run_instruction(RunRequest(instruction, trial.scene, f"{participant.id} trial {trial.index}",
+                                            robot=settings.robot, heatmaps=settings.heatmaps, seed=trial.seed,
+                                            transcript=transcript))
+    except SceneMismatchError as error:
+        return failed("scene", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
+    except NoPlacementError as error:
+        return failed("no_reachable_place", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
+    except SimulationError as error:
+        return failed("execution", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
+    stages = tuple(s.to_json() for s in result.stages)
+    rating = result.rating
+    return TrialRecord(
+        **base, heatmaps=result.heatmaps, heatmap_model=None if result.heatmaps == "oracle" else result.heatmaps,
+        success=result.success, likert=rating.likert if rating else None, rater=rating.rater if rating else "none",
+        failure_stage=None if result.success else failure_stage_of(stages), seconds=time.perf_counter() - started,
+        transcript=transcript, parsed=parsed, speech_tries=tries, pixel=result.pixel, target=result.target,
+        stages=stages, message="; ".join(result.notes),
+        extra={"attempts": result.attempts, "score": rating.score if rating else None,
+               "final_position": list(result.final_position) if result.final_position else None},
+    )
+
+
+def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Parser, recognizer: Recognizer,
+          out: Path) -> tuple[Instruction | None, tuple[SpeechTry, ...], NotUnderstoodError | None]:
+    voice = participant.voice or DEFAULT_VOICE
+    tries = []
+    error: NotUnderstoodError | None = None
+    for attempt in range(repeats + 1):
+        speed = voice.speed + REPEAT_SPEED_STEPS[attempt]
+        relative = Path("audio") / f"{participant.id}_{trial.index:02d}_try{attempt}.wav"
+        synthesize(trial.text, voice, speed, out / relative)
+        heard = understand(read_wav(out / relative), recognizer, parser)
+        transcript = heard.recognition.transcript if heard.recognition else None
+        tries.append(SpeechTry(str(relative), speed, transcript, heard.ok, "" if heard.ok else str(heard.error),
+                               round(heard.seconds, 3)))
+        if heard.ok:
+            return heard.instruction, tuple(tries), None
+        error = heard.error
+    return None, tuple(tries), error

@@ -1,0 +1,146 @@
+"""Study files: a scripted user study, participant by participant, trial by trial (JSON).
+
+Format "assistant-study/1":
+
+```json
+{
+  "format": "assistant-study/1",
+  "made_by": {"command": "assistant study make ...", "seed": 7, "gripper_width": 0.08},
+  "participants": [
+    {"id": "P01", "voice": {"name": "en-us+m3", "speed": 155, "pitch": 50},
+     "trials": [
+       {"index": 0, "seed": 100, "relation": "left", "subject": "duck", "reference": "box",
+        "text": "could you put the rubber duck left of the box",
+        "scene": {"format": "assistant-scene/1", "objects": [...], "held": "duck", ...}}
+     ]}
+  ]
+}
+```
+
+* `voice` (optional): espeak-ng voice, speed (words per minute) and pitch (0..99) used when a
+  replay synthesizes the participant's phrasing (`--speech audio`).
+* each trial's `scene` is a scene file (see `assistant.scene.scene_file`) whose `held` is the
+  subject; `seed` seeds the placement draw; `text` is how the participant phrased it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from assistant.errors import UsageError
+from assistant.relation import Relation
+from assistant.scene.scene_file import SceneSpec, parse_scene
+
+STUDY_FORMAT = "assistant-study/1"
+
+
+class StudyFileError(UsageError):
+    """A study file that cannot be read or has a malformed field (the message names it)."""
+
+
+@dataclass(frozen=True)
+class Voice:
+    name: str
+    speed: int
+    pitch: int
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "speed": self.speed, "pitch": self.pitch}
+
+
+@dataclass(frozen=True)
+class StudyTrial:
+    index: int
+    seed: int
+    relation: Relation
+    subject: str
+    reference: str
+    text: str
+    scene: SceneSpec
+
+    def to_json(self) -> dict[str, Any]:
+        return {"index": self.index, "seed": self.seed, "relation": self.relation.value, "subject": self.subject,
+                "reference": self.reference, "text": self.text, "scene": self.scene.to_json()}
+
+
+@dataclass(frozen=True)
+class Participant:
+    id: str
+    trials: tuple[StudyTrial, ...]
+    voice: Voice | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        data: dict[str, Any] = {"id": self.id}
+        if self.voice is not None:
+            data["voice"] = self.voice.to_json()
+        data["trials"] = [t.to_json() for t in self.trials]
+        return data
+
+
+@dataclass(frozen=True)
+class Study:
+    participants: tuple[Participant, ...]
+    made_by: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"format": STUDY_FORMAT, "made_by": self.made_by,
+                "participants": [p.to_json() for p in self.participants]}
+
+    def to_text(self) -> str:
+        """Stable JSON text (one trial per line is not needed; indent keeps diffs readable)."""
+        return json.dumps(self.to_json(), indent=1) + "\n"
+
+    def digest(self) -> str:
+        """A short fingerprint of the trials, so a replay folder refuses to mix two studies."""
+        trials = [[p.id, [t.to_json() for t in p.trials]] for p in self.participants]
+        return hashlib.sha256(json.dumps(trials, sort_keys=True).encode()).hexdigest()[:16]
+
+    def trials(self) -> list[tuple[Participant, StudyTrial]]:
+        return [(p, t) for p in self.participants for t in p.trials]
+
+
+def parse_study(data: Any, where: str = "study file") -> Study:
+    if not isinstance(data, dict) or data.get("format") != STUDY_FORMAT:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise StudyFileError(f"{where}: format {found!r} is not {STUDY_FORMAT}; make one with `assistant study make`")
+    participants = []
+    seen: set[str] = set()
+    for p_number, p in enumerate(data.get("participants") or []):
+        here = f"{where}: participants[{p_number}]"
+        try:
+            pid = str(p["id"])
+            if pid in seen:
+                raise StudyFileError(f"{here}: participant id {pid!r} appears twice")
+            seen.add(pid)
+            voice = Voice(str(p["voice"]["name"]), int(p["voice"]["speed"]), int(p["voice"]["pitch"])) if p.get("voice") else None
+            trials = []
+            for t_number, t in enumerate(p["trials"]):
+                there = f"{here}.trials[{t_number}]"
+                try:
+                    relation = Relation.parse(t["relation"])
+                except ValueError as error:
+                    raise StudyFileError(f"{there}: {error}") from None
+                trials.append(StudyTrial(int(t["index"]), int(t.get("seed", 0)), relation, str(t["subject"]),
+                                         str(t["reference"]), str(t["text"]), parse_scene(t["scene"], where=there)))
+            if len({t.index for t in trials}) != len(trials):
+                raise StudyFileError(f"{here}: trial indices repeat")
+        except (KeyError, TypeError) as error:
+            raise StudyFileError(f"{here}: missing or malformed field {error}") from None
+        participants.append(Participant(pid, tuple(trials), voice))
+    if not participants:
+        raise StudyFileError(f"{where}: no participants")
+    return Study(tuple(participants), dict(data.get("made_by") or {}))
+
+
+def load_study(path: Path) -> Study:
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise StudyFileError(f"study file {path} not found; make one with `assistant study make --out {path}`") from None
+    except json.JSONDecodeError as error:
+        raise StudyFileError(f"{path}: not JSON ({error})") from None
+    return parse_study(data, where=str(path))

@@ -1,0 +1,94 @@
+"""Study files from `study make`, and resumable replays through the real pipeline (--speech text)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from assistant.language.grammar import load_vocabulary
+from assistant.language.parser import Parser
+from assistant.relation import Relation
+from assistant.scene.catalog import CATALOG
+from assistant.study.log import read_log
+from assistant.study.make import MakeSettings, make_study
+from assistant.study.replay import ReplaySettings, replay_study
+from assistant.study.study_file import parse_study
+
+VOCABULARY = load_vocabulary()
+
+
+def test_make_is_deterministic_balanced_and_feasible():
+    """Same seed, same file; relations balanced to within one; each trial parses back and can be done."""
+    settings = MakeSettings(participants=3, trials=8, seed=5)
+    study = make_study(settings, VOCABULARY)
+    assert study.to_text() == make_study(settings, VOCABULARY).to_text()
+    assert make_study(MakeSettings(3, 8, 6), VOCABULARY).to_text() != study.to_text()
+    assert parse_study(study.to_json()).to_text() == study.to_text()
+    counts = Counter(t.relation for _, t in study.trials())
+    assert set(counts) == set(Relation) and max(counts.values()) - min(counts.values()) <= 1
+    parser = Parser(VOCABULARY)
+    for participant, trial in study.trials():
+        per_participant = Counter(t.relation for t in participant.trials)
+        assert max(per_participant.values()) - min(per_participant.values()) <= 1
+        parsed = parser.parse(trial.text)
+        assert (parsed.subject, parsed.reference, parsed.relation) == (trial.subject, trial.reference, trial.relation)
+        assert trial.subject != trial.reference and trial.scene.held == trial.subject
+        assert CATALOG[trial.subject].graspable and trial.subject != "teddy bear"
+        assert trial.scene.objects[0].name == trial.reference
+        assert trial.subject not in [o.name for o in trial.scene.objects]
+        if trial.relation is Relation.INSIDE:
+            assert CATALOG[trial.reference].container
+        if trial.relation is Relation.ON_TOP:
+            assert CATALOG[trial.reference].support
+
+
+@pytest.mark.slow
+def test_replay_resumes_without_redoing_trials(tmp_path):
+    """A second replay on the same folder runs nothing and leaves the log byte-identical."""
+    study = make_study(MakeSettings(1, 2, 3), VOCABULARY)
+    settings = ReplaySettings(speech="text", heatmaps="oracle")
+    first = replay_study(study, tmp_path, settings, VOCABULARY, progress=False)
+    assert (first.ran, first.total) == (2, 2)
+    log = (tmp_path / "trials.jsonl").read_bytes()
+    again = replay_study(study, tmp_path, settings, VOCABULARY, progress=False)
+    assert (again.done_before, again.ran) == (2, 0)
+    assert (tmp_path / "trials.jsonl").read_bytes() == log
+    records = read_log(tmp_path / "trials.jsonl").records
+    assert [r.key for r in records] == [("P01", 0), ("P01", 1)]
+    for r in records:
+        assert r.heatmaps == "oracle" and r.robot == "panda" and (r.success or r.failure_stage)
+    with pytest.raises(Exception, match="other settings"):
+        replay_study(study, tmp_path, ReplaySettings(speech="text", heatmaps="oracle", robot="ur5"), VOCABULARY,
+                     progress=False)
+
+
+@pytest.mark.slow
+def test_sigkill_mid_replay_then_rerun_gives_every_trial_once(tmp_path):
+    """SIGKILL after the first logged trial; the rerun completes the set, earlier records byte-identical."""
+    study_file = tmp_path / "study.json"
+    study_file.write_text(make_study(MakeSettings(2, 2, 11), VOCABULARY).to_text())
+    out = tmp_path / "replay"
+    command = [sys.executable, "-m", "assistant", "study", "replay", str(study_file), "--out", str(out),
+               "--speech", "text", "--heatmaps", "oracle"]
+    log = out / "trials.jsonl"
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and log.read_bytes().count(b"\n") >= 1):
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    before = log.read_bytes()
+    complete = before[: before.rfind(b"\n") + 1]
+    assert 1 <= complete.count(b"\n") < 4
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    after = log.read_bytes()
+    assert after.startswith(complete)
+    keys = [r.key for r in read_log(log).records]
+    assert sorted(keys) == [("P01", 0), ("P01", 1), ("P02", 0), ("P02", 1)] and len(set(keys)) == 4
