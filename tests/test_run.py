@@ -118,3 +118,20 @@ def test_a_spoken_instruction_from_the_readme_is_carried_out():
     record = json.loads(result.stdout)
     assert (record["subject"], record["relation"], record["reference"]) == ("bunny", "on_top", "plate")
     assert record["transcript"] and record["success"] is True
+
+
+@pytest.mark.slow
+def test_eval_placement_and_bench_plan_report_json():
+    """`eval placement` scores seeded tasks per relation; `bench plan` reports IK, planning and text-to-release medians."""
+    result = subprocess.run([sys.executable, "-m", "assistant", "eval", "placement", "--scenes", "2", "--heatmaps",
+                             "oracle", "--json"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["trials"] == 2 and set(report["per_relation"]) == {"inside", "left"}
+    assert [r["seed"] for r in report["results"]] == [0, 1]
+    bench = subprocess.run([sys.executable, "-m", "assistant", "bench", "plan", "--trials", "2", "--tasks", "1", "--json"],
+                           capture_output=True, text=True, timeout=300)
+    assert bench.returncode == 0, bench.stderr
+    numbers = json.loads(bench.stdout)
+    assert numbers["trials"] == 2 and numbers["ik_solve_ms_median"] > 0
+    assert numbers["end_to_end_text_to_release_s_median"] is None or numbers["end_to_end_text_to_release_s_median"] > 0
