@@ -150,21 +150,29 @@ class Manifest:
                 "relation_counts": self.relation_counts or {}}
 
 
-def read_manifest(folder: Path) -> Manifest | None:
-    """The manifest of a dataset folder, None when there is none; errors on other formats."""
+def read_versioned_manifest(folder: Path, expected: str, what: str, fix: str) -> dict | None:
+    """`folder/manifest.json` as a dict, None when absent; a DatasetError when unreadable or of another format."""
     path = Path(folder) / "manifest.json"
     if not path.exists():
         return None
     try:
         data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path} is not a readable dataset manifest ({error}); move it away or use another --out") from None
+        raise DatasetError(f"{path} is not a readable {what} manifest ({error}); move it away or use another --out") from None
     found = data.get("format") if isinstance(data, dict) else None
-    if found != DATASET_FORMAT:
-        raise DatasetError(
-            f"{folder} holds a dataset of format {found!r}, but this version reads and writes {DATASET_FORMAT!r}; "
-            "regenerate it into an empty folder (assistant dataset generate --out NEW_DIR ...)"
-        )
+    if found != expected:
+        raise DatasetError(f"{folder} holds a {what} of format {found!r}, but this version reads and writes "
+                           f"{expected!r}; {fix}")
+    return data
+
+
+def read_manifest(folder: Path) -> Manifest | None:
+    """The manifest of a dataset folder, None when there is none; errors on other formats."""
+    data = read_versioned_manifest(folder, DATASET_FORMAT, "dataset",
+                                   "regenerate it into an empty folder (assistant dataset generate --out NEW_DIR ...)")
+    if data is None:
+        return None
+    path = Path(folder) / "manifest.json"
     try:
         return Manifest(split=data["split"], seed=int(data["seed"]), scenes=int(data["scenes"]), views=int(data["views"]),
                         width=int(data["width"]), height=int(data["height"]), complete=bool(data.get("complete", False)),

@@ -22,7 +22,6 @@ halves the size); `dtype="float32"` stores exactly what the on-the-fly computati
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -32,7 +31,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from assistant.dataset.format import Dataset, write_json_atomic
+from assistant.dataset.format import Dataset, read_versioned_manifest, write_json_atomic
 from assistant.errors import DatasetError, UsageError
 from assistant.models.checkpoint import load_relnet
 from assistant.models.hallucination import Hallucinator, MaskMode
@@ -133,16 +132,7 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
 
 
 def _read_manifest(folder: Path) -> dict | None:
-    path = Path(folder) / "manifest.json"
-    if not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path} is not a readable teacher-cache manifest ({error})") from None
-    if data.get("format") != CACHE_FORMAT:
-        raise DatasetError(f"{folder} holds a cache of format {data.get('format')!r}; this version reads {CACHE_FORMAT!r}")
-    return data
+    return read_versioned_manifest(folder, CACHE_FORMAT, "teacher cache", "rebuild it into an empty folder")
 
 
 class TeacherCache:
