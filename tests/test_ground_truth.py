@@ -11,7 +11,7 @@ from assistant.evaluation.ground_truth import (
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.perception.projection import world_to_pixels
 from assistant.relation import Relation
-from assistant.scene.camera import CameraSettings, named_viewpoints
+from assistant.scene.camera import CameraSettings
 from assistant.scene.relations import ViewerFrame
 from assistant.scene.scene_file import parse_scene
 from assistant.scene.world import TABLE_HEIGHT

@@ -86,7 +86,8 @@ def test_readme_instruction_works_from_the_command_line(tmp_path: Path):
         (("--text", "place the duck inside the book", "--heatmaps", "oracle"), 9, "no place inside the book"),
         (("--text", "place the mug left of the box", "--scene", "missing.json"), 2, "does not exist"),
         (("--wav", "missing.wav"), 2, "missing.wav"),
-        (("--text", "place the mug left of the box", "--heatmaps", "model"), 2, "ships no Spatial-RelNet weights"),
+        (("--text", "place the mug left of the box", "--heatmaps", "model", "--spatial-weights", "none.pt"), 2,
+         "Spatial-RelNet checkpoint none.pt does not exist; train one with: assistant train spatial"),
     ],
 )
 def test_expected_failures_print_one_line_and_exit_non_zero(args, code, message):

@@ -149,6 +149,7 @@ def test_teacher_cache_equals_on_the_fly(tmp_path, tiny_set, dtype, atol):
     assert report["images_made"] == 4 and report["pairs_made"] == sum(map(len, expected_pairs)) > 0
     assert build_teacher_cache(request, progress=False)["images_resumed"] == 4  # resumes, recomputes nothing
     cache = TeacherCache(tmp_path / "cache")
+    assert cache.teacher == "implant" == cache.manifest["teacher"]
     rng = np.random.default_rng(0)
     for image_id, pairs_of_image in zip(dataset.image_ids[:4], expected_pairs):
         record = dataset.record_by_id(image_id)

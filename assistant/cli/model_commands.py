@@ -34,8 +34,7 @@ def _slice_size(text: str | None) -> tuple[int, int] | None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    train = subparsers.add_parser("train", help="train networks").add_subparsers(dest="train_command", metavar="MODEL",
-                                                                                 required=True)
+    train = command_group(subparsers, "train", help="train networks")
     t = train.add_parser("relnet", help="train the RelNet relation classifier (resumable)",
                          description="Train RelNet on the single-relation pairs of a dataset with class-balanced "
                          "batches, SGD and checkpoints every --checkpoint-every steps.")
@@ -73,12 +72,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     cache = subparsers.add_parser("cache", help="precomputed training signals").add_subparsers(
         dest="cache_command", metavar="WHAT", required=True)
+    from assistant.training.teacher_cache import TEACHERS
+
     c = cache.add_parser("teacher", help="RelNet's hallucination posteriors at every grid cell (resumable)")
     c.add_argument("--data", type=Path, required=True, help="dataset folder")
     c.add_argument("--checkpoint", type=Path, required=True, help="frozen RelNet checkpoint")
     c.add_argument("--out", type=Path, required=True, help="cache folder")
+    c.add_argument("--teacher", choices=TEACHERS, default="implant",
+                   help="implant the subject's RelNet features (the paper's method, default) or paste its pixels "
+                   "into the RGB image (the paper's baseline)")
     c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
-                   help="what the subject mask shows while hallucinating (default follow)")
+                   help="what the subject mask shows while hallucinating (default follow; implant only)")
     c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
     c.add_argument("--pairs-per-image", type=int, help="cache at most N (reference, subject) pairs per image")
     c.add_argument("--max-images", type=int, help="only the first N images")
@@ -91,8 +95,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.set_defaults(handler=_cache)
 
     h = subparsers.add_parser("hallucinate", help="image of RelNet's posterior over every implant position",
-                              description="Implant the subject's features at every stride-8 grid cell and draw "
-                              "RelNet's posterior for one relation over the image.")
+                              description="Implant the subject's features (or, with --teacher paste, paste its "
+                              "pixels) at every stride-8 grid cell and draw RelNet's posterior for one relation over "
+                              "the image.")
     h.add_argument("--data", type=Path, required=True, help="dataset folder")
     h.add_argument("--image", required=True, help="image id, e.g. 000003_1")
     h.add_argument("--reference", required=True, help="reference object name")
@@ -100,7 +105,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--relation", required=True, help="relation id: " + ", ".join(r.value for r in Relation))
     h.add_argument("--checkpoint", type=Path, required=True, help="RelNet checkpoint")
     h.add_argument("--out", type=Path, required=True, help="output PNG")
-    h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow")
+    h.add_argument("--teacher", choices=TEACHERS, default="implant",
+                   help="implant features (default) or paste pixels (the paper's baseline)")
+    h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
+                   help="what the subject mask shows while hallucinating (default follow; implant only)")
     h.add_argument("--slice-size", type=_slice_size, help="resample the subject slice to HxW cells")
     h.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     h.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -186,7 +194,7 @@ def _cache(args: argparse.Namespace) -> int:
 
     request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
-                           max_images=args.max_images, dtype=args.dtype, threads=args.threads)
+                           max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher)
     report = build_teacher_cache(request, progress=not args.quiet)
     if args.benchmark:
         report["benchmark"] = benchmark_cache(request, examples=args.benchmark)
@@ -208,8 +216,8 @@ def _hallucinate(args: argparse.Namespace) -> int:
 
     from assistant.dataset.format import Dataset
     from assistant.models.checkpoint import load_relnet
-    from assistant.models.hallucination import Hallucinator, MaskMode
-    from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+    from assistant.models.hallucination import MaskMode
+    from assistant.training.teacher_cache import check_teacher, pair_teacher
 
     try:
         relation = Relation.parse(args.relation)
@@ -227,14 +235,12 @@ def _hallucinate(args: argparse.Namespace) -> int:
             raise UsageError(f"--{role} {name!r} is not visible in image {args.image}; visible: {', '.join(boxes)}")
     if args.reference == args.subject:
         raise UsageError("--reference and --subject must be different objects")
+    check_teacher(args.teacher, MaskMode(args.mask_mode), args.slice_size)
     model, _ = load_relnet(args.checkpoint)
-    cfg = model.config
     rgb_full = dataset.rgb(args.image)
-    subject_box, reference_box = input_boxes([boxes[args.subject], boxes[args.reference]], dataset.manifest.width,
-                                             dataset.manifest.height, cfg)
-    x = encode(resize_rgb(rgb_full, cfg), reference_box, subject_box, cfg)
     t0 = time.perf_counter()
-    field = Hallucinator(model, x, subject_box, MaskMode(args.mask_mode), args.slice_size).field().numpy()
+    field = pair_teacher(model, dataset, record, args.reference, args.subject, args.teacher, MaskMode(args.mask_mode),
+                         args.slice_size).field().numpy()
     seconds = time.perf_counter() - t0
     channel = field[relation.channel]
     height, width = rgb_full.shape[:2]
@@ -252,7 +258,7 @@ def _hallucinate(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.out), overlay):
         raise UsageError(f"could not write {args.out}; check the folder and the .png suffix")
-    summary = {"out": str(args.out), "relation": relation.value, "max": float(channel.max()),
+    summary = {"out": str(args.out), "teacher": args.teacher, "relation": relation.value, "max": float(channel.max()),
                "mean": float(channel.mean()), "argmax_cell": [int(i) for i in np.unravel_index(channel.argmax(), channel.shape)[::-1]],
                "grid": list(channel.shape), "seconds": round(seconds, 2)}
     if args.json:

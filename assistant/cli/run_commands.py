@@ -56,6 +56,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES,
                      help="placement maps: Spatial-RelNet (model), the relation oracle, or auto (model when its "
                      "weights exist)")
+    run.add_argument("--spatial-weights", type=Path, metavar="FILE",
+                     help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
     run.add_argument("--sample-seed", type=int, default=0, help="seed of the placement draw (default 0)")
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
@@ -69,6 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     placements = evaluate.add_parser("placement", help="end-to-end place success per relation over seeded scenes")
     placements.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
     placements.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    placements.add_argument("--spatial-weights", type=Path, metavar="FILE",
+                            help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     placements.add_argument("--first-seed", type=int, default=0)
     placements.add_argument("--json", action="store_true")
@@ -114,7 +118,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         spec, label = default_scene(), "default"
     trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
-                                       seed=args.sample_seed, out=args.out, transcript=transcript,
+                                       spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
                                        gui=args.gui))
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
@@ -134,7 +138,8 @@ def _run(args: argparse.Namespace) -> int:
 def _eval_placement(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
-    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json).to_json()
+    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
+                                 spatial_weights=args.spatial_weights).to_json()
     if args.json:
         print_json(report)
         return 0

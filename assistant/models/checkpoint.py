@@ -31,31 +31,38 @@ from assistant.models.relnet import RelNet, RelNetConfig
 CHECKPOINT_FORMAT = "assistant-relnet-checkpoint/1"
 
 
-def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+RELNET_RETRAIN = "assistant train relnet --data DIR --out DIR"
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any], fmt: str = CHECKPOINT_FORMAT) -> None:
     """Write atomically (a reader or a resumed run never sees a half-written file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save({"format": CHECKPOINT_FORMAT, **payload}, tmp)
+    torch.save({"format": fmt, **payload}, tmp)
     os.replace(tmp, path)
 
 
-def read_checkpoint(path: Path) -> dict[str, Any]:
-    """The raw checkpoint dict, after checking that it is one of ours and of this version."""
+def read_checkpoint(path: Path, fmt: str = CHECKPOINT_FORMAT, what: str = "RelNet",
+                    retrain: str = RELNET_RETRAIN) -> dict[str, Any]:
+    """The raw checkpoint dict, after checking that it is one of ours, of format `fmt`.
+
+    `what` and `retrain` name the network and the command that makes a new file, for messages.
+    """
     path = Path(path)
     if not path.is_file():
-        raise UsageError(f"checkpoint {path} does not exist; train one with: assistant train relnet --data DIR --out DIR")
+        raise UsageError(f"{what} checkpoint {path} does not exist; train one with: {retrain}")
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as error:  # torch raises many types for a corrupt / foreign file
         raise UsageError(f"{path} is not a readable checkpoint ({type(error).__name__}: {error})") from None
     found = data.get("format") if isinstance(data, dict) else None
-    if found != CHECKPOINT_FORMAT:
-        raise UsageError(f"{path} is a checkpoint of format {found!r}, but this version reads {CHECKPOINT_FORMAT!r}; "
-                         "retrain with: assistant train relnet ...")
+    if found != fmt:
+        raise UsageError(f"{path} is a checkpoint of format {found!r}, but this version reads {fmt!r}; "
+                         f"retrain with: {retrain}")
     for key in ("config", "model"):
         if key not in data:
-            raise UsageError(f"{path} lacks the field {key!r}; it is not a complete RelNet checkpoint")
+            raise UsageError(f"{path} lacks the field {key!r}; it is not a complete {what} checkpoint")
     return data
 
 
@@ -82,9 +89,10 @@ def load_relnet(path: Path) -> tuple[RelNet, dict[str, Any]]:
     return model, meta
 
 
-def export_weights(checkpoint: Path, out: Path, half: bool = False) -> None:
+def export_weights(checkpoint: Path, out: Path, half: bool = False, fmt: str = CHECKPOINT_FORMAT,
+                   what: str = "RelNet", retrain: str = RELNET_RETRAIN, extra: dict[str, Any] | None = None) -> None:
     """Weights-only file (model + config + step + metrics), optionally float16 to halve its size."""
-    data = read_checkpoint(checkpoint)
+    data = read_checkpoint(checkpoint, fmt, what, retrain)
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in data["model"].items()}
     save_checkpoint(out, {"config": data["config"], "model": state, "step": data.get("step", 0),
-                          "train": data.get("train"), "metrics": data.get("metrics", [])})
+                          "train": data.get("train"), "metrics": data.get("metrics", []), **(extra or {})}, fmt)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from collections import Counter, defaultdict
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -89,14 +90,16 @@ class PlacementReport:
         }
 
 
-def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int = 0, progress: bool = True) -> PlacementReport:
+def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int = 0, progress: bool = True,
+                        spatial_weights: Path | None = None) -> PlacementReport:
     """Run `count` tasks (seeds first_seed...) through the whole pipeline and collect the outcomes."""
     results = []
     for seed in tqdm(range(first_seed, first_seed + count), desc=f"{robot} places", unit="task", disable=not progress):
         instruction, spec = placement_task(seed)
         started = time.perf_counter()
         try:
-            trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps, seed=seed))
+            trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps,
+                                               spatial_weights=spatial_weights, seed=seed))
         except AssistantError as error:
             results.append(PlacementResult(seed, instruction.relation, False, None,
                                            f"{type(error).__name__}: {error}", time.perf_counter() - started))

@@ -25,9 +25,12 @@ class TrialImages:
     after: np.ndarray
 
 
-def heatmap_overlay(rgb: np.ndarray, heatmap: np.ndarray, alpha: float = 0.55) -> np.ndarray:
-    """The heatmap in the JET colour map blended over the image where it is non-zero (RGB in, RGB out)."""
-    peak = float(heatmap.max())
+def heatmap_overlay(rgb: np.ndarray, heatmap: np.ndarray, alpha: float = 0.55, peak: float | None = None) -> np.ndarray:
+    """The heatmap in the JET colour map blended over the image where it is non-zero (RGB in, RGB out).
+
+    Colours span [0, peak]; by default peak is the map's maximum (pass 1.0 to show probabilities as they are).
+    """
+    peak = float(heatmap.max()) if peak is None else float(peak)
     if peak <= 0:
         return rgb.copy()
     colours = cv2.applyColorMap(np.uint8(np.clip(heatmap / peak, 0, 1) * 255), cv2.COLORMAP_JET)[..., ::-1]

@@ -59,6 +59,8 @@ class RunRequest:
     scene_label: str
     robot: str = "panda"
     heatmaps: str = "auto"
+    spatial_weights: Path | None = None
+    """Spatial-RelNet weights for "model"/"auto" (None: the shipped ones)."""
     seed: int = 0
     out: Path | None = None
     transcript: str | None = None
@@ -97,18 +99,25 @@ def held_object_for(instruction: Instruction, scene: SceneSpec) -> str:
     return instruction.subject
 
 
-def make_provider(kind: str, world: World) -> tuple[HeatmapProvider, list[str]]:
+def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple[HeatmapProvider, list[str]]:
     """The heatmap provider for --heatmaps, with notes for the user.
 
-    "auto" is meant to pick Spatial-RelNet once its weights ship with the package; this version
-    has none yet, so "auto" uses the oracle (and says so) and "model" is refused.
+    "model" is Spatial-RelNet (the shipped weights, or `weights`); "oracle" the relation oracle's
+    dense map (knows the 3-D scene: an upper bound); "auto" is the model when its weights load,
+    else the oracle, and says so.
     """
     if kind not in HEATMAP_CHOICES:
         raise UsageError(f"--heatmaps {kind!r}: choose one of {', '.join(HEATMAP_CHOICES)}")
-    if kind == "model":
-        raise UsageError("this version ships no Spatial-RelNet weights yet; use --heatmaps oracle (or auto)")
-    notes = [] if kind == "oracle" else ["no Spatial-RelNet weights ship with this version yet: using the oracle's heatmaps"]
-    return OracleHeatmaps(world), notes
+    if kind == "oracle":
+        return OracleHeatmaps(world), []
+    from assistant.placement.spatial_heatmaps import SpatialRelNetHeatmaps
+
+    try:
+        return SpatialRelNetHeatmaps(weights), []
+    except UsageError as error:
+        if kind == "model":
+            raise
+        return OracleHeatmaps(world), [f"Spatial-RelNet weights unusable ({error}): using the oracle's heatmaps"]
 
 
 def run_instruction(request: RunRequest) -> Trial:
@@ -141,7 +150,7 @@ def run_instruction(request: RunRequest) -> Trial:
         reference_box = visible[instruction.reference][0]
         stage("perception")
 
-        provider, notes = make_provider(request.heatmaps, world)
+        provider, notes = make_provider(request.heatmaps, world, request.spatial_weights)
         heatmaps = provider.predict(observation, instruction.reference, reference_box)
         stage("heatmaps")
 

@@ -102,11 +102,11 @@ class PairDataset:
         subject, reference, label = example.subject_box, example.reference_box, example.label
         if rng is not None and rng.random() < 0.5:
             rgb = rgb[:, ::-1]
-            subject, reference = _flip_box(subject, self.config.width), _flip_box(reference, self.config.width)
+            subject, reference = flip_box(subject, self.config.width), flip_box(reference, self.config.width)
             label = int(FLIP_LABEL[label])
         image = rgb_channels(np.ascontiguousarray(rgb), self.config)
         if rng is not None and self.config.spec.uses_image:
-            image = _jitter(image, rng)
+            image = jitter(image, rng)
         channels = np.concatenate([image, attention_mask(reference, self.config)[None],
                                    attention_mask(subject, self.config)[None]], axis=0)
         return torch.from_numpy(channels), label
@@ -116,11 +116,12 @@ class PairDataset:
         return torch.stack([x for x, _ in items]), torch.tensor([y for _, y in items], dtype=torch.int64)
 
 
-def _flip_box(box: Box, width: int) -> Box:
+def flip_box(box: Box, width: int) -> Box:
+    """The box mirrored left-right in an image `width` pixels wide."""
     return Box(width - box.u1, box.v0, width - box.u0, box.v1)
 
 
-def _jitter(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def jitter(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Brightness / contrast / colour gain on the normalised image (applied around the mean)."""
     brightness, contrast = rng.uniform(0.8, 1.2, size=2)
     gain = rng.uniform(0.95, 1.05, size=(3, 1, 1))

@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import math
 import random
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,10 +35,11 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
-from assistant.models.checkpoint import read_checkpoint, save_checkpoint
+from assistant.models.checkpoint import CHECKPOINT_FORMAT, read_checkpoint
 from assistant.models.relnet import RelNet, RelNetConfig, load_torchvision_init
 from assistant.training.pairs import BalancedSampler, PairDataset
 from assistant.training.relnet_eval import evaluate
+from assistant.training.run_state import rng_state, save_step, set_rng_state
 
 
 @dataclass(frozen=True)
@@ -98,16 +98,6 @@ def lr_factor(step: int, warmup: int, total: int) -> float:
     return 0.5 * (1.0 + math.cos(math.pi * min(step - warmup, span) / span))
 
 
-def _rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-
-
-def _set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
-
-
 def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = True,
                  pairs: PairDataset | None = None, val_pairs: PairDataset | None = None,
                  stop_at: int | None = None) -> TrainResult:
@@ -154,7 +144,7 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         step, metrics = int(state["step"]), list(state.get("metrics", []))
-        _set_rng_state(state["rng"])
+        set_rng_state(state["rng"])
     elif last.exists():
         raise UsageError(f"{out} already holds a training run ({last}); pass --resume to continue it or use another --out")
 
@@ -208,12 +198,7 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
 
 
 def _save(out: Path, step: int, model, optimizer, scheduler, config: TrainConfig, metrics: list[dict]) -> None:
-    path = out / f"step_{step:06d}.pt"
-    save_checkpoint(path, {"config": config.model_config.to_json(), "model": model.state_dict(), "step": step,
-                           "train": config.to_json(), "optimizer": optimizer.state_dict(),
-                           "scheduler": scheduler.state_dict(), "rng": _rng_state(), "metrics": metrics})
-    tmp = out / "last.pt.tmp"
-    shutil.copyfile(path, tmp)
-    tmp.replace(out / "last.pt")
-    for old in sorted(out.glob("step_*.pt"))[:-config.keep] if config.keep > 0 else []:
-        old.unlink()
+    save_step(out, step, {"config": config.model_config.to_json(), "model": model.state_dict(), "step": step,
+                          "train": config.to_json(), "optimizer": optimizer.state_dict(),
+                          "scheduler": scheduler.state_dict(), "rng": rng_state(), "metrics": metrics},
+              CHECKPOINT_FORMAT, config.keep)

@@ -7,14 +7,19 @@ RelNet's head (and, in the default FOLLOW mask mode, its stem) for every sample.
 
 Layout of a cache folder (format "assistant-teacher-cache/1"):
 
-    manifest.json          format, checkpoint (path, step, config), mask mode, slice size, grid,
-                           dtype, the dataset folder, images done, complete flag
+    manifest.json          format, checkpoint (path, step, config), teacher, mask mode, slice size,
+                           grid, dtype, the dataset folder, images done, complete flag
     fields/<image_id>.npz  fields (P, 6, Hf, Wf) in `dtype`, references (P,) and subjects (P,)
                            object names; pair p is "subject p implanted for reference p"
 
 Which pairs: every ordered pair (reference, subject) of distinct visible objects of the image,
 or at most `pairs_per_image` of them (a seeded choice, for a cheaper cache). An image's file is
 written atomically once all its pairs are done, so an interrupted build resumes where it stopped.
+
+Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's features) or
+"paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
+subject mask always follows, and it has no slice). A manifest without the key predates the
+choice and means "implant".
 
 Precision: float16 by default (fields are probabilities; the rounding error is below 5e-4 and
 halves the size); `dtype="float32"` stores exactly what the on-the-fly computation gives.
@@ -35,10 +40,14 @@ from assistant.dataset.format import Dataset, read_versioned_manifest, write_jso
 from assistant.errors import DatasetError, UsageError
 from assistant.models.checkpoint import load_relnet
 from assistant.models.hallucination import Hallucinator, MaskMode
+from assistant.models.paste import Paster, subject_pixels
 from assistant.models.relnet import RelNet
 from assistant.models.relnet_input import encode, input_boxes, resize_rgb
 
 CACHE_FORMAT = "assistant-teacher-cache/1"
+TEACHERS = ("implant", "paste")
+_MANIFEST_DEFAULTS = {"teacher": "implant"}
+"""Values of manifest keys added after format /1 was fixed, for manifests written before them."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +63,7 @@ class CacheRequest:
     seed: int = 0
     threads: int = 2
     batch: int = 96
+    teacher: str = "implant"
 
 
 def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
@@ -66,18 +76,47 @@ def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
     return pairs
 
 
+def check_teacher(teacher: str, mask_mode: MaskMode, slice_size: tuple[int, int] | None) -> None:
+    """UsageError for an unknown teacher or implant-only settings given to the paste teacher."""
+    if teacher not in TEACHERS:
+        raise UsageError(f"teacher {teacher!r}: use one of {', '.join(TEACHERS)}")
+    if teacher == "paste" and (MaskMode(mask_mode) is not MaskMode.FOLLOW or slice_size is not None):
+        raise UsageError("--mask-mode and --slice-size belong to the implant teacher; the paste teacher always "
+                         "moves the subject mask with the pasted pixels (leave them at their defaults)")
+
+
+def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subject: str, teacher: str = "implant",
+                 mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None, batch: int = 96,
+                 rgb: np.ndarray | None = None, segmentation: np.ndarray | None = None) -> Hallucinator | Paster:
+    """The posterior source of one (image, reference, subject): implant features or paste pixels.
+
+    `rgb` (at input resolution) and `segmentation` may be passed in to share them across pairs.
+    """
+    cfg = model.config
+    rgb = resize_rgb(dataset.rgb(record.image_id), cfg) if rgb is None else rgb
+    names = [o.name for o in record.objects]
+    boxes = {o.name: o.box for o in record.objects}
+    subject_box, reference_box = input_boxes([boxes[subject], boxes[reference]], dataset.manifest.width,
+                                             dataset.manifest.height, cfg)
+    if teacher == "paste":
+        segmentation = dataset.segmentation(record.image_id) if segmentation is None else segmentation
+        pixels = subject_pixels(segmentation, names.index(subject) + 1, subject_box, cfg)
+        return Paster(model, rgb, pixels, subject_box, reference_box, batch=batch)
+    x = encode(rgb, reference_box, subject_box, cfg)
+    return Hallucinator(model, x, subject_box, mask_mode, slice_size, batch=batch)
+
+
 def image_fields(model: RelNet, dataset: Dataset, record, pairs: list[tuple[str, str]], mask_mode: MaskMode,
-                 slice_size: tuple[int, int] | None, batch: int = 96) -> np.ndarray:
-    """(P, 6, Hf, Wf) float32 fields of the given pairs of one image."""
+                 slice_size: tuple[int, int] | None, batch: int = 96, teacher: str = "implant") -> np.ndarray:
+    """(P, 6, Hf, Wf) float32 fields of the given pairs of one image, from the implant or paste teacher."""
+    check_teacher(teacher, mask_mode, slice_size)
     cfg = model.config
     rgb = resize_rgb(dataset.rgb(record.image_id), cfg)
-    boxes = {o.name: o.box for o in record.objects}
+    segmentation = dataset.segmentation(record.image_id) if teacher == "paste" else None
     out = []
     for reference, subject in pairs:
-        subject_box, reference_box = input_boxes([boxes[subject], boxes[reference]], dataset.manifest.width,
-                                                 dataset.manifest.height, cfg)
-        x = encode(rgb, reference_box, subject_box, cfg)
-        out.append(Hallucinator(model, x, subject_box, mask_mode, slice_size, batch=batch).field().numpy())
+        out.append(pair_teacher(model, dataset, record, reference, subject, teacher, mask_mode, slice_size, batch,
+                                rgb=rgb, segmentation=segmentation).field().numpy())
     hf, wf = cfg.feature_size
     return np.stack(out) if out else np.zeros((0, 6, hf, wf), np.float32)
 
@@ -87,21 +126,23 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
     torch.set_num_threads(max(1, request.threads))
     if request.dtype not in ("float16", "float32"):
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
+    check_teacher(request.teacher, request.mask_mode, request.slice_size)
     dataset = Dataset(request.data)
     model, meta = load_relnet(request.checkpoint)
     out = Path(request.out)
     (out / "fields").mkdir(parents=True, exist_ok=True)
     manifest = {
         "format": CACHE_FORMAT, "checkpoint": str(request.checkpoint), "checkpoint_step": meta.get("step"),
-        "relnet": model.config.to_json(), "mask_mode": MaskMode(request.mask_mode).value,
+        "relnet": model.config.to_json(), "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
         "slice_size": list(request.slice_size) if request.slice_size else None,
         "grid": list(model.config.feature_size), "dtype": request.dtype, "data": str(request.data),
         "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
     }
     old = _read_manifest(out)
     if old is not None:
-        differ = [k for k in ("checkpoint", "checkpoint_step", "relnet", "mask_mode", "slice_size", "dtype", "data",
-                              "pairs_per_image", "seed") if old.get(k) != manifest[k]]
+        keys = ("checkpoint", "checkpoint_step", "relnet", "teacher", "mask_mode", "slice_size", "dtype", "data",
+                "pairs_per_image", "seed")
+        differ = [k for k in keys if old.get(k, _MANIFEST_DEFAULTS.get(k)) != manifest[k]]
         if differ:
             raise UsageError(f"{out} holds a teacher cache made with other settings ({', '.join(differ)}); "
                              "use another --out or delete it")
@@ -116,7 +157,8 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
             continue
         record = dataset.record_by_id(image_id)
         pairs = image_pairs(record, request.pairs_per_image, request.seed)
-        fields = image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch)
+        fields = image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
+                              request.teacher)
         tmp = path.with_name(path.stem + ".tmp.npz")
         np.savez(tmp, fields=fields.astype(request.dtype), references=np.array([r for r, _ in pairs], dtype=str),
                  subjects=np.array([s for _, s in pairs], dtype=str))
@@ -126,8 +168,9 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
     seconds = time.perf_counter() - t0
     complete = bool(dataset.manifest.complete) and not request.max_images
     write_json_atomic(out / "manifest.json", {**manifest, "images": made + resumed, "complete": complete})
-    return {"out": str(out), "images_made": made, "images_resumed": resumed, "pairs_made": pairs_total,
-            "seconds": round(seconds, 2), "seconds_per_pair": round(seconds / pairs_total, 4) if pairs_total else None,
+    return {"out": str(out), "teacher": request.teacher, "images_made": made, "images_resumed": resumed,
+            "pairs_made": pairs_total, "seconds": round(seconds, 2),
+            "seconds_per_pair": round(seconds / pairs_total, 4) if pairs_total else None,
             "complete": complete}
 
 
@@ -146,6 +189,11 @@ class TeacherCache:
         self.manifest = manifest
         self._loaded: dict[str, tuple[np.ndarray, dict[tuple[str, str], int]]] = {}
 
+    @property
+    def teacher(self) -> str:
+        """"implant" or "paste": which teacher computed the fields (older caches: implant)."""
+        return self.manifest.get("teacher", _MANIFEST_DEFAULTS["teacher"])
+
     def _image(self, image_id: str):
         if image_id not in self._loaded:
             path = self.folder / "fields" / f"{image_id}.npz"
@@ -155,6 +203,16 @@ class TeacherCache:
                 index = {(r, s): i for i, (r, s) in enumerate(zip(data["references"].tolist(), data["subjects"].tolist()))}
                 self._loaded[image_id] = (data["fields"], index)
         return self._loaded[image_id]
+
+    def entries(self) -> list[tuple[str, str, str]]:
+        """Every cached (image_id, reference, subject), in image order."""
+        out = []
+        for path in sorted((self.folder / "fields").glob("*.npz")):
+            if path.name.endswith(".tmp.npz"):
+                continue
+            with np.load(path) as data:
+                out.extend((path.stem, str(r), str(s)) for r, s in zip(data["references"], data["subjects"]))
+        return out
 
     def field(self, image_id: str, reference: str, subject: str) -> np.ndarray:
         fields, index = self._image(image_id)
@@ -177,7 +235,7 @@ def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example:
 
     Mirrors Spatial-RelNet training: for each of `examples` random cached (image, reference,
     subject), `cells_per_example` random cells (the paper: 20 samples x 6 maps = 120), computed
-    in one batch with the same frozen RelNet and mask mode as the cache, and read from the cache.
+    in one batch with the same frozen RelNet, teacher and mask mode as the cache, and read from it.
     """
     torch.set_num_threads(max(1, request.threads))
     cache = TeacherCache(request.out)
@@ -202,14 +260,12 @@ def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example:
     for image_id, reference, subject in chosen:
         cells = np.stack([rng.integers(0, wf, cells_per_example), rng.integers(0, hf, cells_per_example)], axis=1)
         record = dataset.record_by_id(image_id)
-        boxes = {o.name: o.box for o in record.objects}
         t0 = time.perf_counter()
-        rgb = resize_rgb(dataset.rgb(image_id), cfg)
-        sb, rb = input_boxes([boxes[subject], boxes[reference]], dataset.manifest.width, dataset.manifest.height, cfg)
-        hallucinator = Hallucinator(model, encode(rgb, rb, sb, cfg), sb, MaskMode(cache.manifest["mask_mode"]),
-                                    tuple(cache.manifest["slice_size"]) if cache.manifest["slice_size"] else None,
-                                    batch=request.batch)
-        live = hallucinator.posteriors(torch.from_numpy(cells)).numpy()
+        teacher = pair_teacher(model, dataset, record, reference, subject, cache.teacher,
+                               MaskMode(cache.manifest["mask_mode"]),
+                               tuple(cache.manifest["slice_size"]) if cache.manifest["slice_size"] else None,
+                               batch=request.batch)
+        live = teacher.posteriors(torch.from_numpy(cells)).numpy()
         live_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         fresh = TeacherCache(request.out)  # cold: includes opening the image's .npz
@@ -220,4 +276,4 @@ def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example:
     return {"examples": len(chosen), "cells_per_example": cells_per_example,
             "on_the_fly_ms_per_location": round(1e3 * live_s / n, 4), "cached_ms_per_location": round(1e3 * cached_s / n, 5),
             "speedup": round(live_s / max(cached_s, 1e-12), 1), "max_abs_difference": worst,
-            "mask_mode": cache.manifest["mask_mode"]}
+            "mask_mode": cache.manifest["mask_mode"], "teacher": cache.teacher}

@@ -1,0 +1,204 @@
+"""Spatial-RelNet commands: `train spatial`, `eval spatial`, `bench spatial`, `export spatial`.
+
+    assistant cache teacher --data data/train --checkpoint runs/relnet_full/last.pt --out cache/implant \
+        --pairs-per-image 1 --max-images 1500
+    assistant train spatial --data data/train --cache cache/implant --val data/val --val-cache cache/val_implant \
+        --out runs/spatial --steps 3000
+    assistant eval spatial --data data/test --checkpoint Ours=runs/spatial/last.pt --json --markdown table.md \
+        --figure fig5.png
+    assistant bench spatial --json
+    assistant export spatial --checkpoint runs/spatial/last.pt      # -> the shipped weights
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from assistant.cli.groups import command_group
+from assistant.cli.output import print_json
+from assistant.errors import UsageError
+
+
+def _labelled(text: str) -> tuple[str, Path]:
+    label, sep, path = text.partition("=")
+    if not sep or not label or not path:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=PATH, e.g. Ours=runs/spatial/last.pt")
+    return label, Path(path)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    train = command_group(subparsers, "train", help="train networks")
+    t = train.add_parser("spatial", help="train Spatial-RelNet from a teacher cache (resumable)",
+                         description="Train Spatial-RelNet with no pixel labels: the loss compares its maps with "
+                         "the frozen RelNet's cached verdicts at pixels sampled from the maps (the paper), or at "
+                         "every pixel (--loss dense).")
+    t.add_argument("--data", type=Path, required=True, help="training dataset folder")
+    t.add_argument("--cache", type=Path, required=True, help="teacher cache of that dataset (assistant cache teacher)")
+    t.add_argument("--val", type=Path, help="validation dataset folder")
+    t.add_argument("--val-cache", type=Path, help="teacher cache of the validation dataset")
+    t.add_argument("--out", type=Path, required=True, help="checkpoint folder")
+    t.add_argument("--loss", choices=("sampled", "dense"), default="sampled",
+                   help="sampled: 20 pixels per map as in the paper (default); dense: every pixel (ablation)")
+    t.add_argument("--steps", type=int, default=3000, help="optimizer steps (default 3000)")
+    t.add_argument("--batch", type=int, default=16, help="images per step (default 16)")
+    t.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3, the paper's)")
+    t.add_argument("--samples-per-map", type=int, default=20, help="pixels sampled per map (default 20)")
+    t.add_argument("--sobel-weight", type=float, default=0.01, help="weight of the Sobel smoothness term (default 0.01)")
+    t.add_argument("--uniform-mix", type=float, default=0.0, help="share of uniformly drawn samples (default 0)")
+    t.add_argument("--checkpoint-every", type=int, default=250, help="steps between checkpoints (default 250)")
+    t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
+    t.add_argument("--max-examples", type=int, help="train on the first N cached examples only")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t.add_argument("--stop-at", type=int, help="stop this invocation after step N")
+    t.add_argument("--json", action="store_true", help="print the result as JSON")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(handler=_train)
+
+    evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
+    e = evaluate.add_parser("spatial", help="placement maps against the test split's annotators (Table II)",
+                            description="Compare each method's maps with the synthetic annotators' distributions of "
+                            "a test split: IoU at 0.25/0.5/0.75, mode and centroid distance, KL, JS, Kruskal-Wallis.")
+    e.add_argument("--data", type=Path, required=True, help="test dataset folder (with ground truth)")
+    e.add_argument("--checkpoint", type=_labelled, action="append", metavar="LABEL=PATH",
+                   help="a Spatial-RelNet checkpoint to evaluate (repeatable); default: the shipped weights")
+    e.add_argument("--no-uniform", action="store_true", help="leave out the uniform-map reference")
+    e.add_argument("--no-oracle", action="store_true", help="leave out the oracle-region upper bound")
+    e.add_argument("--limit", type=int, help="only the first N ground-truth images")
+    e.add_argument("--seed", type=int, default=0, help="seed of the metric samples (default 0)")
+    e.add_argument("--markdown", type=Path, help="write the tables (Markdown) to this file")
+    e.add_argument("--figure", type=Path, help="write a Fig. 5 style grid (PNG) of the first checkpoint's maps")
+    e.add_argument("--figure-rows", type=int, default=6, help="scenes in the figure (default 6)")
+    e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    e.add_argument("--json", action="store_true", help="print the results as JSON")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(handler=_eval)
+
+    bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
+    b = bench.add_parser("spatial", help="Spatial-RelNet latency and throughput on CPU",
+                         description="Time camera image + reference box -> six camera-resolution maps, by stage.")
+    b.add_argument("--checkpoint", type=Path, help="weights to time (default: the shipped weights)")
+    b.add_argument("--repeats", type=int, default=50, help="timed runs (default 50)")
+    b.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    b.add_argument("--json", action="store_true", help="print the report as JSON")
+    b.set_defaults(handler=_bench)
+
+    export = command_group(subparsers, "export", "write weights-only files")
+    x = export.add_parser("spatial", help="weights-only Spatial-RelNet file (default: the shipped weights)")
+    x.add_argument("--checkpoint", type=Path, required=True, help="training checkpoint")
+    x.add_argument("--out", type=Path, help="output file (default: the package's shipped weights)")
+    x.add_argument("--float32", action="store_true", help="keep float32 (default float16, half the size)")
+    x.set_defaults(handler=_export)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from assistant.training.spatial_training import SpatialTrainConfig, train_spatial
+
+    if (args.val is None) != (args.val_cache is None):
+        raise UsageError("--val and --val-cache go together: give both or neither")
+    config = SpatialTrainConfig(data=str(args.data), cache=str(args.cache), out=str(args.out),
+                                val=str(args.val) if args.val else None,
+                                val_cache=str(args.val_cache) if args.val_cache else None, loss=args.loss,
+                                steps=args.steps, batch=args.batch, lr=args.lr, samples_per_map=args.samples_per_map,
+                                sobel_weight=args.sobel_weight, uniform_mix=args.uniform_mix,
+                                checkpoint_every=args.checkpoint_every, seed=args.seed, threads=args.threads,
+                                augment=not args.no_augment, max_examples=args.max_examples)
+    result = train_spatial(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
+    report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),
+              "images_per_second": round(result.images_per_second, 2), "last_loss": result.last_loss,
+              "examples": result.examples, "val": result.metrics[-1] if result.metrics else None}
+    if args.json:
+        print_json(report)
+    else:
+        print(f"{result.checkpoint}: step {result.step}, {result.images_per_second:.1f} img/s, "
+              f"last loss {result.last_loss:.4f}, {result.examples} examples")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from assistant.dataset.format import Dataset
+    from assistant.evaluation.spatial_eval import ModelMaps, OracleRegionMaps, UniformMaps, evaluate_spatial
+    from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
+    from assistant.models.spatial_weights import load_spatial_relnet
+
+    torch.set_num_threads(max(1, args.threads))
+    dataset = Dataset(args.data)
+    sources, loaded = [], []
+    for label, path in args.checkpoint or [("Spatial-RelNet (shipped)", None)]:
+        model, meta = load_spatial_relnet(path)
+        sources.append(ModelMaps(label, model))
+        loaded.append({"label": label, "path": meta["path"], "step": meta.get("step"),
+                       "loss": (meta.get("train") or {}).get("loss"), "cache": (meta.get("train") or {}).get("cache")})
+    if not args.no_uniform:
+        sources.append(UniformMaps())
+    if not args.no_oracle:
+        sources.append(OracleRegionMaps())
+    t0 = time.perf_counter()
+    evaluation = evaluate_spatial(dataset, sources, limit=args.limit, seed=args.seed, progress=not args.quiet)
+    seconds = time.perf_counter() - t0
+    comparison = comparison_markdown(evaluation.results)
+    tables = table_markdown(evaluation.results)
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(f"Placement maps on {args.data}: {evaluation.images} images, {evaluation.cases} "
+                                 f"cases ({evaluation.skipped_empty} without annotations skipped).\n\n"
+                                 f"{comparison}\n\n{tables}\n")
+    if args.figure:
+        _write_figure(args.figure, dataset, sources[0], args.figure_rows, args.limit)
+    if args.json:
+        print_json({"data": str(args.data), "images": evaluation.images, "cases": evaluation.cases,
+                    "skipped_empty": evaluation.skipped_empty, "seconds": round(seconds, 1), "models": loaded,
+                    "results": {name: agg.to_json() for name, agg in evaluation.results.items()},
+                    "markdown": comparison})
+    else:
+        print(f"{evaluation.images} images, {evaluation.cases} cases ({evaluation.skipped_empty} empty skipped), "
+              f"{seconds:.0f} s")
+        print(comparison)
+    return 0
+
+
+def _write_figure(path: Path, dataset, source, rows: int, limit: int | None) -> None:
+    import cv2
+
+    from assistant.evaluation.figures import FigureRow, figure_grid
+
+    ids = [r.image_id for r in dataset.records() if r.has_ground_truth][:limit]
+    step = max(1, len(ids) // max(rows, 1))
+    figure_rows = []
+    for image_id in ids[::step][:rows]:
+        record = dataset.record_by_id(image_id)
+        _, reference, _ = record.primary
+        rgb = dataset.rgb(image_id)
+        maps = source.maps(rgb, record, reference, dataset.ground_truth(image_id))
+        figure_rows.append(FigureRow(rgb, record.object(reference).box, maps, f"{image_id}: {reference}"))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(figure_grid(figure_rows), cv2.COLOR_RGB2BGR))
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from assistant.models.spatial_bench import bench_spatial
+    from assistant.models.spatial_weights import load_spatial_relnet
+
+    if args.repeats <= 0:
+        raise UsageError("--repeats must be positive")
+    model, meta = load_spatial_relnet(args.checkpoint)
+    report = {"weights": meta["path"], **bench_spatial(model, repeats=args.repeats, threads=args.threads)}
+    if args.json:
+        print_json(report)
+    else:
+        for key, value in report.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from assistant.models.spatial_weights import SHIPPED_WEIGHTS, export_spatial
+
+    out = export_spatial(args.checkpoint, args.out or SHIPPED_WEIGHTS, half=not args.float32)
+    print(f"{out}: {out.stat().st_size / 1e6:.1f} MB")
+    return 0

@@ -1,0 +1,105 @@
+"""The paper's evaluation of placement maps: every method against the test split's annotators.
+
+Cases. For every test image, every reference that has ground truth (all visible objects) and
+every relation whose pooled annotator distribution is not empty (nobody sprays "inside" a plate),
+a method predicts six maps from the image and the reference box; the map of that relation is
+compared with the distribution (`spatial_metrics.compare`) at the dataset's resolution (320 x 240;
+network maps are upsampled bilinearly). Cases without sprayed points are counted, not scored.
+
+Methods (`MapSource`): a Spatial-RelNet checkpoint (ours, the dense-distillation ablation and the
+paste baseline are all such checkpoints), the uniform map (a floor), and the oracle region itself
+(`OracleRegionMaps`: the scores the annotators sprayed into, an upper bound of what a map can
+reach against sprayed points). Every method sees the same random draws per case (the generator is
+seeded by (seed, image, reference, relation)), so differences are the maps', not the dice's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from assistant.dataset.format import Dataset, ImageRecord
+from assistant.errors import DatasetError
+from assistant.evaluation.ground_truth import ImageGroundTruth
+from assistant.evaluation.spatial_metrics import Aggregate, compare
+from assistant.models.spatial_relnet import SpatialRelNet, predict_maps
+from assistant.relation import Relation
+
+
+class MapSource(Protocol):
+    """A placement-map method under evaluation."""
+
+    name: str
+
+    def maps(self, rgb: np.ndarray, record: ImageRecord, reference: str, truth: ImageGroundTruth) -> np.ndarray:
+        """float32 (6, H, W) maps at the dataset's resolution."""
+        ...
+
+
+@dataclass
+class ModelMaps:
+    name: str
+    model: SpatialRelNet
+
+    def maps(self, rgb, record, reference, truth):
+        return predict_maps(self.model, rgb, record.object(reference).box)
+
+
+@dataclass
+class UniformMaps:
+    name: str = "Uniform"
+
+    def maps(self, rgb, record, reference, truth):
+        return np.ones((len(Relation),) + rgb.shape[:2], np.float32)
+
+
+@dataclass
+class OracleRegionMaps:
+    """The oracle's scores above 0.5 rescaled to (0, 1], as `placement.heatmaps.OracleHeatmaps`."""
+
+    name: str = "Oracle region"
+
+    def maps(self, rgb, record, reference, truth):
+        scores = truth.scores[truth.references.index(reference)].astype(np.float32) / 255.0
+        return np.clip((scores - 0.5) * 2.0, 0.0, 1.0)
+
+
+@dataclass
+class SpatialEvaluation:
+    results: dict[str, Aggregate]
+    cases: int
+    skipped_empty: int
+    images: int
+
+
+def evaluate_spatial(dataset: Dataset, sources: list[MapSource], limit: int | None = None, seed: int = 0,
+                     progress: bool = True) -> SpatialEvaluation:
+    """Score every source on the first `limit` ground-truth images (all when None)."""
+    ids = [r.image_id for r in dataset.records() if r.has_ground_truth]
+    if not ids:
+        raise DatasetError(f"{dataset.folder} has no ground truth; evaluate on a test split generated with it "
+                           "(assistant dataset generate --split test ...)")
+    ids = ids[:limit] if limit else ids
+    results = {source.name: Aggregate() for source in sources}
+    cases = skipped = 0
+    for image_index, image_id in enumerate(tqdm(ids, desc="eval spatial", unit="img", disable=not progress,
+                                                dynamic_ncols=True)):
+        record = dataset.record_by_id(image_id)
+        truth = dataset.ground_truth(image_id)
+        rgb = dataset.rgb(image_id)
+        for slot, reference in enumerate(truth.references):
+            targets = {r: truth.distribution(reference, r) for r in Relation}
+            present = [r for r, d in targets.items() if d.sum() > 0]
+            skipped += len(Relation) - len(present)
+            if not present:
+                continue
+            cases += len(present)
+            for source in sources:
+                maps = source.maps(rgb, record, reference, truth)
+                for relation in present:
+                    rng = np.random.default_rng([seed, image_index, slot, relation.channel])
+                    results[source.name].add(relation, compare(maps[relation.channel], targets[relation], rng))
+    return SpatialEvaluation(results, cases, skipped, len(ids))
