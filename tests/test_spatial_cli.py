@@ -1,0 +1,71 @@
+"""`eval spatial`, `bench spatial`, `export spatial` end to end on a one-scene test split."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+import torch
+
+from assistant.cli import main
+from assistant.dataset.generate import GenerationRequest, generate_dataset
+from assistant.models.checkpoint import save_checkpoint
+from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
+from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT
+
+
+@pytest.fixture(scope="module")
+def test_split(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("test_split")
+    generate_dataset(GenerationRequest(out=out, split="test", scenes=1, views=1, seed=3, workers=1), progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    torch.manual_seed(0)
+    model = SpatialRelNet(SpatialRelNetConfig(width_multiplier=0.25))
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_checkpoint(path, {"config": model.config.to_json(), "model": model.state_dict(), "step": 3},
+                    SPATIAL_CHECKPOINT_FORMAT)
+    return path
+
+
+@pytest.mark.slow
+def test_eval_spatial_scores_every_method_and_writes_table_and_figure(tmp_path, test_split, tiny_checkpoint, capsys):
+    md, fig = tmp_path / "table.md", tmp_path / "fig.png"
+    code = main(["eval", "spatial", "--data", str(test_split), "--checkpoint", f"Tiny={tiny_checkpoint}", "--json",
+                 "--quiet", "--markdown", str(md), "--figure", str(fig), "--figure-rows", "1", "--threads", "1"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["results"]) == {"Tiny", "Uniform", "Oracle region"}
+    assert report["cases"] > 0 and report["images"] == 1
+    oracle, uniform = report["results"]["Oracle region"]["mean"], report["results"]["Uniform"]["mean"]
+    # the region the annotators sprayed into is far closer to their distribution than a flat map
+    assert oracle["iou_50"] > uniform["iou_50"] and oracle["js"] < uniform["js"]
+    assert uniform["iou_25"] < 0.2  # a flat map thresholds to the whole image
+    text = md.read_text()
+    assert "| Method |" in text and "**Tiny**" in text and "| IoU 0.25 |" in text
+    image = cv2.imread(str(fig))
+    assert image is not None and image.shape[1] > 7 * 320  # input + six maps side by side
+
+
+def test_bench_and_export(tmp_path, tiny_checkpoint, capsys):
+    assert main(["bench", "spatial", "--checkpoint", str(tiny_checkpoint), "--repeats", "3", "--threads", "1",
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["camera_size"] == [320, 240] and report["stages"]["total"]["median_ms"] > 0
+    out = tmp_path / "w.pt"
+    assert main(["export", "spatial", "--checkpoint", str(tiny_checkpoint), "--out", str(out)]) == 0
+    assert out.stat().st_size < tiny_checkpoint.stat().st_size  # float16
+
+
+def test_eval_spatial_refuses_a_split_without_ground_truth(tmp_path, tiny_checkpoint, capsys):
+    data = tmp_path / "train"
+    generate_dataset(GenerationRequest(out=data, split="train", scenes=1, views=1, seed=4, workers=1, width=96,
+                                       height=72), progress=False)
+    code = main(["eval", "spatial", "--data", str(data), "--checkpoint", f"T={tiny_checkpoint}", "--quiet"])
+    assert code == 3
+    assert "has no ground truth" in capsys.readouterr().err
