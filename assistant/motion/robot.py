@@ -246,13 +246,17 @@ class Robot:
         for name, value in profile.fixed_joints.items():
             if name in self.joint_index:
                 p.resetJointState(self.body, self.joint_index[name], value, physicsClientId=self.client)
-        # joints that are neither planned nor gripper nor fixed by the profile stay where they are
+        # joints that are neither planned nor gripper (the profile's fixed ones, the rest at 0) stay
+        # where they are: position control with at least 500, or the URDF's effort limit when it is
+        # larger (the PR2's torso lift carries ~120 kg of torso, arms and head: 500 N let it sink
+        # 20 cm in 4 s, its URDF effort is 10000 N)
         self._hold_still = [j for n, j in self.joint_index.items()
                             if not self.joint_fixed[j] and j not in self.arm and j not in self.gripper]
         for j in self._hold_still:
             position_now = p.getJointState(self.body, j, physicsClientId=self.client)[0]
-            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=position_now, force=500,
-                                    physicsClientId=self.client)
+            effort = float(p.getJointInfo(self.body, j, physicsClientId=self.client)[10])
+            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=position_now,
+                                    force=max(500.0, effort), physicsClientId=self.client)
         self.set_configuration(self.kinematics.home)
         self.command(self.kinematics.home)
         self.set_gripper(profile.gripper_open)
