@@ -79,3 +79,17 @@ def test_too_large_an_object_does_not_fit_on_a_small_top(scene):
     mask, points = placement_mask(world, observation, "can", Relation.ON_TOP, held_radius=0.08)
     with pytest.raises(NoPlacementError, match="does not fit"):
         sample_candidates(heatmaps.of(Relation.ON_TOP), mask, points, np.random.default_rng(0))
+
+
+def test_the_nearness_prior_keeps_candidates_beside_the_reference(scene):
+    """With a flat "left" map, candidates drawn with `near` lie closer to the reference than without."""
+    world, observation, boxes = scene
+    mask, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025)
+    flat = np.where(mask.allowed, 1.0, 0.0)
+    centre = tuple(world.geometry("book").box.center[:2])
+
+    def mean_distance(**kw) -> float:
+        found = sample_candidates(flat, mask, points, np.random.default_rng(3), count=30, **kw)
+        return float(np.mean([np.hypot(c.point[0] - centre[0], c.point[1] - centre[1]) for c in found]))
+
+    assert mean_distance(near=centre, near_scale=0.05) < 0.7 * mean_distance()

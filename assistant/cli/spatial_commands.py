@@ -70,7 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--limit", type=int, help="only the first N ground-truth images")
     e.add_argument("--seed", type=int, default=0, help="seed of the metric samples (default 0)")
     e.add_argument("--markdown", type=Path, help="write the tables (Markdown) to this file")
-    e.add_argument("--figure", type=Path, help="write a Fig. 5 style grid (PNG) of the first checkpoint's maps")
+    e.add_argument("--figure", type=Path,
+                   help="write a Fig. 5 style grid of the first checkpoint's maps (PNG; JPEG for a .jpg name)")
     e.add_argument("--figure-rows", type=int, default=6, help="scenes in the figure (default 6)")
     e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     e.add_argument("--json", action="store_true", help="print the results as JSON")

@@ -72,6 +72,9 @@ class RunRequest:
     """Feasible candidates the arm actually tries before giving up."""
     sharpness: float = 3.0
     """Sampling weight = heatmap ** sharpness: prefer the clearest spots (see `sample_candidates`)."""
+    near_scale: float | None = 0.10
+    """Metres: weight x exp(-distance to the reference / near_scale) keeps places beside the reference
+    (None: the map alone; see `sample_candidates`)."""
 
 
 def default_scene() -> SceneSpec:
@@ -161,8 +164,13 @@ def run_instruction(request: RunRequest) -> Trial:
                                       reachable=reach, held=subject)
         rng = np.random.default_rng(request.seed)
         try:
+            near = None
+            if request.near_scale is not None:  # the reference's centre as the camera sees it (depth + segmentation)
+                seen = points[observation.segmentation == world.objects[instruction.reference].body]
+                near = (float(np.median(seen[:, 0])), float(np.median(seen[:, 1])))
             candidates = sample_candidates(heatmaps.of(instruction.relation), mask, points, rng,
-                                           count=request.candidates, sharpness=request.sharpness)
+                                           count=request.candidates, sharpness=request.sharpness, near=near,
+                                           near_scale=request.near_scale or 0.10)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
         stage("sampling")

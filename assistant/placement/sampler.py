@@ -103,13 +103,23 @@ def sample_candidates(
     rng: np.random.Generator,
     count: int = 10,
     sharpness: float = 1.0,
+    near: tuple[float, float] | None = None,
+    near_scale: float = 0.10,
 ) -> list[PlacementCandidate]:
     """Up to `count` distinct pixels drawn in proportion to (heatmap x mask) ** sharpness, in draw order.
 
     `sharpness` > 1 favours the map's clearest spots over its wide tails (the far end of "left"
     covers more pixels than the spot next to the reference, so plain sampling lands far too often).
+    `near` (the reference's centre on the table, world x, y) multiplies the weight by
+    exp(-distance / near_scale): "right of the box" means beside it, which a learned map cannot
+    say: RelNet only ever saw pairs that formed a relation (all within 35 cm), never a far pair
+    labelled "none", so its "right" carries on to the image border.
     """
-    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0).reshape(-1) ** sharpness
+    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0) ** sharpness
+    if near is not None:
+        distance = np.hypot(points[..., 0] - near[0], points[..., 1] - near[1])
+        weight = weight * np.exp(-np.nan_to_num(distance, nan=np.inf) / near_scale)
+    weight = weight.reshape(-1)
     total = float(weight.sum())
     if total <= 0:
         raise NoPlacementError(explain_empty(heatmap, mask))

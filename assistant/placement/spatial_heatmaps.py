@@ -17,11 +17,8 @@ from assistant.scene.camera import Observation
 
 @lru_cache(maxsize=4)
 def _load(path: str | None):
-    import torch
-
     from assistant.models.spatial_weights import load_spatial_relnet
 
-    torch.set_num_threads(2)
     return load_spatial_relnet(Path(path) if path else None)
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -187,7 +188,8 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
                     with open(out / "metrics.jsonl", "a") as f:
                         f.write(json.dumps(metrics[-1]) + "\n")
                     bar.write(f"step {step}: val mean accuracy {100 * s.mean:.1f} % "
-                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None))
+                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None),
+                              file=sys.stderr)
                 _save(out, step, model, optimizer, scheduler, config, metrics)
     finally:
         bar.close()

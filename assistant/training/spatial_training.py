@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import random
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -208,7 +209,7 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
                     with open(out / "metrics.jsonl", "a") as f:
                         f.write(json.dumps(metrics[-1]) + "\n")
                     bar.write(f"step {step}: val dense mse {metrics[-1]['val_dense_mse']:.4f}, "
-                              f"sampled {metrics[-1]['val_sampled_loss']:.4f}")
+                              f"sampled {metrics[-1]['val_sampled_loss']:.4f}", file=sys.stderr)
                 _save(out, step, model, optimizer, config, metrics)
     finally:
         bar.close()
