@@ -93,3 +93,16 @@ def test_the_nearness_prior_keeps_candidates_beside_the_reference(scene):
         return float(np.mean([np.hypot(c.point[0] - centre[0], c.point[1] - centre[1]) for c in found]))
 
     assert mean_distance(near=centre, near_scale=0.05) < 0.7 * mean_distance()
+
+
+def test_beside_reference_keeps_points_within_the_gap_of_the_seen_footprint():
+    """A 10 cm square reference seen from above: points up to 30 cm from its edge stay, farther ones go."""
+    from assistant.placement.sampler import beside_reference
+
+    ys, xs = np.mgrid[-0.6:0.6:0.01, -0.6:0.6:0.01]
+    points = np.stack([xs, ys, np.zeros_like(xs)], axis=-1)
+    square = points[(np.abs(xs) <= 0.05) & (np.abs(ys) <= 0.05)]
+    keep = beside_reference(points, square, max_gap=0.35, held_radius=0.05)
+    gap = np.hypot(np.maximum(np.abs(xs) - 0.05, 0), np.maximum(np.abs(ys) - 0.05, 0))
+    assert keep[gap < 0.28].all() and not keep[gap > 0.31].any()
+    assert beside_reference(points, square[:2], 0.35, 0.05).all()  # too little seen: no limit

@@ -31,9 +31,11 @@ from assistant.perception.boxes import boxes_from_segmentation
 from assistant.pipeline.images import TrialImages, write_trial_images
 from assistant.pipeline.trial import StageTiming, Trial
 from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps
-from assistant.placement.sampler import NoPlacementError, PlacementCandidate, placement_mask, sample_candidates
+from assistant.placement.sampler import (NoPlacementError, PlacementCandidate, beside_reference, placement_mask,
+                                         sample_candidates)
+from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
-from assistant.scene.relations import ViewerFrame, judge
+from assistant.scene.relations import OracleConfig, ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec, parse_scene
 from assistant.scene.world import World
 from assistant.study.rating import rate_placement
@@ -164,13 +166,15 @@ def run_instruction(request: RunRequest) -> Trial:
                                       reachable=reach, held=subject)
         rng = np.random.default_rng(request.seed)
         try:
-            near = None
-            if request.near_scale is not None:  # the reference's centre as the camera sees it (depth + segmentation)
+            near = within = None
+            if request.near_scale is not None:  # the reference as the camera sees it (depth + segmentation)
                 seen = points[observation.segmentation == world.objects[instruction.reference].body]
                 near = (float(np.median(seen[:, 0])), float(np.median(seen[:, 1])))
+                if instruction.relation not in (Relation.INSIDE, Relation.ON_TOP):
+                    within = beside_reference(points, seen, OracleConfig().far_gap, held_radius)
             candidates = sample_candidates(heatmaps.of(instruction.relation), mask, points, rng,
                                            count=request.candidates, sharpness=request.sharpness, near=near,
-                                           near_scale=request.near_scale or 0.10)
+                                           near_scale=request.near_scale or 0.10, within=within)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
         stage("sampling")

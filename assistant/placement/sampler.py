@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from assistant.errors import AssistantError
@@ -105,6 +106,7 @@ def sample_candidates(
     sharpness: float = 1.0,
     near: tuple[float, float] | None = None,
     near_scale: float = 0.10,
+    within: np.ndarray | None = None,
 ) -> list[PlacementCandidate]:
     """Up to `count` distinct pixels drawn in proportion to (heatmap x mask) ** sharpness, in draw order.
 
@@ -114,14 +116,19 @@ def sample_candidates(
     exp(-distance / near_scale): "right of the box" means beside it, which a learned map cannot
     say: RelNet only ever saw pairs that formed a relation (all within 35 cm), never a far pair
     labelled "none", so its "right" carries on to the image border.
+    `within` (boolean, the image's shape) keeps only those pixels, e.g. `beside_reference`.
     """
-    weight = np.where(mask.allowed, np.clip(heatmap, 0.0, None), 0.0) ** sharpness
+    allowed = mask.allowed if within is None else mask.allowed & within
+    weight = np.where(allowed, np.clip(heatmap, 0.0, None), 0.0) ** sharpness
     if near is not None:
         distance = np.hypot(points[..., 0] - near[0], points[..., 1] - near[1])
         weight = weight * np.exp(-np.nan_to_num(distance, nan=np.inf) / near_scale)
     weight = weight.reshape(-1)
     total = float(weight.sum())
     if total <= 0:
+        if within is not None and (np.where(mask.allowed, heatmap, 0.0) > 0).any():
+            raise NoPlacementError("every free, reachable spot the map supports is too far from the reference "
+                                   "for the relation")
         raise NoPlacementError(explain_empty(heatmap, mask))
     nonzero = int((weight > 0).sum())
     chosen = rng.choice(weight.size, size=min(count, nonzero), replace=False, p=weight / total)
@@ -132,6 +139,24 @@ def sample_candidates(
         x, y, z = points[v, u]
         candidates.append(PlacementCandidate((u, v), (float(x), float(y), float(z)), float(weight[index] / total)))
     return candidates
+
+
+def beside_reference(points: np.ndarray, reference_points: np.ndarray, max_gap: float, held_radius: float) -> np.ndarray:
+    """Pixels whose point lies within `max_gap` (minus the held object's radius) of the reference.
+
+    The reference's footprint is the oriented rectangle around its visible points on the table
+    plane (`cv2.minAreaRect`: depth + segmentation, no scene knowledge). Spatial words have a
+    reach (`OracleConfig.far_gap`: farther apart, nothing is "left of" anything), which the
+    learned maps do not know (see `sample_candidates`).
+    """
+    if len(reference_points) < 3:
+        return np.ones(points.shape[:2], bool)
+    (cx, cy), (w, h), angle = cv2.minAreaRect(reference_points[:, :2].astype(np.float32))
+    c, s = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+    dx, dy = points[..., 0] - cx, points[..., 1] - cy
+    local_x, local_y = c * dx + s * dy, -s * dx + c * dy
+    gap = np.hypot(np.maximum(np.abs(local_x) - w / 2, 0.0), np.maximum(np.abs(local_y) - h / 2, 0.0))
+    return np.nan_to_num(gap, nan=np.inf) + held_radius < max_gap
 
 
 def explain_empty(heatmap: np.ndarray, mask: PlacementMask) -> str:
