@@ -36,11 +36,11 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
-from assistant.models.checkpoint import CHECKPOINT_FORMAT, read_checkpoint
+from assistant.models.checkpoint import CHECKPOINT_FORMAT, RELNET_RETRAIN
 from assistant.models.relnet import RelNet, RelNetConfig, load_torchvision_init
 from assistant.training.pairs import BalancedSampler, PairDataset
 from assistant.training.relnet_eval import evaluate
-from assistant.training.run_state import rng_state, save_step, set_rng_state
+from assistant.training.run_state import rng_state, save_step, start_or_resume
 
 
 @dataclass(frozen=True)
@@ -130,24 +130,8 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
-    step, metrics = 0, []
-    last = out / "last.pt"
-    if resume:
-        if not last.exists():
-            raise UsageError(f"--resume: {last} does not exist; start without --resume")
-        state = read_checkpoint(last)
-        saved = state.get("train") or {}
-        changed = [k for k in RESUME_MUST_MATCH if k in saved and saved[k] != getattr(config, k)]
-        if changed:
-            raise UsageError(f"--resume: {last} was trained with other settings ({', '.join(changed)}); "
-                             "use the same settings or another --out")
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        step, metrics = int(state["step"]), list(state.get("metrics", []))
-        set_rng_state(state["rng"])
-    elif last.exists():
-        raise UsageError(f"{out} already holds a training run ({last}); pass --resume to continue it or use another --out")
+    step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, scheduler,
+                                    CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN)
 
     criterion = nn.CrossEntropyLoss()
     model.train()
@@ -196,7 +180,7 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
         log.close()
     seconds = time.perf_counter() - t_start
     return TrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9), last_loss=last_loss,
-                       checkpoint=str(last), metrics=metrics, class_counts=pairs.class_counts())
+                       checkpoint=str(out / "last.pt"), metrics=metrics, class_counts=pairs.class_counts())
 
 
 def _save(out: Path, step: int, model, optimizer, scheduler, config: TrainConfig, metrics: list[dict]) -> None:

@@ -1,4 +1,4 @@
-"""What every resumable training loop shares: RNG snapshots and rotating step checkpoints."""
+"""What every resumable training loop shares: starting or resuming, RNG snapshots, rotating checkpoints."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from assistant.models.checkpoint import save_checkpoint
+from assistant.errors import UsageError
+from assistant.models.checkpoint import read_checkpoint, save_checkpoint
 
 
 def rng_state() -> dict:
@@ -34,3 +35,32 @@ def save_step(out: Path, step: int, payload: dict[str, Any], fmt: str, keep: int
     for old in sorted(out.glob("step_*.pt"))[:-keep] if keep > 0 else []:
         old.unlink()
     return path
+
+
+def start_or_resume(out: Path, resume: bool, config, must_match: tuple[str, ...], model, optimizer, scheduler,
+                    fmt: str, what: str, retrain: str) -> tuple[int, list[dict]]:
+    """(step, metrics) to start from: 0 for a new run in an empty `out`, else the state of `out/last.pt`.
+
+    Refuses to resume a missing run, a run made with other `must_match` settings, and to start
+    over a folder that already holds one (so no training is overwritten by accident).
+    """
+    last = out / "last.pt"
+    if not resume:
+        if last.exists():
+            raise UsageError(f"{out} already holds a training run ({last}); pass --resume to continue it or use "
+                             "another --out")
+        return 0, []
+    if not last.exists():
+        raise UsageError(f"--resume: {last} does not exist; start without --resume")
+    state = read_checkpoint(last, fmt, what, retrain)
+    saved = state.get("train") or {}
+    changed = [k for k in must_match if k in saved and saved[k] != getattr(config, k)]
+    if changed:
+        raise UsageError(f"--resume: {last} was trained with other settings ({', '.join(changed)}); "
+                         "use the same settings or another --out")
+    model.load_state_dict(state["model"])
+    optimizer.load_state_dict(state["optimizer"])
+    if scheduler is not None:
+        scheduler.load_state_dict(state["scheduler"])
+    set_rng_state(state["rng"])
+    return int(state["step"]), list(state.get("metrics", []))

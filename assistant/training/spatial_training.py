@@ -31,12 +31,11 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
-from assistant.models.checkpoint import read_checkpoint
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
 from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN
 from assistant.training.spatial_examples import SpatialExamples
 from assistant.training.spatial_loss import dense_loss, sampled_loss, sobel_penalty, teacher_targets
-from assistant.training.run_state import rng_state, save_step, set_rng_state
+from assistant.training.run_state import rng_state, save_step, start_or_resume
 from assistant.training.teacher_cache import TeacherCache
 
 LOSSES = ("sampled", "dense")
@@ -152,23 +151,8 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
     torch.manual_seed(config.seed)
     model = SpatialRelNet(model_config)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    step, metrics = 0, []
-    last = out / "last.pt"
-    if resume:
-        if not last.exists():
-            raise UsageError(f"--resume: {last} does not exist; start without --resume")
-        state = read_checkpoint(last, SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN)
-        saved = state.get("train") or {}
-        changed = [k for k in RESUME_MUST_MATCH if k in saved and saved[k] != getattr(config, k)]
-        if changed:
-            raise UsageError(f"--resume: {last} was trained with other settings ({', '.join(changed)}); "
-                             "use the same settings or another --out")
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        step, metrics = int(state["step"]), list(state.get("metrics", []))
-        set_rng_state(state["rng"])
-    elif last.exists():
-        raise UsageError(f"{out} already holds a training run ({last}); pass --resume to continue it or use another --out")
+    step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, None,
+                                    SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN)
 
     model.train()
     log = open(out / "train_log.jsonl", "a")
@@ -216,7 +200,7 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
         log.close()
     seconds = time.perf_counter() - t_start
     return SpatialTrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9),
-                              last_loss=last_loss, checkpoint=str(last), examples=len(examples), metrics=metrics)
+                              last_loss=last_loss, checkpoint=str(out / "last.pt"), examples=len(examples), metrics=metrics)
 
 
 def _save(out: Path, step: int, model, optimizer, config: SpatialTrainConfig, metrics: list[dict]) -> None:
