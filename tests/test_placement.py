@@ -106,3 +106,29 @@ def test_beside_reference_keeps_points_within_the_gap_of_the_seen_footprint():
     gap = np.hypot(np.maximum(np.abs(xs) - 0.05, 0), np.maximum(np.abs(ys) - 0.05, 0))
     assert keep[gap < 0.28].all() and not keep[gap > 0.31].any()
     assert beside_reference(points, square[:2], 0.35, 0.05).all()  # too little seen: no limit
+
+
+def test_candidates_come_back_most_likely_first(scene):
+    """The arm tries the clearest drawn spot first: probabilities never increase along the list."""
+    world, observation, boxes = scene
+    heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
+    mask, points = placement_mask(world, observation, "book", Relation.RIGHT, held_radius=0.025)
+    found = sample_candidates(heatmaps.of(Relation.RIGHT), mask, points, np.random.default_rng(5), count=20)
+    probabilities = [c.probability for c in found]
+    assert len(found) == 20 and probabilities == sorted(probabilities, reverse=True)
+    assert probabilities[0] > probabilities[-1]
+
+
+def test_the_seen_footprint_centre_is_not_pulled_towards_the_camera(scene):
+    """The book as the depth camera sees it: its rectangle's centre lies within 2 cm of the true centre."""
+    from assistant.perception.projection import depth_image_to_world
+    from assistant.placement.sampler import SeenFootprint
+
+    world, observation, _ = scene
+    points = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
+    seen = points[observation.segmentation == world.objects["book"].body]
+    footprint = SeenFootprint.of(seen)
+    true_centre = world.geometry("book").box.center[:2]
+    assert np.hypot(*(np.array(footprint.center) - true_centre)) < 0.02
+    assert sorted(footprint.size) == pytest.approx(sorted(world.objects["book"].extents[:2]), abs=0.02)
+    assert SeenFootprint.of(seen[:2]) is None

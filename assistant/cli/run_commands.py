@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,14 @@ from assistant.language.parser import Parser
 from assistant.motion.benchmark import bench_plan
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
 from assistant.pipeline.evaluate import evaluate_placements, placement_task
-from assistant.pipeline.run import HEATMAP_CHOICES, RunRequest, default_scene, run_instruction
+from assistant.pipeline.evaluate_sampling import evaluate_sampling
+from assistant.pipeline.run import (
+    HEATMAP_CHOICES,
+    RunRequest,
+    default_scene,
+    run_instruction,
+)
+from assistant.placement.sampler import SamplerSettings
 from assistant.scene.inspect import scene_from_seed
 from assistant.scene.scene_file import load_scene
 from assistant.speech.audio import read_wav
@@ -77,6 +85,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     placements.add_argument("--first-seed", type=int, default=0)
     placements.add_argument("--json", action="store_true")
     placements.set_defaults(handler=_eval_placement)
+
+    sampling = evaluate.add_parser(
+        "sampling", help="the oracle's Likert where the sampler puts the object, without moving the arm",
+        description="For each placement task (the tasks of `eval placement`), draw the candidates the arm would "
+        "get and rate the first one (and the first four) with the simulated rater; fast, for comparing heatmaps "
+        "and sampler settings. Use other seeds than the end-to-end evaluation's when choosing settings.")
+    sampling.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    sampling.add_argument("--spatial-weights", type=Path, metavar="FILE",
+                          help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+    sampling.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES), help="whose reach map masks")
+    sampling.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
+    sampling.add_argument("--first-seed", type=int, default=100, help="first task (default 100)")
+    defaults = SamplerSettings()
+    sampling.add_argument("--sharpness", type=float, default=defaults.sharpness,
+                          help=f"weight = map ** sharpness (default {defaults.sharpness})")
+    sampling.add_argument("--near-scale", type=float, default=defaults.near_scale,
+                          help=f"metres of the nearness weight (default {defaults.near_scale})")
+    sampling.add_argument("--no-nearness", action="store_true", help="the map alone: no nearness weight, no 35 cm limit")
+    sampling.add_argument("--draw-order", action="store_true", help="hand candidates on in draw order, not best first")
+    sampling.add_argument("--json", action="store_true")
+    sampling.set_defaults(handler=_eval_sampling)
 
     bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
     plan = bench.add_parser("plan", help="IK, planning and end-to-end (text to release) times, medians")
@@ -150,6 +179,27 @@ def _eval_placement(args: argparse.Namespace) -> int:
         print(f"| {relation} | {row['trials']} | {row['success']:.2f} | {row['likert']:.1f} |")
     if report["failures"]:
         print("failures: " + ", ".join(f"{k} {v}" for k, v in report["failures"].items()))
+    return 0
+
+
+def _eval_sampling(args: argparse.Namespace) -> int:
+    if args.scenes < 1:
+        raise UsageError("--scenes must be at least 1")
+    if args.sharpness <= 0 or args.near_scale <= 0:
+        raise UsageError("--sharpness and --near-scale must be positive")
+    settings = replace(SamplerSettings(), sharpness=args.sharpness, best_first=not args.draw_order,
+                       near_scale=None if args.no_nearness else args.near_scale)
+    report = evaluate_sampling(args.heatmaps, args.scenes, args.first_seed, settings, robot=args.robot,
+                               spatial_weights=args.spatial_weights, progress=not args.json).to_json()
+    if args.json:
+        print_json(report)
+        return 0
+    print(f"{report['heatmaps']} heatmaps over {report['tasks']} tasks: Likert at the first candidate "
+          f"{report['likert_first']:.2f}, over the first four {report['likert_fallbacks']:.2f}, relation holds at "
+          f"the first {report['holds_first']:.2f}; no candidate {report['no_candidate']}")
+    print("| relation | tasks | likert (first) | holds (first) |\n|---|---|---|---|")
+    for relation, row in report["per_relation"].items():
+        print(f"| {relation} | {row['tasks']} | {row['likert_first']:.2f} | {row['holds_first']:.2f} |")
     return 0
 
 

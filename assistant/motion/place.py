@@ -7,6 +7,8 @@ the object). `place` then runs, each stage with a typed outcome and its time:
                approach pose `approach_height` above it, same yaw; the first yaw whose place
                pose, approach pose and straight descent are collision-free wins;
 2. `approach`  OMPL plan from the current configuration to the approach pose, then execution;
+               when the planner finds no path, the same place in other IK branches (shoulder,
+               elbow or wrist flipped: `other_branches`) is tried, up to `ik_branches` in all;
 3. `descend`   the straight joint segment down to the place pose, executed slowly;
 4. `release`   open the gripper, remove the constraint, let the object drop the clearance;
 5. `retreat`   straight back up to the approach pose (the placed object is not an obstacle yet);
@@ -22,13 +24,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from assistant.errors import SimulationError
 from assistant.motion.execution import ExecutionResult, execute, time_parameterize
-from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_pose, top_down_yaws
+from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_pose, top_down_yaws, wrap_angle
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
     MotionStatus,
@@ -72,6 +74,8 @@ class PlaceSettings:
     """Joint speed limit of the descent and the retreat, rad/s."""
     max_yaws: int = 4
     """How many IK solutions (yaws) are checked for collisions before giving up."""
+    ik_branches: int = 3
+    """IK branches planned to, in all, when the planner finds no path to the first (`other_branches`)."""
     settle_seconds: float = 2.0
     ik: IKSettings = IKSettings()
 
@@ -131,6 +135,8 @@ class PlacePoses:
     place: np.ndarray
     approach: np.ndarray
     yaw: float
+    tcp: np.ndarray
+    """The TCP position of the place pose (world)."""
 
 
 def _gripper_contacts(robot: Robot, body: int, enabled: bool) -> None:
@@ -193,10 +199,46 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
             if not segment_is_free(approach.q, solution.q, extend, collision):
                 reasons.append("descent in collision")
                 continue
-            return PlacePoses(solution.q, approach.q, solution.yaw), MotionStatus.OK, ""
+            return PlacePoses(solution.q, approach.q, solution.yaw, tcp), MotionStatus.OK, ""
     if all(r.endswith("out of reach") for r in reasons):
         return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution above {np.round(target_xyz, 3).tolist()}"
     return None, MotionStatus.IN_COLLISION, "; ".join(sorted(set(reasons)))
+
+
+def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, settings: PlaceSettings,
+                   obstacles: list[int]) -> list[PlacePoses]:
+    """Collision-free place poses for the same TCP position in other IK branches than `poses`, nearest first.
+
+    `place_poses` runs local IK from the current configuration, which settles in one branch per
+    yaw; when the planner cannot reach it (a UR5 asked to swing its shoulder half a turn round
+    past the table: `tests/test_motion_ur5_branches.py`), another branch often can. Each profile
+    seed and random seed converges to its own branch; two solutions are the same branch when the
+    first three joints agree within 0.5 rad.
+    """
+    kin = robot.kinematics
+    extend = get_extend_fn(settings.resolution)
+    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+    rng = np.random.default_rng(settings.ik.seed)
+    seeds = [*kin.seeds, *(rng.uniform(kin.lower, kin.upper) for _ in range(settings.ik.random_seeds))]
+    one_seed = replace(settings.ik, random_seeds=0)
+    found = [poses]
+    for yaw in candidate_yaws(robot, yaw_hint):
+        for seed in seeds:
+            solution = solve_ik(kin, top_down_pose(poses.tcp, yaw), seeds=[seed], settings=one_seed)
+            if not solution.success or any(_same_branch(solution.q, other.place) for other in found):
+                continue
+            approach = solve_ik(kin, top_down_pose(poses.tcp + np.array([0, 0, settings.approach_height]), yaw),
+                                seeds=[solution.q], settings=one_seed)
+            if (not approach.success or collision(solution.q) or collision(approach.q)
+                    or not segment_is_free(approach.q, solution.q, extend, collision)):
+                continue
+            found.append(PlacePoses(solution.q, approach.q, yaw, poses.tcp))
+    current = robot.configuration()
+    return sorted(found[1:], key=lambda other: float(np.linalg.norm(other.approach - current)))
+
+
+def _same_branch(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all(np.abs([wrap_angle(float(d)) for d in (a - b)[:3]]) < 0.5))
 
 
 def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
@@ -226,14 +268,31 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
     if poses is None:
         return done()
 
-    # 2. approach: plan and execute
+    # 2. approach: plan (in another IK branch when there is no path to the first) and execute
     started = time.perf_counter()
     with robot.saved_state():
+        start = robot.configuration()
         collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
-        plan = plan_joint_motion(robot.configuration(), poses.approach, lower=kin.lower, upper=kin.upper,
-                                 collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
-                                 resolution=settings.resolution)
-    stages.append(StageOutcome("plan_approach", plan.status, time.perf_counter() - started, plan.message))
+
+        def plan_to(goal: np.ndarray):
+            return plan_joint_motion(start, goal, lower=kin.lower, upper=kin.upper, collision_fn=collision,
+                                     planner=settings.planner, timeout=settings.plan_timeout,
+                                     resolution=settings.resolution)
+
+        plan, branches = plan_to(poses.approach), 1
+        if plan.status is MotionStatus.NO_PATH and settings.ik_branches > 1:
+            robot.set_configuration(start)
+            others = other_branches(robot, poses, yaw_hint, settings, obstacles)
+            extend = get_extend_fn(settings.resolution)
+            others.sort(key=lambda other: not segment_is_free(start, other.approach, extend, collision))  # straight first
+            for other in others[:settings.ik_branches - 1]:
+                branches += 1
+                other_plan = plan_to(other.approach)
+                if other_plan.ok:
+                    poses, plan = other, other_plan
+                    break
+    message = plan.message if branches == 1 else f"{plan.message} (IK branches tried: {branches})"
+    stages.append(StageOutcome("plan_approach", plan.status, time.perf_counter() - started, message))
     if not plan.ok:
         return done(poses.yaw)
     started = time.perf_counter()

@@ -24,18 +24,22 @@ from assistant.errors import UsageError
 from assistant.language.instruction import Instruction
 from assistant.motion.place import PlaceSettings, place, place_poses
 from assistant.motion.planning import MotionStatus, world_obstacles
-from assistant.motion.profiles import get_profile
+from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
-from assistant.perception.boxes import boxes_from_segmentation
+from assistant.perception.boxes import Box, boxes_from_segmentation
 from assistant.pipeline.images import TrialImages, write_trial_images
 from assistant.pipeline.trial import StageTiming, Trial
 from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps
-from assistant.placement.sampler import (NoPlacementError, PlacementCandidate, beside_reference, placement_mask,
-                                         sample_candidates)
-from assistant.relation import Relation
+from assistant.placement.sampler import (
+    NoPlacementError,
+    PlacementCandidate,
+    SamplerSettings,
+    draw_placements,
+)
+from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
-from assistant.scene.relations import OracleConfig, ViewerFrame, judge
+from assistant.scene.relations import ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec, parse_scene
 from assistant.scene.world import World
 from assistant.study.rating import rate_placement
@@ -66,17 +70,12 @@ class RunRequest:
     seed: int = 0
     out: Path | None = None
     transcript: str | None = None
-    candidates: int = 40
-    """Pixels drawn from the map before the exact reach check."""
     gui: bool = False
     """Show the simulation in PyBullet's window (needs a display)."""
     max_attempts: int = 4
     """Feasible candidates the arm actually tries before giving up."""
-    sharpness: float = 3.0
-    """Sampling weight = heatmap ** sharpness: prefer the clearest spots (see `sample_candidates`)."""
-    near_scale: float | None = 0.10
-    """Metres: weight x exp(-distance to the reference / near_scale) keeps places beside the reference
-    (None: the map alone; see `sample_candidates`)."""
+    sampler: SamplerSettings = SamplerSettings()
+    """How candidates are drawn from the map (`assistant.placement.sampler`)."""
 
 
 def default_scene() -> SceneSpec:
@@ -125,6 +124,24 @@ def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple
         return OracleHeatmaps(world), [f"Spatial-RelNet weights unusable ({error}): using the oracle's heatmaps"]
 
 
+def robot_holding(world: World, profile: RobotProfile, subject: str) -> Robot:
+    """The robot at home with `subject` in its gripper: the study's start (the subject is handed over)."""
+    robot = Robot(world, profile)
+    tcp = robot.world_T_tcp()[:3, 3]
+    world.add_object(subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
+    robot.hold(subject)
+    return robot
+
+
+def seen_box(world: World, observation: Observation, reference: str, held: str) -> Box:
+    """The reference's box in the image, from segmentation; a SceneMismatchError when it is hidden."""
+    bodies = {name: handle.body for name, handle in world.objects.items() if name != held}
+    visible = boxes_from_segmentation(observation.segmentation, bodies)
+    if reference not in visible:
+        raise SceneMismatchError(f"the {reference} is hidden from the camera; move it or the camera")
+    return visible[reference][0]
+
+
 def run_instruction(request: RunRequest) -> Trial:
     """Carry out one instruction in a fresh world; expected failures raise typed errors."""
     instruction = request.instruction
@@ -141,18 +158,11 @@ def run_instruction(request: RunRequest) -> Trial:
     profile = get_profile(request.robot)
     world = request.scene.build(gui=request.gui)
     try:
-        robot = Robot(world, profile)
-        tcp = robot.world_T_tcp()[:3, 3]
-        world.add_object(subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
-        robot.hold(subject)
+        robot = robot_holding(world, profile, subject)
         stage("scene")
 
         observation = world.render(request.scene.viewpoint)
-        bodies = {name: handle.body for name, handle in world.objects.items() if name != subject}
-        visible = boxes_from_segmentation(observation.segmentation, bodies)
-        if instruction.reference not in visible:
-            raise SceneMismatchError(f"the {instruction.reference} is hidden from the camera; move it or the camera")
-        reference_box = visible[instruction.reference][0]
+        reference_box = seen_box(world, observation, instruction.reference, subject)
         stage("perception")
 
         provider, notes = make_provider(request.heatmaps, world, request.spatial_weights)
@@ -162,19 +172,11 @@ def run_instruction(request: RunRequest) -> Trial:
         extents = world.objects[subject].extents
         held_radius = 0.5 * max(extents[0], extents[1])
         reach = load_reach_map(robot.kinematics)
-        mask, points = placement_mask(world, observation, instruction.reference, instruction.relation, held_radius,
-                                      reachable=reach, held=subject)
         rng = np.random.default_rng(request.seed)
         try:
-            near = within = None
-            if request.near_scale is not None:  # the reference as the camera sees it (depth + segmentation)
-                seen = points[observation.segmentation == world.objects[instruction.reference].body]
-                near = (float(np.median(seen[:, 0])), float(np.median(seen[:, 1])))
-                if instruction.relation not in (Relation.INSIDE, Relation.ON_TOP):
-                    within = beside_reference(points, seen, OracleConfig().far_gap, held_radius)
-            candidates = sample_candidates(heatmaps.of(instruction.relation), mask, points, rng,
-                                           count=request.candidates, sharpness=request.sharpness, near=near,
-                                           near_scale=request.near_scale or 0.10, within=within)
+            candidates, mask = draw_placements(world, observation, heatmaps.of(instruction.relation),
+                                               instruction.reference, instruction.relation, subject, held_radius,
+                                               reach, rng, request.sampler)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
         stage("sampling")

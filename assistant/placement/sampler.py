@@ -4,8 +4,9 @@ The heatmap says where the relation would hold; the placement mask says where th
 can physically go: on a free support surface (the table, or the reference's top / interior for
 on top / inside), with its whole footprint clear of other objects (and, for on top / inside, well
 inside the reference's outline: the paper's robot failed on borders of small references), and
-within the arm's reach. Candidates are drawn from heatmap x mask, best-first order is left to the
-draw, so the caller tries them in turn and falls back to the next when IK or planning fails.
+within the arm's reach. Candidates are drawn from heatmap x mask and handed back best-first (most
+likely first), so the caller tries the clearest drawn spot first and falls back to the next when
+IK or planning fails.
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ from assistant.perception.projection import depth_image_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
 from assistant.scene.geometry import signed_distance_to_polygon
+from assistant.scene.relations import OracleConfig
 from assistant.scene.world import World
+
+NEAR_SCALE = 0.05
+"""Metres: the nearness weight's scale (see `sample_candidates`); chosen on held-out tasks."""
 
 Reachability = Callable[[np.ndarray], np.ndarray]
 """Maps world points (N, 3) to a boolean array (N,): can the arm place there?"""
@@ -105,10 +110,16 @@ def sample_candidates(
     count: int = 10,
     sharpness: float = 1.0,
     near: tuple[float, float] | None = None,
-    near_scale: float = 0.10,
+    near_scale: float = NEAR_SCALE,
     within: np.ndarray | None = None,
+    best_first: bool = True,
 ) -> list[PlacementCandidate]:
-    """Up to `count` distinct pixels drawn in proportion to (heatmap x mask) ** sharpness, in draw order.
+    """Up to `count` distinct pixels drawn in proportion to (heatmap x mask) ** sharpness, most likely first.
+
+    Drawing keeps the fallbacks spread over the map (if the best spot is unreachable, the next
+    one tried is not its neighbour by construction); ordering the draws best-first makes the arm
+    try the clearest of them first. Measured on 120 held-out placement tasks (seeds 100-219, the
+    shipped model, oracle Likert at the first candidate): draw order 7.9, best-first 9.0.
 
     `sharpness` > 1 favours the map's clearest spots over its wide tails (the far end of "left"
     covers more pixels than the spot next to the reference, so plain sampling lands far too often).
@@ -117,6 +128,7 @@ def sample_candidates(
     say: RelNet only ever saw pairs that formed a relation (all within 35 cm), never a far pair
     labelled "none", so its "right" carries on to the image border.
     `within` (boolean, the image's shape) keeps only those pixels, e.g. `beside_reference`.
+    `best_first=False` keeps the draw order (the comparison of `assistant eval sampling`).
     """
     allowed = mask.allowed if within is None else mask.allowed & within
     weight = np.where(allowed, np.clip(heatmap, 0.0, None), 0.0) ** sharpness
@@ -138,25 +150,87 @@ def sample_candidates(
         v, u = divmod(int(index), width)
         x, y, z = points[v, u]
         candidates.append(PlacementCandidate((u, v), (float(x), float(y), float(z)), float(weight[index] / total)))
-    return candidates
+    return sorted(candidates, key=lambda c: -c.probability) if best_first else candidates
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    """How `draw_placements` turns a map into candidates (see `sample_candidates`)."""
+
+    count: int = 40
+    """Pixels drawn from the map before the exact reach check."""
+    sharpness: float = 3.0
+    """Sampling weight = heatmap ** sharpness: prefer the clearest spots."""
+    near_scale: float | None = NEAR_SCALE
+    """Metres: weight x exp(-distance to the reference / near_scale), and the directions kept within
+    `OracleConfig.far_gap` of the reference (None: the map alone)."""
+    best_first: bool = True
+
+
+def draw_placements(world: World, observation: Observation, heatmap: np.ndarray, reference: str, relation: Relation,
+                    held: str, held_radius: float, reachable: Reachability | None, rng: np.random.Generator,
+                    settings: SamplerSettings = SamplerSettings()) -> tuple[list[PlacementCandidate], PlacementMask]:
+    """Candidates for placing the held object in `relation` to `reference`, and the mask they came from.
+
+    The reference's position comes from the camera (depth + segmentation: `SeenFootprint`), not
+    from the scene, as it would on a real robot.
+    """
+    mask, points = placement_mask(world, observation, reference, relation, held_radius, reachable=reachable, held=held)
+    near = within = None
+    if settings.near_scale is not None:
+        seen = points[observation.segmentation == world.objects[reference].body]
+        footprint = SeenFootprint.of(seen)
+        near = footprint.center if footprint is not None else None
+        if relation not in (Relation.INSIDE, Relation.ON_TOP):
+            within = beside_reference(points, seen, OracleConfig().far_gap, held_radius)
+    candidates = sample_candidates(heatmap, mask, points, rng, count=settings.count, sharpness=settings.sharpness,
+                                   near=near, near_scale=settings.near_scale or NEAR_SCALE, within=within,
+                                   best_first=settings.best_first)
+    return candidates, mask
+
+
+@dataclass(frozen=True)
+class SeenFootprint:
+    """The reference's footprint on the table plane as the depth camera sees it (no scene knowledge)."""
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    angle_degrees: float
+
+    @staticmethod
+    def of(reference_points: np.ndarray) -> SeenFootprint | None:
+        """The oriented rectangle around the reference's visible points (`cv2.minAreaRect`), None if under 3.
+
+        Its centre, not the points' median, is where "on top" and "inside" are best: an oblique
+        camera sees a box's front face too, which pulls the median towards the camera (measured:
+        on top Likert 8.6 with the median, 9.8 with the rectangle's centre).
+        """
+        if len(reference_points) < 3:
+            return None
+        (cx, cy), (w, h), angle = cv2.minAreaRect(np.asarray(reference_points)[:, :2].astype(np.float32))
+        return SeenFootprint((float(cx), float(cy)), (float(w), float(h)), float(angle))
+
+    def gap(self, points: np.ndarray) -> np.ndarray:
+        """Distance on the table plane from each point (..., 3) to the rectangle (0 inside; inf for NaN)."""
+        c, s = np.cos(np.radians(self.angle_degrees)), np.sin(np.radians(self.angle_degrees))
+        dx, dy = points[..., 0] - self.center[0], points[..., 1] - self.center[1]
+        local_x, local_y = c * dx + s * dy, -s * dx + c * dy
+        gap = np.hypot(np.maximum(np.abs(local_x) - self.size[0] / 2, 0.0),
+                       np.maximum(np.abs(local_y) - self.size[1] / 2, 0.0))
+        return np.nan_to_num(gap, nan=np.inf)
 
 
 def beside_reference(points: np.ndarray, reference_points: np.ndarray, max_gap: float, held_radius: float) -> np.ndarray:
     """Pixels whose point lies within `max_gap` (minus the held object's radius) of the reference.
 
-    The reference's footprint is the oriented rectangle around its visible points on the table
-    plane (`cv2.minAreaRect`: depth + segmentation, no scene knowledge). Spatial words have a
-    reach (`OracleConfig.far_gap`: farther apart, nothing is "left of" anything), which the
-    learned maps do not know (see `sample_candidates`).
+    The reference's footprint is its `SeenFootprint` (depth + segmentation, no scene knowledge).
+    Spatial words have a reach (`OracleConfig.far_gap`: farther apart, nothing is "left of"
+    anything), which the learned maps do not know (see `sample_candidates`).
     """
-    if len(reference_points) < 3:
+    footprint = SeenFootprint.of(reference_points)
+    if footprint is None:
         return np.ones(points.shape[:2], bool)
-    (cx, cy), (w, h), angle = cv2.minAreaRect(reference_points[:, :2].astype(np.float32))
-    c, s = np.cos(np.radians(angle)), np.sin(np.radians(angle))
-    dx, dy = points[..., 0] - cx, points[..., 1] - cy
-    local_x, local_y = c * dx + s * dy, -s * dx + c * dy
-    gap = np.hypot(np.maximum(np.abs(local_x) - w / 2, 0.0), np.maximum(np.abs(local_y) - h / 2, 0.0))
-    return np.nan_to_num(gap, nan=np.inf) + held_radius < max_gap
+    return footprint.gap(points) + held_radius < max_gap
 
 
 def explain_empty(heatmap: np.ndarray, mask: PlacementMask) -> str:

@@ -47,13 +47,15 @@ def rate_placement(judgement: RelationJudgement, relation: Relation, up_z: float
     on_table = bottom_z >= TABLE_HEIGHT - 0.05
     holds = judgement.holds(relation)
     success = holds and upright and on_table
-    if not (upright and on_table):
-        likert = 1
-    elif holds:
-        likert = 6 + round(4 * min(max((score - 0.5) / 0.5, 0.0), 1.0))
-    else:
-        likert = 1 + round(4 * min(max(score / 0.5, 0.0), 1.0))
-    return Rating(success=success, likert=int(likert), score=score, upright=upright, on_table=on_table)
+    likert = likert_from_score(score, holds) if upright and on_table else 1
+    return Rating(success=success, likert=likert, score=score, upright=upright, on_table=on_table)
+
+
+def likert_from_score(score: float, holds: bool) -> int:
+    """The module docstring's mapping of the oracle's graded score onto 6..10 (holds) or 1..5 (does not)."""
+    if holds:
+        return int(6 + round(4 * min(max((score - 0.5) / 0.5, 0.0), 1.0)))
+    return int(1 + round(4 * min(max(score / 0.5, 0.0), 1.0)))
 
 
 def ask_human_rating(answers: TextIO, prompts: TextIO, suggested: Rating | None = None) -> Rating:
