@@ -77,3 +77,42 @@ def test_bad_relation_id_is_named(tmp_path):
 def test_missing_file_is_a_grammar_error(tmp_path):
     with pytest.raises(GrammarError, match="not found"):
         load_vocabulary(tmp_path / "none.toml")
+
+
+def _rule(jsgf: str, name: str) -> str:
+    return next(line for line in jsgf.splitlines() if line.startswith(f"<{name}> ="))
+
+
+def test_a_scene_context_narrows_the_subject_and_the_reference(vocabulary):
+    """Held mug (with its synonym cup), box and bowl on the table: only those object phrases remain."""
+    from pocketsphinx import Decoder
+
+    from assistant.language.context import SceneContext
+
+    context = SceneContext.restricted(["mug"], ["box", "bowl"])
+    jsgf = compile_jsgf(vocabulary, context)
+    subject, reference = _rule(jsgf, "subject"), _rule(jsgf, "reference")
+    assert "mug" in subject and "cup" in subject and "box" not in subject
+    assert "box" in reference and "bowl" in reference and "mug" not in reference and "ball" not in reference
+    assert _rule(jsgf, "relation") == _rule(compile_jsgf(vocabulary), "relation")
+    Decoder(samprate=16000, loglevel="FATAL").add_jsgf_string("scene", jsgf)  # a valid grammar
+    open_grammar = compile_jsgf(vocabulary)
+    assert all(p in _rule(open_grammar, "subject") for p in vocabulary.object_phrases())
+    assert compile_jsgf(vocabulary, SceneContext()) == open_grammar
+
+
+def test_a_context_with_no_nameable_object_leaves_the_slot_open(vocabulary):
+    """Only held-out (unnameable) objects on the table: the reference slot takes every object."""
+    from assistant.language.context import SceneContext
+
+    jsgf = compile_jsgf(vocabulary, SceneContext.restricted(["duck"], ["bin", "crate"]))
+    assert all(p in _rule(jsgf, "reference") for p in vocabulary.object_phrases())
+    assert "duck" in _rule(jsgf, "subject") and "bowl" not in _rule(jsgf, "subject")
+
+
+def test_vosk_phrases_in_a_scene_drop_the_absent_objects(vocabulary):
+    from assistant.language.context import SceneContext
+
+    phrases = set(compile_vosk_phrases(vocabulary, SceneContext.restricted(["mug"], ["box"])))
+    assert {"mug", "cup", "box"} <= phrases and not {"bowl", "ball", "teddy bear"} & phrases
+    assert set(vocabulary.relation_phrases()) <= phrases and UNKNOWN_WORD in phrases

@@ -11,7 +11,14 @@ import pytest
 
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
-from assistant.pipeline.run import RunRequest, SceneMismatchError, default_scene, held_object_for, run_instruction
+from assistant.pipeline.run import (
+    RunRequest,
+    SceneMismatchError,
+    default_scene,
+    held_object_for,
+    listening_context,
+    run_instruction,
+)
 from assistant.relation import Relation
 from assistant.scene.scene_file import parse_scene
 
@@ -40,6 +47,20 @@ def test_the_held_object_follows_the_instruction_or_the_scene():
     holding = parse_scene({"objects": [{"name": "box", "position": [0.5, 0.0]}], "held": "duck"})
     with pytest.raises(SceneMismatchError, match='holds the duck, not the mug; say "place the duck'):
         held_object_for(PARSER.parse("place the mug right of the box"), holding)
+
+
+def test_the_listening_context_is_what_held_object_for_accepts():
+    """Spoken instructions are listened for in the scene: references on the table; the subject the held
+    object, or (none held) any graspable object that is not on the table."""
+    scene = default_scene()
+    context = listening_context(scene)
+    assert context.references == {o.name for o in scene.objects}
+    assert "mug" in context.subjects and "box" not in context.subjects and "basket" not in context.subjects
+    for subject in context.subjects & set(PARSER.vocabulary.objects):  # each nameable one is accepted
+        reference = sorted(context.references)[0]
+        assert held_object_for(PARSER.parse(f"place the {subject} left of the {reference}"), scene) == subject
+    holding = parse_scene({"objects": [{"name": "box", "position": [0.5, 0.0]}], "held": "duck"})
+    assert listening_context(holding).subjects == {"duck"}
 
 
 @pytest.mark.slow
@@ -119,6 +140,7 @@ def test_a_spoken_instruction_from_the_readme_is_carried_out():
     record = json.loads(result.stdout)
     assert (record["subject"], record["relation"], record["reference"]) == ("bunny", "on_top", "plate")
     assert record["transcript"] and record["success"] is True
+    assert "listening for subject:" in result.stderr
 
 
 @pytest.mark.slow

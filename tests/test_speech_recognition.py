@@ -113,3 +113,36 @@ def test_vosk_accuracy(vocabulary):
     print("\nVosk over recordings/:", evaluation.summary())
     assert evaluation.slot_accuracy()["full"] >= 0.90
     assert evaluation.accepted_rates()["negatives_rejected"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def pocketsphinx_scene_evaluation(vocabulary):
+    return evaluate(load_manifest(), PocketSphinxRecognizer(vocabulary), Parser(vocabulary), table_size=4)
+
+
+def test_pocketsphinx_in_a_scene(pocketsphinx_scene_evaluation, pocketsphinx_evaluation):
+    """Heard in a scene (the subject held, the reference among 4 objects on the table: what `run --wav`
+    and study replays listen for), far fewer object words are confused and negatives are still refused."""
+    scene, open_grammar = pocketsphinx_scene_evaluation, pocketsphinx_evaluation
+    print("\nPocketSphinx in a 4-object scene:", scene.summary())
+    assert scene.slot_accuracy()["full"] >= open_grammar.slot_accuracy()["full"] + 0.05
+    assert scene.slot_accuracy()["full"] >= 0.87
+    rates = scene.accepted_rates()
+    assert rates["accepted_correct"] >= 0.69
+    assert rates["accepted_wrong"] <= 0.03
+    assert rates["negatives_rejected"] >= 0.92
+
+
+def test_the_same_file_decodes_the_same_whatever_came_before(vocabulary):
+    """The front end is re-initialised per utterance: decoding other files in between (or in a scene)
+    does not change a file's transcript or confidence."""
+    from assistant.language.context import SceneContext
+
+    recognizer = PocketSphinxRecognizer(vocabulary)
+    recordings = {r.path.name: r for r in load_manifest()}
+    audio, other = read_wav(recordings["pos_004.wav"].path), read_wav(recordings["pos_022.wav"].path)
+    first = recognizer.recognize(audio)
+    recognizer.recognize(other)
+    recognizer.recognize(audio, SceneContext.restricted(["teddy bear"], ["ball", "box"]))
+    again = recognizer.recognize(audio)
+    assert (again.transcript, again.confidence) == (first.transcript, first.confidence)

@@ -28,11 +28,12 @@ from assistant.pipeline.run import (
     HEATMAP_CHOICES,
     RunRequest,
     default_scene,
+    listening_context,
     run_instruction,
 )
 from assistant.placement.sampler import SamplerSettings
 from assistant.scene.inspect import scene_from_seed
-from assistant.scene.scene_file import load_scene
+from assistant.scene.scene_file import SceneSpec, load_scene
 from assistant.speech.audio import read_wav
 from assistant.speech.engines import ENGINES, make_recognizer
 from assistant.speech.understanding import understand
@@ -72,6 +73,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
     run.add_argument("--engine", choices=ENGINES, default="auto", help="speech engine for --wav/--mic")
     run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
+    run.add_argument("--listen-any", action="store_true",
+                     help="with --wav/--mic, listen for every object, not only the held one and those on the table")
     run.add_argument("--json", action="store_true", help="print the trial record as JSON")
     run.set_defaults(handler=_run)
 
@@ -117,7 +120,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plan.set_defaults(handler=_bench_plan)
 
 
-def _instruction(args: argparse.Namespace):
+def _instruction(args: argparse.Namespace, spec: SceneSpec):
     vocabulary = load_vocabulary()
     parser = Parser(vocabulary)
     if args.text is not None:
@@ -131,7 +134,10 @@ def _instruction(args: argparse.Namespace):
         audio = record_utterance()
     else:
         audio = read_wav(args.wav)
-    heard = understand(audio, recognizer, parser)
+    context = None if args.listen_any else listening_context(spec)
+    if context is not None:
+        print(f"assistant: listening for {context.describe()} (--listen-any: every object)", file=sys.stderr)
+    heard = understand(audio, recognizer, parser, context)
     instruction = heard.instruction_or_raise()
     return instruction, heard.recognition.transcript if heard.recognition else None
 
@@ -139,13 +145,13 @@ def _instruction(args: argparse.Namespace):
 def _run(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed must be zero or positive")
-    instruction, transcript = _instruction(args)
     if args.scene is not None:
         spec, label = load_scene(args.scene), str(args.scene)
     elif args.seed is not None:
         spec, label = scene_from_seed(args.seed), f"seed {args.seed}"
     else:
         spec, label = default_scene(), "default"
+    instruction, transcript = _instruction(args, spec)
     trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
                                        spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
                                        gui=args.gui))

@@ -53,6 +53,9 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr = bench.add_parser("asr", help="real-time factor, latency and accuracy over recordings/")
     asr.add_argument("--recordings", type=Path, default=None, help="folder with manifest.jsonl (default: recordings/)")
     _add_engine_arguments(asr)
+    asr.add_argument("--scene-objects", type=int, metavar="N",
+                     help="hear each file in a simulated scene: the subject held, the reference among N objects on "
+                     "the table (as `run --wav` and study replays listen); default: every object")
     asr.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     asr.set_defaults(handler=run_bench_asr)
 
@@ -157,9 +160,12 @@ def run_bench_asr(args: argparse.Namespace) -> int:
     from assistant.speech.manifest import load_manifest
 
     vocabulary = load_vocabulary()
+    if args.scene_objects is not None and not 1 <= args.scene_objects < len(vocabulary.objects):
+        raise UsageError(f"--scene-objects must be 1..{len(vocabulary.objects) - 1}")
     recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
     recordings = load_manifest(args.recordings)
-    summary = {"engine": recognizer.name, **evaluate(recordings, recognizer, Parser(vocabulary)).summary()}
+    evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects)
+    summary = {"engine": recognizer.name, "scene_objects": args.scene_objects, **evaluation.summary()}
     if args.json:
         print_json(summary)
     else:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 
+from assistant.language.context import SceneContext
 from assistant.language.errors import GrammarError
 from assistant.relation import Relation
 
@@ -131,20 +132,23 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
 # --- JSGF for PocketSphinx -----------------------------------------------------------------
 
 
-def compile_jsgf(vocabulary: Vocabulary) -> str:
+def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) -> str:
     """A JSGF grammar in the fixed order fillers, verb, subject, relation, reference, fillers.
 
     The fixed order narrows every decision: an object word is only ever compared with other
     object words, a relation phrase with relation phrases, and fillers sit in optional slots
-    rather than a free loop that could soak up noise.
+    rather than a free loop that could soak up noise. A `context` narrows the subject and the
+    reference to the objects of the scene (`assistant.language.context`).
     """
 
     def alternatives(phrases: tuple[str, ...]) -> str:
         return " | ".join(phrases)
 
+    subjects, references = object_phrases_in(vocabulary, context)
     before = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_before)
     after = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_after)
-    body = " ".join(x for x in (before, "<verb> <object> <relation> <object>", after) if x)
+    body = " ".join(x for x in (before, "<verb> <subject> <relation> <reference>", after) if x)
+    articles = f"[{alternatives(vocabulary.articles)}]"
 
     relation_rules = [
         f"<{relation.value}> = {alternatives(phrases)};"
@@ -155,11 +159,27 @@ def compile_jsgf(vocabulary: Vocabulary) -> str:
         "grammar instruction;",
         f"public <instruction> = {body};",
         f"<verb> = {alternatives(vocabulary.verbs)};",
-        f"<object> = [{alternatives(vocabulary.articles)}] ({alternatives(vocabulary.object_phrases())});",
+        f"<subject> = {articles} ({alternatives(subjects)});",
+        f"<reference> = {articles} ({alternatives(references)});",
         "<relation> = " + " | ".join(f"<{r.value}>" for r in vocabulary.relations) + ";",
         *relation_rules,
     ]
     return "\n".join(lines) + "\n"
+
+
+def object_phrases_in(vocabulary: Vocabulary, context: SceneContext | None) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The spoken phrases (synonyms included) the subject and the reference may take in `context`.
+
+    A slot whose context names no object of the vocabulary (say, only unnameable held-out
+    objects on the table) stays open: the instruction then fails later with a clear message
+    instead of the grammar being empty.
+    """
+    def phrases(names: frozenset[str] | None) -> tuple[str, ...]:
+        chosen = tuple(p for name, spoken in vocabulary.objects.items() if names is None or name in names for p in spoken)
+        return chosen or vocabulary.object_phrases()
+
+    context = context or SceneContext()
+    return phrases(context.subjects), phrases(context.references)
 
 
 # --- Vosk phrase list ----------------------------------------------------------------------
@@ -168,9 +188,17 @@ def compile_jsgf(vocabulary: Vocabulary) -> str:
 UNKNOWN_WORD = "[unk]"
 
 
-def compile_vosk_phrases(vocabulary: Vocabulary) -> list[str]:
-    """Vosk's runtime grammar: every phrase, plus "[unk]" so out-of-vocabulary speech shows up."""
-    return sorted(set(vocabulary.phrases())) + [UNKNOWN_WORD]
+def compile_vosk_phrases(vocabulary: Vocabulary, context: SceneContext | None = None) -> list[str]:
+    """Vosk's runtime grammar: every phrase, plus "[unk]" so out-of-vocabulary speech shows up.
+
+    Vosk takes a phrase list, not an order, so a `context` can only drop the object phrases that
+    neither slot may take.
+    """
+    phrases = set(vocabulary.phrases())
+    if context is not None and not context.is_open:
+        subjects, references = object_phrases_in(vocabulary, context)
+        phrases = (phrases - set(vocabulary.object_phrases())) | set(subjects) | set(references)
+    return sorted(phrases) + [UNKNOWN_WORD]
 
 
 # --- parser tables -------------------------------------------------------------------------

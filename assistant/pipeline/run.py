@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from assistant.errors import UsageError
+from assistant.language.context import SceneContext
 from assistant.language.instruction import Instruction
 from assistant.motion.place import PlaceSettings, place, place_poses
 from assistant.motion.planning import MotionStatus, world_obstacles
@@ -101,6 +102,20 @@ def held_object_for(instruction: Instruction, scene: SceneSpec) -> str:
         graspable = ", ".join(sorted(n for n in CATALOG if CATALOG[n].graspable and n not in on_table))
         raise SceneMismatchError(f"the gripper cannot hold the {instruction.subject}; it can hold: {graspable}")
     return instruction.subject
+
+
+def listening_context(scene: SceneSpec) -> SceneContext:
+    """What an instruction may name in `scene`, by the rules of `held_object_for`.
+
+    The reference stands on the table; the subject is the held object, or, when the scene names
+    none, any graspable object that is not on the table.
+    """
+    on_table = [o.name for o in scene.objects]
+    if scene.held is not None:
+        subjects = [scene.held]
+    else:
+        subjects = [name for name, otype in CATALOG.items() if otype.graspable and name not in on_table]
+    return SceneContext.restricted(subjects, on_table)
 
 
 def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple[HeatmapProvider, list[str]]:

@@ -10,6 +10,9 @@ from __future__ import annotations
 import statistics
 from dataclasses import dataclass
 
+import numpy as np
+
+from assistant.language.context import SceneContext
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.parser import Parser
 from assistant.speech.audio import read_wav
@@ -84,11 +87,33 @@ class Evaluation:
         }
 
 
-def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser) -> Evaluation:
-    """Run every recording through `understand` and parse its transcript for the decoded view."""
+def simulated_scene(index: int, recording: Recording, objects: list[str], table_size: int) -> SceneContext:
+    """The scene a recording is heard in: the robot holds the expected subject, and the expected
+    reference stands among `table_size - 1` other objects drawn with `index` as the seed (a
+    negative gets a drawn subject and table). What `assistant run --wav` and the study replays
+    listen for (`assistant.pipeline.run.listening_context`)."""
+    rng = np.random.default_rng(index)
+    expected = recording.expected
+    if expected is None:
+        subject, *table = rng.choice(objects, table_size + 1, replace=False).tolist()
+    else:
+        subject = expected.subject
+        others = [o for o in objects if o not in (expected.subject, expected.reference)]
+        table = [expected.reference, *rng.choice(others, table_size - 1, replace=False).tolist()]
+    return SceneContext.restricted([subject], table)
+
+
+def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser,
+             table_size: int | None = None) -> Evaluation:
+    """Run every recording through `understand` and parse its transcript for the decoded view.
+
+    With `table_size`, each recording is heard in its `simulated_scene` (objects: the parser's).
+    """
     outcomes = []
-    for recording in recordings:
-        heard = understand(read_wav(recording.path), recognizer, parser)
+    objects = sorted(parser.vocabulary.objects)
+    for index, recording in enumerate(recordings):
+        context = simulated_scene(index, recording, objects, table_size) if table_size else None
+        heard = understand(read_wav(recording.path), recognizer, parser, context)
         decoded = None
         if heard.recognition is not None and heard.recognition.transcript:
             try:

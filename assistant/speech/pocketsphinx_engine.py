@@ -19,13 +19,16 @@ phone-loop margin, so the second decode stays.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from assistant.language.context import SceneContext
 from assistant.language.errors import GrammarError
 from assistant.language.grammar import Vocabulary, compile_jsgf
 from assistant.speech.audio import SAMPLE_RATE, Audio
@@ -33,6 +36,8 @@ from assistant.speech.recognizer import Recognition
 
 GRAMMAR_SEARCH = "instruction"
 PHONE_SEARCH = "phones"
+CONTEXT_SEARCHES_KEPT = 8
+"""Scene grammars kept compiled (a replay revisits a participant's scene for several trials)."""
 
 
 @dataclass(frozen=True)
@@ -98,13 +103,30 @@ class PocketSphinxRecognizer:
             PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
         )
         self._phones.activate_search(PHONE_SEARCH)
-        # The decoder adapts its cepstral mean across utterances; restoring the initial mean
-        # before each decode makes a file's result independent of what was decoded before it.
-        self._initial_cmn = {id(d): d.get_cmn(False) for d in (self._grammar, self._phones)}
+        self._vocabulary = vocabulary
+        self._context_searches: OrderedDict[str, None] = OrderedDict()
+
+    def _activate(self, context: SceneContext | None) -> None:
+        """Switch the grammar decoder to the search for `context` (compiled once, the last few kept)."""
+        if context is None or context.is_open:
+            self._grammar.activate_search(GRAMMAR_SEARCH)
+            return
+        jsgf = compile_jsgf(self._vocabulary, context)
+        name = "scene_" + hashlib.sha1(jsgf.encode()).hexdigest()[:12]
+        if name not in self._context_searches:
+            self._grammar.add_jsgf_string(name, jsgf)
+            self._context_searches[name] = None
+        self._context_searches.move_to_end(name)
+        self._grammar.activate_search(name)
+        while len(self._context_searches) > CONTEXT_SEARCHES_KEPT:
+            self._grammar.remove_search(self._context_searches.popitem(last=False)[0])
 
     def _decode(self, decoder, pcm: bytes) -> tuple[str, float]:
         """(hypothesis, natural-log path score) of one full-utterance decode."""
-        decoder.set_cmn(self._initial_cmn[id(decoder)])
+        # The front end carries state across utterances (the noise estimate of `remove_noise`):
+        # re-initialised before each decode, a file's result does not depend on what was decoded
+        # before it (without: the same file twice gave "... of a bowl", then "... of an bowl").
+        decoder.reinit_feat()
         decoder.start_utt()
         decoder.process_raw(pcm, full_utt=True)
         decoder.end_utt()
@@ -113,8 +135,9 @@ class PocketSphinxRecognizer:
             return "", -math.inf
         return hyp.hypstr, math.log(hyp.score)
 
-    def recognize(self, audio: Audio) -> Recognition:
+    def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
+        self._activate(context)
         rng = np.random.default_rng(self.config.dither_seed)
         dithered = np.clip(
             audio.samples.astype(np.int32) + rng.integers(-1, 2, len(audio.samples)), -32768, 32767

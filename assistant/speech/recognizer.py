@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
+from assistant.language.context import SceneContext
 from assistant.speech.audio import Audio
 
 
@@ -34,8 +35,11 @@ class Recognition:
 
 
 class Recognizer(Protocol):
-    """Turns one utterance of audio into a Recognition; restricted to the grammar's phrases."""
+    """Turns one utterance of audio into a Recognition; restricted to the grammar's phrases.
+
+    A `context` narrows the objects it listens for to those of the scene (None: every object).
+    """
 
     name: str
 
-    def recognize(self, audio: Audio) -> Recognition: ...
+    def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition: ...

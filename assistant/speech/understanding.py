@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+from assistant.language.context import SceneContext
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
@@ -39,13 +40,16 @@ class Heard:
         return self.instruction
 
 
-def understand(audio: Audio, recognizer: Recognizer, parser: Parser) -> Heard:
-    """Recognize and parse one utterance; not-understood cases come back as `Heard.error`."""
+def understand(audio: Audio, recognizer: Recognizer, parser: Parser, context: SceneContext | None = None) -> Heard:
+    """Recognize and parse one utterance; not-understood cases come back as `Heard.error`.
+
+    `context`: listen only for the objects of the scene (`assistant.language.context`).
+    """
     start = time.perf_counter()
     if not contains_speech(audio):
         error = NoSpeechError(f"no speech in {audio.source or 'the audio'} (silence); please repeat")
         return Heard(None, None, error, time.perf_counter() - start)
-    recognition = recognizer.recognize(audio)
+    recognition = recognizer.recognize(audio, context)
     if not recognition.accepted:
         error = RejectedSpeechError(f"did not understand: {recognition.rejection}; please repeat")
         return Heard(recognition, None, error, time.perf_counter() - start)

@@ -11,6 +11,7 @@ import json
 import time
 from pathlib import Path
 
+from assistant.language.context import SceneContext
 from assistant.language.grammar import UNKNOWN_WORD, Vocabulary, compile_vosk_phrases
 from assistant.speech.audio import SAMPLE_RATE, Audio
 from assistant.speech.errors import EngineUnavailableError
@@ -43,12 +44,13 @@ class VoskRecognizer:
             self._model = vosk.Model(str(model_path))
         except Exception as error:  # vosk raises a bare Exception for a bad model
             raise EngineUnavailableError(f"cannot load Vosk model {model_path}: {error}") from None
-        self._grammar = json.dumps(compile_vosk_phrases(vocabulary))
+        self._vocabulary = vocabulary
         self.min_confidence = min_confidence
 
-    def recognize(self, audio: Audio) -> Recognition:
+    def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
-        recognizer = self._vosk.KaldiRecognizer(self._model, SAMPLE_RATE, self._grammar)
+        grammar = json.dumps(compile_vosk_phrases(self._vocabulary, context))
+        recognizer = self._vosk.KaldiRecognizer(self._model, SAMPLE_RATE, grammar)
         recognizer.SetWords(True)
         recognizer.AcceptWaveform(audio.pcm16())
         result = json.loads(recognizer.FinalResult())

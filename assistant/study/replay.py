@@ -16,7 +16,9 @@ A record is appended and fsynced only when its trial is complete, so a kill lose
 trial in flight, which the rerun does again from scratch.
 
 Speech (`--speech audio`): the participant's phrasing is synthesized in their voice, recognized
-by PocketSphinx and parsed (`assistant.speech.understanding.understand`). When the assistant does
+by PocketSphinx and parsed (`assistant.speech.understanding.understand`), listening for the
+objects of the trial's scene only (`assistant.pipeline.run.listening_context`: the held subject
+and the objects on the table), as `assistant run --wav/--mic` does. When the assistant does
 not understand (silence, rejection, not an instruction), the participant repeats, as in the
 paper: up to `repeats` more times, each at a slightly different speed (-15, +15 words per
 minute). A well-formed but different instruction (misheard object or relation) is what a real
@@ -42,7 +44,12 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import Vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
-from assistant.pipeline.run import RunRequest, SceneMismatchError, run_instruction
+from assistant.pipeline.run import (
+    RunRequest,
+    SceneMismatchError,
+    listening_context,
+    run_instruction,
+)
 from assistant.placement.sampler import NoPlacementError
 from assistant.speech.audio import read_wav
 from assistant.speech.errors import NoSpeechError, RejectedSpeechError
@@ -191,7 +198,7 @@ def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Par
         speed = voice.speed + REPEAT_SPEED_STEPS[attempt]
         relative = Path("audio") / f"{participant.id}_{trial.index:02d}_try{attempt}.wav"
         synthesize(trial.text, voice, speed, out / relative)
-        heard = understand(read_wav(out / relative), recognizer, parser)
+        heard = understand(read_wav(out / relative), recognizer, parser, listening_context(trial.scene))
         transcript = heard.recognition.transcript if heard.recognition else None
         tries.append(SpeechTry(str(relative), speed, transcript, heard.ok, "" if heard.ok else str(heard.error),
                                round(heard.seconds, 3)))
