@@ -216,6 +216,7 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
     first three joints agree within 0.5 rad.
     """
     kin = robot.kinematics
+    current = robot.configuration()  # before the collision checks move the robot
     extend = get_extend_fn(settings.resolution)
     collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
     rng = np.random.default_rng(settings.ik.seed)
@@ -233,7 +234,6 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
                     or not segment_is_free(approach.q, solution.q, extend, collision)):
                 continue
             found.append(PlacePoses(solution.q, approach.q, yaw, poses.tcp))
-    current = robot.configuration()
     return sorted(found[1:], key=lambda other: float(np.linalg.norm(other.approach - current)))
 
 
@@ -281,7 +281,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
 
         plan, branches = plan_to(poses.approach), 1
         if plan.status is MotionStatus.NO_PATH and settings.ik_branches > 1:
-            robot.set_configuration(start)
+            robot.set_configuration(start)  # the planner's collision checks moved it
             others = other_branches(robot, poses, yaw_hint, settings, obstacles)
             extend = get_extend_fn(settings.resolution)
             others.sort(key=lambda other: not segment_is_free(start, other.approach, extend, collision))  # straight first
