@@ -8,8 +8,8 @@ over the same acoustic model). For in-grammar speech the grammar path scores alm
 clearly worse. The per-frame score margin is mapped to `confidence = 1 / (1 + exp(-margin))`
 and utterances below `min_confidence` are rejected. The default rejects every
 even-indexed negative of recordings/manifest.jsonl (the calibration half); the odd-indexed half is
-held out (17/19 rejected; near-misses with an unknown object word that sounds like a grammar word,
-e.g. "spoon" -> "sponge", pass). See README "Speech accuracy".
+held out (17/19 rejected: "put the spoon on the plate" passes as "put can onto a plate", "tell me
+a joke" as "set ring on duck"). See README "Speech accuracy".
 
 Not used, measured: pocketsphinx 5.1.1's `nbest()` under a JSGF search yields the 1-best path
 repeatedly (no alternatives to rescore); lattice word posteriors from `seg()` as the rejection
@@ -50,7 +50,7 @@ class PocketSphinxConfig:
     # recordings (+2.4 pts there, +3.6 on the odd ones); 1.0 turns it off. It is a mild global
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
     warp: float = 0.92
-    min_confidence: float = 0.80  # rejects all even-indexed negatives (max 0.79); held-out odd half 17/19
+    min_confidence: float = 0.80  # rejects all even-indexed negatives (max 0.7956); held-out odd half 17/19
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
 
 
