@@ -119,7 +119,7 @@ def sample_candidates(
     Drawing keeps the fallbacks spread over the map (if the best spot is unreachable, the next
     one tried is not its neighbour by construction); ordering the draws best-first makes the arm
     try the clearest of them first. Measured on 120 held-out placement tasks (seeds 100-219, the
-    shipped model, oracle Likert at the first candidate): draw order 7.9, best-first 9.0.
+    shipped model, oracle Likert at the first candidate): draw order 7.9, best-first 9.1.
 
     `sharpness` > 1 favours the map's clearest spots over its wide tails (the far end of "left"
     covers more pixels than the spot next to the reference, so plain sampling lands far too often).
