@@ -37,7 +37,7 @@ from assistant.speech.recognizer import Recognition
 GRAMMAR_SEARCH = "instruction"
 PHONE_SEARCH = "phones"
 CONTEXT_SEARCHES_KEPT = 8
-"""Scene grammars kept compiled (a replay revisits a participant's scene for several trials)."""
+"""Scene grammars kept compiled (a repeated instruction is heard in the same scene again)."""
 
 
 @dataclass(frozen=True)
