@@ -27,7 +27,7 @@ from assistant.pipeline.run import (
     robot_holding,
     seen_box,
 )
-from assistant.placement.sampler import SamplerSettings, draw_placements
+from assistant.placement.sampler import SamplerSettings, draw_placements, held_radius
 from assistant.relation import Relation
 from assistant.scene.relations import ViewerFrame, placement_scores
 from assistant.study.rating import likert_from_score
@@ -88,19 +88,18 @@ def evaluate_sampling(heatmaps: str, count: int, first_seed: int = 0, settings: 
             box = seen_box(world, observation, instruction.reference, subject)
             provider, _ = make_provider(heatmaps, world, spatial_weights)
             heatmap = provider.predict(observation, instruction.reference, box).of(instruction.relation)
-            extents = world.objects[subject].extents
-            held_radius = 0.5 * max(extents[0], extents[1])
             try:
                 candidates, _ = draw_placements(world, observation, heatmap, instruction.reference,
-                                                instruction.relation, subject, held_radius,
-                                                load_reach_map(arm.kinematics), np.random.default_rng(seed), settings)
+                                                instruction.relation, subject, load_reach_map(arm.kinematics),
+                                                np.random.default_rng(seed), settings)
             except AssistantError:
                 results.append(SamplingResult(seed, instruction.relation, None, None, False))
                 continue
             points = np.array([c.point for c in candidates[:FALLBACKS]])
             scores = placement_scores(points, world.geometry(instruction.reference),
                                       ViewerFrame.from_camera_pose(observation.world_T_camera),
-                                      subject_radius=held_radius, subject_height=float(extents[2]))
+                                      subject_radius=held_radius(world, subject),
+                                      subject_height=float(world.objects[subject].extents[2]))
             asked = scores[instruction.relation.channel]
             likerts = [likert_from_score(float(s), bool(s > 0.5)) for s in asked]
             results.append(SamplingResult(seed, instruction.relation, likerts[0], float(np.mean(likerts)),

@@ -184,14 +184,12 @@ def run_instruction(request: RunRequest) -> Trial:
         heatmaps = provider.predict(observation, instruction.reference, reference_box)
         stage("heatmaps")
 
-        extents = world.objects[subject].extents
-        held_radius = 0.5 * max(extents[0], extents[1])
         reach = load_reach_map(robot.kinematics)
         rng = np.random.default_rng(request.seed)
         try:
             candidates, mask = draw_placements(world, observation, heatmaps.of(instruction.relation),
-                                               instruction.reference, instruction.relation, subject, held_radius,
-                                               reach, rng, request.sampler)
+                                               instruction.reference, instruction.relation, subject, reach, rng,
+                                               request.sampler)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
         stage("sampling")

@@ -167,22 +167,29 @@ class SamplerSettings:
     best_first: bool = True
 
 
+def held_radius(world: World, held: str) -> float:
+    """Half the held object's larger horizontal extent: the clearance its footprint needs."""
+    extents = world.objects[held].extents
+    return 0.5 * max(extents[0], extents[1])
+
+
 def draw_placements(world: World, observation: Observation, heatmap: np.ndarray, reference: str, relation: Relation,
-                    held: str, held_radius: float, reachable: Reachability | None, rng: np.random.Generator,
+                    held: str, reachable: Reachability | None, rng: np.random.Generator,
                     settings: SamplerSettings = SamplerSettings()) -> tuple[list[PlacementCandidate], PlacementMask]:
     """Candidates for placing the held object in `relation` to `reference`, and the mask they came from.
 
     The reference's position comes from the camera (depth + segmentation: `SeenFootprint`), not
     from the scene, as it would on a real robot.
     """
-    mask, points = placement_mask(world, observation, reference, relation, held_radius, reachable=reachable, held=held)
+    radius = held_radius(world, held)
+    mask, points = placement_mask(world, observation, reference, relation, radius, reachable=reachable, held=held)
     near = within = None
     if settings.near_scale is not None:
         seen = points[observation.segmentation == world.objects[reference].body]
         footprint = SeenFootprint.of(seen)
         near = footprint.center if footprint is not None else None
         if relation not in (Relation.INSIDE, Relation.ON_TOP):
-            within = beside_reference(points, seen, OracleConfig().far_gap, held_radius)
+            within = beside_reference(points, seen, OracleConfig().far_gap, radius)
     candidates = sample_candidates(heatmap, mask, points, rng, count=settings.count, sharpness=settings.sharpness,
                                    near=near, near_scale=settings.near_scale or NEAR_SCALE, within=within,
                                    best_first=settings.best_first)
