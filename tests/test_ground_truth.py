@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from assistant.evaluation.ground_truth import (
-    ANNOTATORS, ImageGroundTruth, annotate_image, distribution_from_points, placement_region, spray,
+    ANNOTATORS, ImageGroundTruth, annotate_image, distribution_from_points, placement_region, respray, spray,
 )
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.perception.projection import world_to_pixels
@@ -95,3 +96,25 @@ def test_image_ground_truth_round_trips(bowl_scene, tmp_path):
         assert d.sum() == pytest.approx(1.0, abs=1e-4)
         assert loaded.region("bowl", relation)[loaded.annotator_points("bowl", relation)[:, 1],
                                                loaded.annotator_points("bowl", relation)[:, 0]].all()
+
+
+def test_respray_is_another_sitting_of_the_same_annotators(bowl_scene):
+    """Re-spraying from the stored scores: same regions, other dice, overlapping but not equal."""
+    world, observation = bowl_scene
+    viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+    box, _ = boxes_from_segmentation(observation.segmentation, {"bowl": world.objects["bowl"].body})["bowl"]
+    truth = annotate_image(observation, {"bowl": (world.geometry("bowl"), world.objects["bowl"].body, box.center, 20.0)},
+                           world.table, viewer, np.random.default_rng(1))
+    again = respray(truth, "bowl", box.center, 20.0, np.random.default_rng(2))
+    assert again.shape == (6, 120, 160)
+    for relation in Relation:
+        first = truth.distribution("bowl", relation)
+        second = again[relation.channel]
+        assert second.sum() == pytest.approx(1.0, abs=1e-4)
+        assert not np.allclose(first, second)
+        # both sittings put their mass into the relation's region (blurred by the kernel)
+        near_region = cv2.dilate(truth.region("bowl", relation).astype(np.uint8), np.ones((37, 37), np.uint8)) > 0
+        assert second[near_region].sum() > 0.98  # 3 kernel sigmas around the region
+        assert np.minimum(first, second).sum() > 0.2  # the same habits: the two sittings overlap
+    same = respray(truth, "bowl", box.center, 20.0, np.random.default_rng(2))
+    np.testing.assert_array_equal(same, again)

@@ -14,11 +14,11 @@ from assistant.dataset.format import Dataset
 from assistant.dataset.generate import GenerationRequest, generate_dataset
 from assistant.errors import UsageError
 from assistant.models.checkpoint import load_relnet
-from assistant.models.relnet import RelNetConfig
+from assistant.models.relnet import NONE_CLASS, RelNet, RelNetConfig
 from assistant.relation import Relation
 from assistant.training.pairs import FLIP_LABEL, BalancedSampler, PairDataset
 from assistant.training.relnet_eval import scores, table_markdown
-from assistant.training.relnet_training import TrainConfig, lr_factor, train_relnet
+from assistant.training.relnet_training import TrainConfig, init_state, lr_factor, train_relnet
 
 MODEL = dict(width=64, height=48, base_width=8)
 
@@ -61,7 +61,7 @@ def test_balanced_sampler_draws_classes_uniformly():
 
 def test_flip_swaps_left_and_right_only():
     assert [Relation.__members__[n].channel for n in ("LEFT", "RIGHT")] == [1, 2]
-    assert FLIP_LABEL.tolist() == [0, 2, 1, 3, 4, 5]
+    assert FLIP_LABEL.tolist() == [0, 2, 1, 3, 4, 5, NONE_CLASS]
 
 
 def test_lr_schedule():
@@ -167,3 +167,58 @@ def test_teacher_cache_equals_on_the_fly(tmp_path, tiny_set, dtype, atol):
             assert np.allclose(cache.lookup(image_id, reference, subject, cells), live, atol=atol)
     with pytest.raises(UsageError, match="other settings"):
         build_teacher_cache(replace(request, mask_mode=MaskMode.FIXED), progress=False)
+
+
+def test_none_class_adds_the_pairs_in_no_relation(tmp_path):
+    """With the no-relation class, the pairs the oracle gives no relation join as label NONE_CLASS."""
+    generate_dataset(GenerationRequest(out=tmp_path, split="train", scenes=2, views=1, seed=1, workers=1, width=96,
+                                       height=72), progress=False)  # seed 1: objects far apart
+    dataset = Dataset(tmp_path)
+    unrelated = sum(not p.relations for record in dataset.records() for p in record.pairs)
+    assert unrelated > 0
+    six = PairDataset(dataset, RelNetConfig(**MODEL))
+    with_none = PairDataset(dataset, RelNetConfig(**MODEL, none_class=True))
+    counts = with_none.class_counts()
+    assert counts.pop("none") == unrelated
+    assert counts == six.class_counts()
+    assert with_none.skipped_none == 0 and six.skipped_none == unrelated
+    assert (with_none.labels == NONE_CLASS).sum() == unrelated
+
+
+def test_none_class_network_gives_six_relation_probabilities():
+    """Seven logits; the relation posteriors are the first six softmax columns (the rest is "no relation")."""
+    model = RelNet(RelNetConfig(**MODEL, none_class=True)).eval()
+    logits = model(torch.randn(3, 5, 48, 64))
+    assert logits.shape == (3, 7)
+    relation = model.relation_posteriors(logits)
+    assert relation.shape == (3, 6)
+    assert torch.allclose(relation.sum(1) + torch.softmax(logits, 1)[:, NONE_CLASS], torch.ones(3), atol=1e-6)
+    six = RelNet(RelNetConfig(**MODEL)).eval()
+    assert torch.allclose(six.relation_posteriors(six(torch.randn(2, 5, 48, 64))).sum(1), torch.ones(2), atol=1e-6)
+
+
+def test_none_class_scores_keep_the_mean_over_six_relations():
+    """A relation pair called "none" is an error of its relation; none's recall is reported apart."""
+    true = np.array([0, 0, 1, NONE_CLASS, NONE_CLASS])
+    pred = np.array([0, NONE_CLASS, 1, NONE_CLASS, 1])
+    s = scores(pred, true, num_classes=7)
+    assert s.per_relation["inside"] == 0.5 and s.per_relation["left"] == 1.0
+    assert s.mean == pytest.approx(0.75) and s.none == 0.5 and s.counts["none"] == 2
+    assert np.array(s.confusion).shape == (7, 7)
+    assert scores(pred[:3] % NONE_CLASS, true[:3]).none is None
+
+
+def test_init_from_a_relnet_checkpoint_loads_all_but_fc(tmp_path, tiny_set, pairs):
+    """--init accepts one of our checkpoints: a none-class run starts from the six-way backbone."""
+    train_relnet(_config(tmp_path / "six", tiny_set, steps=1), progress=False, pairs=pairs)
+    source, _ = load_relnet(tmp_path / "six" / "last.pt")
+    with_none = PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL, none_class=True))
+    cfg = _config(tmp_path / "none", tiny_set, steps=1, lr=0.0, none_class=True, init=str(tmp_path / "six" / "last.pt"))
+    train_relnet(cfg, progress=False, pairs=with_none)
+    started, meta = load_relnet(tmp_path / "none" / "last.pt")
+    assert started.config.none_class and started.fc.out_features == 7
+    assert torch.equal(started.layer3[0].conv1.weight, source.layer3[0].conv1.weight)
+    assert set(init_state(tmp_path / "six" / "last.pt")) == set(source.state_dict())
+    (tmp_path / "junk.pt").write_bytes(b"not a file torch reads")
+    with pytest.raises(UsageError, match="--init"):
+        init_state(tmp_path / "junk.pt")

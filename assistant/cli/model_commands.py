@@ -51,7 +51,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
-    t.add_argument("--init", type=Path, help="torchvision-format resnet18 state dict to start from (e.g. ImageNet)")
+    t.add_argument("--init", type=Path, help="start from a torchvision resnet18 state dict (e.g. ImageNet) or a "
+                   "RelNet checkpoint; its fc layer is not loaded")
+    t.add_argument("--none-class", action="store_true",
+                   help="a seventh 'no relation' class, trained on the pairs the oracle gives no relation")
     t.add_argument("--val-limit", type=int, help="evaluate only the first N validation pairs")
     t.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -141,7 +144,8 @@ def _train(args: argparse.Namespace) -> int:
                          variant=args.variant, width=width, height=height, steps=args.steps, batch=args.batch,
                          lr=args.lr, warmup=args.warmup, checkpoint_every=args.checkpoint_every, seed=args.seed,
                          threads=args.threads, augment=not args.no_augment,
-                         init=str(args.init) if args.init else None, val_limit=args.val_limit,
+                         init=str(args.init) if args.init else None, none_class=args.none_class,
+                         val_limit=args.val_limit,
                          max_images=args.max_images)
     result = train_relnet(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
     report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),
@@ -170,12 +174,12 @@ def _eval(args: argparse.Namespace) -> int:
     rows, results, cached = [], [], {}
     for path in args.checkpoint:
         model, meta = load_relnet(path)
-        key = (model.config.variant, model.config.width, model.config.height)
+        key = (model.config.variant, model.config.width, model.config.height, model.config.none_class)
         if key not in cached:
             cached[key] = PairDataset(dataset, model.config)
         t0 = time.perf_counter()
         s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet)
-        label = model.config.spec.label
+        label = model.config.spec.label + (" + no-relation class" if model.config.none_class else "")
         rows.append((label, s))
         results.append({"checkpoint": str(path), "variant": model.config.variant, "label": label,
                         "step": meta.get("step"), "seconds": round(time.perf_counter() - t0, 1), **s.to_json()})

@@ -66,7 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--checkpoint", type=_labelled, action="append", metavar="LABEL=PATH",
                    help="a Spatial-RelNet checkpoint to evaluate (repeatable); default: the shipped weights")
     e.add_argument("--no-uniform", action="store_true", help="leave out the uniform-map reference")
-    e.add_argument("--no-oracle", action="store_true", help="leave out the oracle-region upper bound")
+    e.add_argument("--no-oracle", action="store_true",
+                   help="leave out the oracle region and the annotators sprayed again (the ceilings)")
     e.add_argument("--limit", type=int, help="only the first N ground-truth images")
     e.add_argument("--seed", type=int, default=0, help="seed of the metric samples (default 0)")
     e.add_argument("--markdown", type=Path, help="write the tables (Markdown) to this file")
@@ -123,7 +124,8 @@ def _eval(args: argparse.Namespace) -> int:
     import torch
 
     from assistant.dataset.format import Dataset
-    from assistant.evaluation.spatial_eval import ModelMaps, OracleRegionMaps, UniformMaps, evaluate_spatial
+    from assistant.evaluation.spatial_eval import (ModelMaps, OracleRegionMaps, ResprayMaps, UniformMaps,
+                                                   evaluate_spatial)
     from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
     from assistant.models.spatial_weights import load_spatial_relnet
 
@@ -138,7 +140,7 @@ def _eval(args: argparse.Namespace) -> int:
     if not args.no_uniform:
         sources.append(UniformMaps())
     if not args.no_oracle:
-        sources.append(OracleRegionMaps())
+        sources.extend([OracleRegionMaps(), ResprayMaps()])
     t0 = time.perf_counter()
     evaluation = evaluate_spatial(dataset, sources, limit=args.limit, seed=args.seed, progress=not args.quiet)
     seconds = time.perf_counter() - t0

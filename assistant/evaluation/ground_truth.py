@@ -144,6 +144,24 @@ class ImageGroundTruth:
             return ImageGroundTruth(tuple(str(r) for r in data["references"]), data["scores"], data["points"], data["point_owner"])
 
 
+def respray(truth: ImageGroundTruth, reference: str, centre: tuple[float, float], scale: float,
+            rng: np.random.Generator) -> np.ndarray:
+    """float32 (6, H, W): the three annotators asked once more, from the stored oracle scores.
+
+    Each relation's pooled distribution as `annotate_image` would have made it with other dice:
+    how well a second sitting of the same annotators agrees with the first is the most any map
+    can be expected to agree with the ground truth (the annotators' own test-retest spread).
+    """
+    slot = truth.references.index(reference)
+    _, _, height, width = truth.scores.shape
+    maps = np.zeros((len(Relation), height, width), np.float32)
+    for relation in Relation:
+        region = truth.scores[slot, relation.channel].astype(np.float32) / 255.0
+        points = [spray(region, annotator, centre, scale, rng) for annotator in ANNOTATORS]
+        maps[relation.channel] = distribution_from_points(np.concatenate(points), height, width)
+    return maps
+
+
 def annotate_image(
     observation: Observation,
     references: dict[str, tuple[ObjectGeometry, int, tuple[float, float], float]],

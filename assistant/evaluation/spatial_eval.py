@@ -8,8 +8,9 @@ network maps are upsampled bilinearly). Cases without sprayed points are counted
 
 Methods (`MapSource`): a Spatial-RelNet checkpoint (ours, the dense-distillation ablation and the
 paste baseline are all such checkpoints), the uniform map (a floor), and the oracle region itself
-(`OracleRegionMaps`: the scores the annotators sprayed into, an upper bound of what a map can
-reach against sprayed points). Every method sees the same random draws per case (the generator is
+(`OracleRegionMaps`: the scores the annotators sprayed into), and the same annotators spraying
+once more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the
+ceiling a map that knew the annotators' habits could hope for). Every method sees the same random draws per case (the generator is
 seeded by (seed, image, reference, relation)), so differences are the maps', not the dice's.
 """
 
@@ -23,7 +24,7 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset, ImageRecord
 from assistant.errors import DatasetError
-from assistant.evaluation.ground_truth import ImageGroundTruth
+from assistant.evaluation.ground_truth import ImageGroundTruth, respray
 from assistant.evaluation.spatial_metrics import Aggregate, compare
 from assistant.models.spatial_relnet import SpatialRelNet, predict_maps
 from assistant.relation import Relation
@@ -65,6 +66,19 @@ class OracleRegionMaps:
     def maps(self, rgb, record, reference, truth):
         scores = truth.scores[truth.references.index(reference)].astype(np.float32) / 255.0
         return np.clip((scores - 0.5) * 2.0, 0.0, 1.0)
+
+
+@dataclass
+class ResprayMaps:
+    """The annotators asked again (seeded per image and reference, independent of the ground truth's dice)."""
+
+    name: str = "Annotators again"
+    seed: int = 1
+
+    def maps(self, rgb, record, reference, truth):
+        box = record.object(reference).box
+        rng = np.random.default_rng([self.seed, record.scene, record.view, truth.references.index(reference)])
+        return respray(truth, reference, box.center, float(np.hypot(box.width, box.height) / 2), rng)
 
 
 @dataclass

@@ -181,7 +181,7 @@ class Hallucinator:
         return self.model.features(inputs)
 
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:
-        """(N, 6) softmax posteriors with the subject implanted at each (u, v) of `cells` (N, 2)."""
+        """(N, 6) relation posteriors (softmax, none class dropped) with the subject implanted at each (u, v) of `cells` (N, 2)."""
         cells = torch.as_tensor(cells, dtype=torch.long).reshape(-1, 2)
         h, w = self.slice.shape[-2:]
         out = []
@@ -189,7 +189,7 @@ class Hallucinator:
             for start in range(0, cells.shape[0], self.batch):
                 chunk = cells[start:start + self.batch]
                 maps = implant(self._scene_maps(chunk), self.slice, torch.tensor([h, w]), chunk)
-                out.append(torch.softmax(self.model.head(maps), dim=1))
+                out.append(self.model.relation_posteriors(self.model.head(maps)))
         return torch.cat(out) if out else torch.zeros(0, 6)
 
     def field(self) -> torch.Tensor:

@@ -151,12 +151,12 @@ class Paster:
         return canvas.permute(0, 3, 1, 2).contiguous()
 
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:
-        """(N, 6) softmax posteriors with the subject pasted at each (u, v) of `cells` (N, 2)."""
+        """(N, 6) relation posteriors (softmax, none class dropped) with the subject pasted at each (u, v) of `cells` (N, 2)."""
         cells = torch.as_tensor(cells, dtype=torch.long).reshape(-1, 2)
         out = []
         with torch.inference_mode():
             for start in range(0, cells.shape[0], self.batch):
-                out.append(torch.softmax(self.model(self.inputs(cells[start:start + self.batch])), dim=1))
+                out.append(self.model.relation_posteriors(self.model(self.inputs(cells[start:start + self.batch]))))
         return torch.cat(out) if out else torch.zeros(0, 6)
 
     def field(self) -> torch.Tensor:

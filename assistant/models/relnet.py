@@ -1,7 +1,17 @@
 """RelNet: the paper's auxiliary relation classifier (a ResNet-18 over RGB + two attention masks).
 
 Input: a (B, 5, H, W) tensor = RGB (ImageNet-normalised) + reference attention mask + subject
-attention mask (channel order fixed by `CHANNELS`). Output: six logits in `Relation` order.
+attention mask (channel order fixed by `CHANNELS`). Output: six logits in `Relation` order,
+plus a seventh, "no relation" (`NONE_CLASS`), when `RelNetConfig.none_class` is set.
+
+The "no relation" class (an extension, not in the paper). The paper's RelNet only ever sees
+pairs that stand in some relation, so when a subject is hallucinated far from the reference it
+still answers with one of the six, and the placement maps learned from it cover the whole side
+of the reference up to the image border. With `none_class`, the pairs the oracle gives no
+relation (mostly objects more than `OracleConfig.far_gap` apart) are a seventh class; the
+teacher's six relation probabilities then fall off where the relation stops holding. Consumers
+that want the six relations (`hallucination`, `paste`) drop the last column of the softmax, so
+the six no longer need to sum to one.
 
 The forward pass is split where hallucination cuts in:
 
@@ -39,6 +49,8 @@ from assistant.relation import Relation
 
 CHANNELS = ("red", "green", "blue", "reference_mask", "subject_mask")
 NUM_CLASSES = len(Relation)
+"""The six relations; a none-class RelNet has one output more (index `NONE_CLASS`)."""
+NONE_CLASS = len(Relation)
 FEATURE_STRIDE = 8
 FEATURE_CHANNELS = 128
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -54,6 +66,8 @@ class RelNetConfig:
     height: int = 96
     base_width: int = 64
     """Channels of the stem/layer1 (64 in ResNet-18; tests use tiny networks with e.g. 8)."""
+    none_class: bool = False
+    """A seventh output for pairs in no relation (see the module docstring)."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -71,6 +85,10 @@ class RelNetConfig:
         return self.height // FEATURE_STRIDE, self.width // FEATURE_STRIDE
 
     @property
+    def num_classes(self) -> int:
+        return NUM_CLASSES + int(self.none_class)
+
+    @property
     def feature_channels(self) -> int:
         return 2 * self.base_width
 
@@ -79,7 +97,7 @@ class RelNetConfig:
 
     @staticmethod
     def from_json(data: dict) -> "RelNetConfig":
-        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width") if k in data})
+        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width", "none_class") if k in data})
 
 
 def _conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
@@ -112,7 +130,7 @@ def _layer(cin: int, cout: int, blocks: int, stride: int) -> nn.Sequential:
 
 
 class RelNet(nn.Module):
-    """ResNet-18 (BasicBlock, [2, 2, 2, 2]) over 5 channels with a 6-way head, split at layer2."""
+    """ResNet-18 (BasicBlock, [2, 2, 2, 2]) over 5 channels with a 6-way (or 7-way) head, split at layer2."""
 
     def __init__(self, config: RelNetConfig | None = None) -> None:
         super().__init__()
@@ -127,7 +145,7 @@ class RelNet(nn.Module):
         self.layer3 = _layer(2 * w, 4 * w, 2, 2)
         self.layer4 = _layer(4 * w, 8 * w, 2, 2)
         self.avgpool = nn.AdaptiveAvgPool2d(1)
-        self.fc = nn.Linear(8 * w, NUM_CLASSES)
+        self.fc = nn.Linear(8 * w, self.config.num_classes)
         for m in self.modules():  # torchvision's initialisation
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
@@ -141,12 +159,16 @@ class RelNet(nn.Module):
         return self.layer2(self.layer1(x))
 
     def head(self, features: torch.Tensor) -> torch.Tensor:
-        """layer3 + layer4 + pool + fc: feature maps (possibly hallucinated) -> (B, 6) logits."""
+        """layer3 + layer4 + pool + fc: feature maps (possibly hallucinated) -> (B, num_classes) logits."""
         x = self.layer4(self.layer3(features))
         return self.fc(torch.flatten(self.avgpool(x), 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(self.features(x))
+
+    def relation_posteriors(self, logits: torch.Tensor) -> torch.Tensor:
+        """(B, 6) softmax probabilities of the six relations (without the none class, if any)."""
+        return torch.softmax(logits, dim=1)[:, :NUM_CLASSES]
 
 
 def load_torchvision_init(model: RelNet, state: dict[str, torch.Tensor]) -> list[str]:

@@ -1,8 +1,10 @@
 """Relation-pair examples for RelNet: every (image, subject, reference) with exactly one relation.
 
 An ordered pair of visible objects whose oracle verdict holds exactly one relation becomes one
-example (pairs with no relation or with two, e.g. "left" and "behind" at once, are left out:
-a softmax classifier has one right answer per example). Directional relations vastly outnumber
+example (pairs with two relations, e.g. "on top" and "left" at once, are left out: a softmax
+classifier has one right answer per example). Pairs with no relation are left out too, unless
+the RelNet has the "no relation" class (`RelNetConfig.none_class`): then they are examples of
+label `NONE_CLASS`. Directional relations vastly outnumber
 `inside` / `on_top`, so training draws batches with `BalancedSampler`: each example's class is
 drawn uniformly, then an example of that class uniformly (with replacement).
 
@@ -28,14 +30,16 @@ import torch
 
 from assistant.dataset.format import Dataset
 from assistant.errors import DatasetError
-from assistant.models.relnet import RelNetConfig
+from assistant.models.relnet import NONE_CLASS, RelNetConfig
 from assistant.models.relnet_input import attention_mask, input_boxes, resize_rgb, rgb_channels
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 
 RELATIONS = list(Relation)
 FLIP_LABEL = np.array([RELATIONS.index({Relation.LEFT: Relation.RIGHT, Relation.RIGHT: Relation.LEFT}.get(r, r))
-                       for r in RELATIONS])
+                       for r in RELATIONS] + [NONE_CLASS])
+CLASS_NAMES = [r.value for r in RELATIONS] + ["none"]
+"""Label names by index; "none" only occurs with a none-class RelNet."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,7 @@ class PairExample:
     reference: str
     subject_box: Box
     reference_box: Box
-    label: int  # Relation channel
+    label: int  # Relation channel, or NONE_CLASS
 
 
 class PairDataset:
@@ -70,7 +74,7 @@ class PairDataset:
             boxes = {o.name: o.box for o in record.objects}
             kept = []
             for pair in record.pairs:
-                if len(pair.relations) != 1:
+                if len(pair.relations) > 1 or (not pair.relations and not config.none_class):
                     self.skipped_multi += len(pair.relations) > 1
                     self.skipped_none += len(pair.relations) == 0
                     continue
@@ -84,8 +88,8 @@ class PairDataset:
             self.image_ids.append(image_id)
             self.images.append(resize_rgb(dataset.rgb(image_id), config))
             for pair, subject_box, reference_box in kept:
-                self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box,
-                                                 pair.relations[0].channel))
+                label = pair.relations[0].channel if pair.relations else NONE_CLASS
+                self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box, label))
         self.labels = np.array([e.label for e in self.examples], np.int64)
 
     def __len__(self) -> int:
@@ -93,7 +97,7 @@ class PairDataset:
 
     def class_counts(self) -> dict[str, int]:
         counts = Counter(self.labels.tolist())
-        return {r.value: int(counts.get(i, 0)) for i, r in enumerate(RELATIONS)}
+        return {name: int(counts.get(i, 0)) for i, name in enumerate(CLASS_NAMES[:self.config.num_classes])}
 
     def encode(self, index: int, rng: np.random.Generator | None = None) -> tuple[torch.Tensor, int]:
         """(5, H, W) input and label of one example; augmented when an rng is given."""
@@ -135,9 +139,9 @@ class BalancedSampler:
     Classes with no example are never drawn.
     """
 
-    def __init__(self, labels: np.ndarray, seed: int) -> None:
+    def __init__(self, labels: np.ndarray, seed: int, num_classes: int = len(RELATIONS)) -> None:
         self.seed = seed
-        self.by_class = [np.flatnonzero(labels == c) for c in range(len(RELATIONS))]
+        self.by_class = [np.flatnonzero(labels == c) for c in range(num_classes)]
         self.present = [c for c, idx in enumerate(self.by_class) if idx.size]
         if not self.present:
             raise DatasetError("no single-relation pairs to train on")

@@ -3,7 +3,9 @@
 "Accuracy" of a relation is the fraction of that relation's single-relation pairs classified as
 it (per-class recall); "mean" is the unweighted mean over the relations that have examples, as
 the paper's "average accuracy over all relations". The pooled accuracy over all pairs is
-reported beside it (dominated by the directional relations).
+reported beside it (dominated by the directional relations). A none-class RelNet is scored on
+the same six relations (a relation pair it calls "no relation" is an error) and, apart, on the
+pairs in no relation (`none`: the share it calls "no relation"); the mean stays over the six.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from assistant.models.relnet import RelNet
+from assistant.models.relnet import NONE_CLASS, RelNet
 from assistant.relation import Relation
 from assistant.training.pairs import PairDataset
 
@@ -25,11 +27,12 @@ class RelNetScores:
     counts: dict[str, int]
     mean: float
     pooled: float
-    confusion: list[list[int]]  # rows = true relation, columns = predicted, in Relation order
+    confusion: list[list[int]]  # rows = true class, columns = predicted, in Relation order (+ none)
+    none: float | None = None  # recall of "no relation" (none-class RelNets on a split with such pairs)
 
     def to_json(self) -> dict:
         return {"mean": self.mean, "per_relation": self.per_relation, "pooled": self.pooled,
-                "counts": self.counts, "confusion": self.confusion}
+                "counts": self.counts, "confusion": self.confusion, "none": self.none}
 
 
 def predict(model: RelNet, pairs: PairDataset, batch: int = 64, limit: int | None = None,
@@ -47,8 +50,8 @@ def predict(model: RelNet, pairs: PairDataset, batch: int = 64, limit: int | Non
     return (np.concatenate(predicted) if predicted else np.zeros(0, np.int64)), pairs.labels[:n]
 
 
-def scores(predicted: np.ndarray, true: np.ndarray) -> RelNetScores:
-    k = len(Relation)
+def scores(predicted: np.ndarray, true: np.ndarray, num_classes: int = len(Relation)) -> RelNetScores:
+    k = num_classes
     confusion = np.zeros((k, k), np.int64)
     np.add.at(confusion, (true, predicted), 1)
     per, counts = {}, {}
@@ -57,13 +60,18 @@ def scores(predicted: np.ndarray, true: np.ndarray) -> RelNetScores:
         counts[relation.value] = total
         per[relation.value] = float(confusion[i, i] / total) if total else None
     present = [v for v in per.values() if v is not None]
+    none = None
+    if k > len(Relation):
+        counts["none"] = total = int(confusion[NONE_CLASS].sum())
+        none = float(confusion[NONE_CLASS, NONE_CLASS] / total) if total else None
     return RelNetScores(per_relation=per, counts=counts, mean=float(np.mean(present)) if present else 0.0,
-                        pooled=float((predicted == true).mean()) if true.size else 0.0, confusion=confusion.tolist())
+                        pooled=float((predicted == true).mean()) if true.size else 0.0, confusion=confusion.tolist(),
+                        none=none)
 
 
 def evaluate(model: RelNet, pairs: PairDataset, batch: int = 64, limit: int | None = None,
              progress: bool = False) -> RelNetScores:
-    return scores(*predict(model, pairs, batch=batch, limit=limit, progress=progress))
+    return scores(*predict(model, pairs, batch=batch, limit=limit, progress=progress), model.config.num_classes)
 
 
 def table_markdown(rows: list[tuple[str, RelNetScores]]) -> str:

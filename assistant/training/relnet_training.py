@@ -65,19 +65,21 @@ class TrainConfig:
     threads: int = 2
     augment: bool = True
     init: str | None = None
+    none_class: bool = False
     val_limit: int | None = None
     max_images: int | None = None
     """Use only the first N images of `data` (smoke runs and tests)."""
 
     @property
     def model_config(self) -> RelNetConfig:
-        return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width)
+        return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width,
+                            none_class=self.none_class)
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
-RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "batch", "seed", "augment", "data")
+RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "batch", "seed", "augment", "data")
 
 
 @dataclass
@@ -99,6 +101,23 @@ def lr_factor(step: int, warmup: int, total: int) -> float:
     return 0.5 * (1.0 + math.cos(math.pi * min(step - warmup, span) / span))
 
 
+def init_state(path: Path) -> dict[str, torch.Tensor]:
+    """The state dict `--init` starts from: a torchvision resnet18 file, or one of our RelNet checkpoints.
+
+    Either way fc is not loaded (`load_torchvision_init`): starting a none-class RelNet from a
+    six-way one re-learns only the head's last layer from scratch.
+    """
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises many types for a missing, corrupt or foreign file
+        raise UsageError(f"--init {path}: not readable ({type(error).__name__}: {error})") from None
+    if isinstance(data, dict) and data.get("format") == CHECKPOINT_FORMAT:
+        data = data.get("model", {})
+    if not isinstance(data, dict) or not all(isinstance(v, torch.Tensor) for v in data.values()):
+        raise UsageError(f"--init {path}: neither a torchvision resnet18 state dict nor a RelNet checkpoint")
+    return data
+
+
 def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = True,
                  pairs: PairDataset | None = None, val_pairs: PairDataset | None = None,
                  stop_at: int | None = None) -> TrainResult:
@@ -116,7 +135,7 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
         pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images)
     if val_pairs is None and config.val:
         val_pairs = PairDataset(Dataset(Path(config.val)), model_config)
-    sampler = BalancedSampler(pairs.labels, config.seed)
+    sampler = BalancedSampler(pairs.labels, config.seed, model_config.num_classes)
 
     random.seed(config.seed)
     np.random.seed(config.seed)
@@ -124,9 +143,9 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     model = RelNet(model_config)
     if config.init:
         try:
-            load_torchvision_init(model, torch.load(config.init, map_location="cpu", weights_only=True))
-        except (OSError, RuntimeError, ValueError) as error:
-            raise UsageError(f"--init {config.init}: not a torchvision resnet18 state dict ({error})") from None
+            load_torchvision_init(model, init_state(Path(config.init)))
+        except ValueError as error:
+            raise UsageError(f"--init {config.init}: {error}") from None
     optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
                                 weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
