@@ -222,3 +222,17 @@ def test_init_from_a_relnet_checkpoint_loads_all_but_fc(tmp_path, tiny_set, pair
     (tmp_path / "junk.pt").write_bytes(b"not a file torch reads")
     with pytest.raises(UsageError, match="--init"):
         init_state(tmp_path / "junk.pt")
+
+
+def test_channel_shuffle_permutes_colour_only(pairs):
+    """Shuffling changes the RGB channels but never the masks or the label; off, the dice are untouched."""
+    plain_x, plain_y = pairs.batch(range(6), np.random.default_rng(4))
+    again_x, _ = pairs.batch(range(6), np.random.default_rng(4), channel_shuffle=0.0)
+    assert torch.equal(plain_x, again_x)
+    shuffled = [pairs.encode(0, np.random.default_rng(seed), channel_shuffle=1.0) for seed in range(12)]
+    unflipped = [(x, y) for x, y in shuffled if torch.equal(x[3:], pairs.encode(0)[0][3:])]
+    assert unflipped, "some draws do not flip"
+    reference = pairs.encode(0)[0]
+    assert all(y == pairs.encode(0)[1] for _, y in unflipped)
+    colour_changed = [not torch.allclose(x[:3], reference[:3], atol=0.3) for x, _ in unflipped]
+    assert any(colour_changed)

@@ -55,6 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "RelNet checkpoint; its fc layer is not loaded")
     t.add_argument("--none-class", action="store_true",
                    help="a seventh 'no relation' class, trained on the pairs the oracle gives no relation")
+    t.add_argument("--channel-shuffle", type=float, default=0.0, metavar="P",
+                   help="permute the RGB channels of a training example with probability P (default 0)")
     t.add_argument("--val-limit", type=int, help="evaluate only the first N validation pairs")
     t.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -140,11 +142,14 @@ def _train(args: argparse.Namespace) -> int:
     width, height = _parse_size(args.size)
     if args.steps <= 0 or args.batch <= 0 or args.checkpoint_every <= 0:
         raise UsageError("--steps, --batch and --checkpoint-every must be positive")
+    if not 0.0 <= args.channel_shuffle <= 1.0:
+        raise UsageError(f"--channel-shuffle {args.channel_shuffle}: a probability must lie in [0, 1]")
     config = TrainConfig(data=str(args.data), out=str(args.out), val=str(args.val) if args.val else None,
                          variant=args.variant, width=width, height=height, steps=args.steps, batch=args.batch,
                          lr=args.lr, warmup=args.warmup, checkpoint_every=args.checkpoint_every, seed=args.seed,
                          threads=args.threads, augment=not args.no_augment,
                          init=str(args.init) if args.init else None, none_class=args.none_class,
+                         channel_shuffle=args.channel_shuffle,
                          val_limit=args.val_limit,
                          max_images=args.max_images)
     result = train_relnet(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)

@@ -15,7 +15,10 @@ Augmentation (`augment=True`, training only), chosen to keep the labels exact:
 - horizontal flip with probability 1/2, swapping the labels `left` <-> `right` (relations are
   from the camera's point of view, so a mirrored image mirrors them; the others are unchanged);
 - photometric jitter on the normalised RGB channels: contrast around each channel's mean and an
-  overall scale x U(0.8, 1.2), per-channel gain x U(0.95, 1.05).
+  overall scale x U(0.8, 1.2), per-channel gain x U(0.95, 1.05);
+- optionally (`channel_shuffle` > 0, off by default) a random permutation of the R, G, B channels
+  with that probability: colour then says nothing about an object's kind (the seen trays and the
+  unseen boards are both wood-coloured), so the network has to go by shape.
 No crops or rotations: they would move boxes across the image border and change what "in front"
 looks like from an oblique camera.
 """
@@ -99,11 +102,14 @@ class PairDataset:
         counts = Counter(self.labels.tolist())
         return {name: int(counts.get(i, 0)) for i, name in enumerate(CLASS_NAMES[:self.config.num_classes])}
 
-    def encode(self, index: int, rng: np.random.Generator | None = None) -> tuple[torch.Tensor, int]:
+    def encode(self, index: int, rng: np.random.Generator | None = None,
+               channel_shuffle: float = 0.0) -> tuple[torch.Tensor, int]:
         """(5, H, W) input and label of one example; augmented when an rng is given."""
         example = self.examples[index]
         rgb = self.images[example.image]
         subject, reference, label = example.subject_box, example.reference_box, example.label
+        if rng is not None and channel_shuffle > 0 and rng.random() < channel_shuffle:
+            rgb = rgb[..., rng.permutation(3)]
         if rng is not None and rng.random() < 0.5:
             rgb = rgb[:, ::-1]
             subject, reference = flip_box(subject, self.config.width), flip_box(reference, self.config.width)
@@ -115,8 +121,9 @@ class PairDataset:
                                    attention_mask(subject, self.config)[None]], axis=0)
         return torch.from_numpy(channels), label
 
-    def batch(self, indices, rng: np.random.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        items = [self.encode(int(i), rng) for i in indices]
+    def batch(self, indices, rng: np.random.Generator | None = None,
+              channel_shuffle: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+        items = [self.encode(int(i), rng, channel_shuffle) for i in indices]
         return torch.stack([x for x, _ in items]), torch.tensor([y for _, y in items], dtype=torch.int64)
 
 

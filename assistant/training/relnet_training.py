@@ -6,7 +6,8 @@ Optimisation (the paper: "SGD with a learning rate of 1e-3", from ImageNet weigh
   The paper fine-tunes a pretrained network; here random initialisation is the default (no
   ImageNet weights can be downloaded), and from scratch 1e-3 is slow, so a run may set a larger
   `lr` (the run reported in the README says which it used).
-- batches of `batch` examples drawn by `BalancedSampler` with the augmentation of `pairs.py`.
+- batches of `batch` examples drawn by `BalancedSampler` with the augmentation of `pairs.py`
+  (`channel_shuffle`: its optional RGB permutation).
 
 Determinism: the batch and the augmentation of step t depend only on (seed, t), the model is
 initialised from `seed`, and a checkpoint stores model, optimizer, scheduler, step and all RNG
@@ -66,6 +67,8 @@ class TrainConfig:
     augment: bool = True
     init: str | None = None
     none_class: bool = False
+    channel_shuffle: float = 0.0
+    """Probability of permuting the RGB channels of a training example (`pairs.py`)."""
     val_limit: int | None = None
     max_images: int | None = None
     """Use only the first N images of `data` (smoke runs and tests)."""
@@ -79,7 +82,8 @@ class TrainConfig:
         return asdict(self)
 
 
-RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "batch", "seed", "augment", "data")
+RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "batch", "seed", "augment",
+                     "channel_shuffle", "data")
 
 
 @dataclass
@@ -163,7 +167,7 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
         end = config.steps if stop_at is None else min(stop_at, config.steps)
         while step < end:
             indices, rng = sampler.indices(step, config.batch)
-            x, y = pairs.batch(indices, rng if config.augment else None)
+            x, y = pairs.batch(indices, rng if config.augment else None, config.channel_shuffle)
             loss = criterion(model(x), y)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -191,7 +195,8 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
                     with open(out / "metrics.jsonl", "a") as f:
                         f.write(json.dumps(metrics[-1]) + "\n")
                     bar.write(f"step {step}: val mean accuracy {100 * s.mean:.1f} % "
-                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None),
+                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None)
+                              + (f" (no relation {100 * s.none:.0f})" if s.none is not None else ""),
                               file=sys.stderr)
                 _save(out, step, model, optimizer, scheduler, config, metrics)
     finally:
