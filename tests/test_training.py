@@ -16,7 +16,7 @@ from assistant.errors import UsageError
 from assistant.models.checkpoint import load_relnet
 from assistant.models.relnet import NONE_CLASS, RelNet, RelNetConfig
 from assistant.relation import Relation
-from assistant.training.pairs import FLIP_LABEL, BalancedSampler, PairDataset
+from assistant.training.pairs import FLIP_LABEL, FLIP_RELATION, BalancedSampler, PairDataset
 from assistant.training.relnet_eval import scores, table_markdown
 from assistant.training.relnet_training import TrainConfig, init_state, lr_factor, train_relnet
 
@@ -61,6 +61,7 @@ def test_balanced_sampler_draws_classes_uniformly():
 
 def test_flip_swaps_left_and_right_only():
     assert [Relation.__members__[n].channel for n in ("LEFT", "RIGHT")] == [1, 2]
+    assert FLIP_RELATION.tolist() == [0, 2, 1, 3, 4, 5]
     assert FLIP_LABEL.tolist() == [0, 2, 1, 3, 4, 5, NONE_CLASS]
 
 

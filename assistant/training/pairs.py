@@ -39,8 +39,11 @@ from assistant.perception.boxes import Box
 from assistant.relation import Relation
 
 RELATIONS = list(Relation)
-FLIP_LABEL = np.array([RELATIONS.index({Relation.LEFT: Relation.RIGHT, Relation.RIGHT: Relation.LEFT}.get(r, r))
-                       for r in RELATIONS] + [NONE_CLASS])
+FLIP_RELATION = np.array([RELATIONS.index({Relation.LEFT: Relation.RIGHT, Relation.RIGHT: Relation.LEFT}.get(r, r))
+                          for r in RELATIONS])
+"""Relation channel -> its mirror image's channel (left <-> right)."""
+FLIP_LABEL = np.append(FLIP_RELATION, NONE_CLASS)
+"""The same for class labels, "no relation" included."""
 CLASS_NAMES = [r.value for r in RELATIONS] + ["none"]
 """Label names by index; "none" only occurs with a none-class RelNet."""
 

@@ -25,7 +25,7 @@ from assistant.errors import DatasetError
 from assistant.models.relnet_input import scale_box
 from assistant.models.spatial_relnet import SpatialRelNetConfig, encode_input
 from assistant.perception.boxes import Box
-from assistant.training.pairs import FLIP_LABEL, flip_box, jitter
+from assistant.training.pairs import FLIP_RELATION, flip_box, jitter
 from assistant.training.teacher_cache import TeacherCache
 
 
@@ -83,7 +83,7 @@ class SpatialExamples:
         if rng is not None and rng.random() < 0.5:
             rgb = np.ascontiguousarray(rgb[:, ::-1])
             box = flip_box(box, self.config.width)
-            field = np.ascontiguousarray(field[FLIP_LABEL, :, ::-1])
+            field = np.ascontiguousarray(field[FLIP_RELATION, :, ::-1])
         x = encode_input(rgb, box, self.config)
         if rng is not None:
             x[:3] = torch.from_numpy(jitter(x[:3].numpy(), rng))
