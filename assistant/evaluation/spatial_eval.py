@@ -7,11 +7,12 @@ compared with the distribution (`spatial_metrics.compare`) at the dataset's reso
 network maps are upsampled bilinearly). Cases without sprayed points are counted, not scored.
 
 Methods (`MapSource`): a Spatial-RelNet checkpoint (ours, the dense-distillation ablation and the
-paste baseline are all such checkpoints), the uniform map (a floor), and the oracle region itself
-(`OracleRegionMaps`: the scores the annotators sprayed into), and the same annotators spraying
-once more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the
-ceiling a map that knew the annotators' habits could hope for). Every method sees the same random draws per case (the generator is
-seeded by (seed, image, reference, relation)), so differences are the maps', not the dice's.
+paste baseline are all such checkpoints), the uniform map (a floor), the oracle region itself
+(`OracleRegionMaps`: the scores the annotators sprayed into), and the same annotators spraying once
+more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the ceiling a
+map that knew the annotators' habits could hope for). Every method sees the same random draws per
+case (the generator is seeded by (seed, image, reference, relation)), so differences are the maps',
+not the dice's.
 """
 
 from __future__ import annotations

@@ -181,7 +181,10 @@ class Hallucinator:
         return self.model.features(inputs)
 
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:
-        """(N, 6) relation posteriors (softmax, none class dropped) with the subject implanted at each (u, v) of `cells` (N, 2)."""
+        """(N, 6) relation posteriors with the subject implanted at each (u, v) of `cells` (N, 2).
+
+        The softmax over RelNet's classes, without the "no relation" column of a none-class RelNet.
+        """
         cells = torch.as_tensor(cells, dtype=torch.long).reshape(-1, 2)
         h, w = self.slice.shape[-2:]
         out = []

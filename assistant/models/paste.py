@@ -151,7 +151,10 @@ class Paster:
         return canvas.permute(0, 3, 1, 2).contiguous()
 
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:
-        """(N, 6) relation posteriors (softmax, none class dropped) with the subject pasted at each (u, v) of `cells` (N, 2)."""
+        """(N, 6) relation posteriors with the subject pasted at each (u, v) of `cells` (N, 2).
+
+        The softmax over RelNet's classes, without the "no relation" column of a none-class RelNet.
+        """
         cells = torch.as_tensor(cells, dtype=torch.long).reshape(-1, 2)
         out = []
         with torch.inference_mode():
