@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
@@ -237,3 +238,75 @@ def test_channel_shuffle_permutes_colour_only(pairs):
     assert all(y == pairs.encode(0)[1] for _, y in unflipped)
     colour_changed = [not torch.allclose(x[:3], reference[:3], atol=0.3) for x, _ in unflipped]
     assert any(colour_changed)
+
+
+def test_clarity_is_zero_below_the_oracle_threshold_and_rises_to_one():
+    """clip(2 (score - 0.5), 0, 1) per relation, in Relation order."""
+    from assistant.training.pairs import clarity
+
+    scores = {r: 0.3 for r in Relation} | {Relation.LEFT: 0.75, Relation.ON_TOP: 1.0, Relation.INSIDE: 0.5}
+    assert clarity(scores).tolist() == [0.0, 0.5, 0.0, 0.0, 0.0, 1.0]
+
+
+def test_graded_pairs_keep_every_pair_and_mirror_their_clarity(tmp_path):
+    """A graded RelNet learns from all pairs; a flipped example's clarities swap left and right with it."""
+    generate_dataset(GenerationRequest(out=tmp_path, split="train", scenes=2, views=1, seed=1, workers=1, width=96,
+                                       height=72), progress=False)
+    dataset = Dataset(tmp_path)
+    graded = PairDataset(dataset, RelNetConfig(**MODEL, graded=True))
+    with_none = PairDataset(dataset, RelNetConfig(**MODEL, none_class=True))
+    assert graded.class_counts() == with_none.class_counts() and graded.num_label_classes == 7
+    for index, example in enumerate(graded.examples):
+        if example.label == NONE_CLASS:
+            assert not example.clarity.any()
+        else:
+            assert example.clarity.argmax() == example.label and example.clarity.max() > 0
+    lateral = next(i for i, e in enumerate(graded.examples) if e.label == Relation.LEFT.channel)
+    x, label, target = graded.encode_with_clarity(lateral)
+    draws = [graded.encode_with_clarity(lateral, np.random.default_rng(seed)) for seed in range(8)]
+    flipped = [(y, c) for _, y, c in draws if y == Relation.RIGHT.channel]
+    assert flipped and all(np.array_equal(c, target[FLIP_RELATION]) for _, c in flipped)
+    _, labels, targets = graded.batch_with_clarity(range(3))
+    assert targets.shape == (3, 6) and targets.dtype == torch.float32 and labels.shape == (3,)
+
+
+def test_graded_network_gives_sigmoid_clarities_and_is_scored_on_relation_pairs():
+    """Six independent sigmoids (no sum to one); no none class alongside."""
+    model = RelNet(RelNetConfig(**MODEL, graded=True)).eval()
+    logits = model(torch.randn(3, 5, 48, 64))
+    assert logits.shape == (3, 6)
+    assert torch.allclose(model.relation_posteriors(logits), torch.sigmoid(logits))
+    with pytest.raises(ValueError, match="graded"):
+        RelNetConfig(**MODEL, graded=True, none_class=True)
+
+
+def test_graded_training_lowers_the_clarity_loss_and_round_trips(tmp_path, tiny_set):
+    """A few BCE steps on the clarity targets lower the loss; the checkpoint comes back graded."""
+    graded = PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL, graded=True))
+    result = train_relnet(_config(tmp_path, tiny_set, steps=30, lr=0.05, graded=True, log_every=5),
+                          progress=False, pairs=graded)
+    log = [json.loads(line) for line in open(tmp_path / "train_log.jsonl")]
+    assert log[-1]["loss"] < log[0]["loss"]
+    model, _ = load_relnet(result.checkpoint)
+    assert model.config.graded and model.fc.out_features == 6
+
+
+def test_object_recolour_changes_each_segment_on_its_own(tiny_set):
+    """Every segment keeps one colour change throughout; masks and labels are untouched; it needs the segmentation."""
+    from assistant.training.pairs import recolour_segments
+
+    rgb = np.full((4, 6, 3), (200, 100, 50), np.uint8)
+    segmentation = np.zeros((4, 6), np.uint8)
+    segmentation[:, 3:] = 255
+    out = recolour_segments(rgb, segmentation, np.random.default_rng(0))
+    assert (out[:, :3] == out[0, 0]).all() and (out[:, 3:] == out[0, 3]).all()
+    assert not np.array_equal(out[0, 0], out[0, 3])
+    plain = PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL))
+    with pytest.raises(ValueError, match="segmentation"):
+        plain.encode(0, np.random.default_rng(0), object_recolour=1.0)
+    segmented = PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL), segmentation=True)
+    reference, reference_label = segmented.encode(0)
+    draws = [segmented.encode(0, np.random.default_rng(seed), object_recolour=1.0) for seed in range(12)]
+    unflipped = [(x, y) for x, y in draws if torch.equal(x[3:], reference[3:])]
+    assert unflipped and all(y == reference_label for _, y in unflipped)
+    assert all(not torch.allclose(x[:3], reference[:3], atol=0.3) for x, _ in unflipped)

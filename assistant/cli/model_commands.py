@@ -55,8 +55,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "RelNet checkpoint; its fc layer is not loaded")
     t.add_argument("--none-class", action="store_true",
                    help="a seventh 'no relation' class, trained on the pairs the oracle gives no relation")
+    t.add_argument("--graded", action="store_true",
+                   help="six sigmoid outputs trained to how clearly each relation holds (the oracle's score), "
+                   "on every pair; not with --none-class")
     t.add_argument("--channel-shuffle", type=float, default=0.0, metavar="P",
                    help="permute the RGB channels of a training example with probability P (default 0)")
+    t.add_argument("--object-recolour", type=float, default=0.0, metavar="P",
+                   help="give each object, the table and the background its own random colour change, with "
+                   "probability P per example (default 0)")
     t.add_argument("--val-limit", type=int, help="evaluate only the first N validation pairs")
     t.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -142,14 +148,19 @@ def _train(args: argparse.Namespace) -> int:
     width, height = _parse_size(args.size)
     if args.steps <= 0 or args.batch <= 0 or args.checkpoint_every <= 0:
         raise UsageError("--steps, --batch and --checkpoint-every must be positive")
-    if not 0.0 <= args.channel_shuffle <= 1.0:
-        raise UsageError(f"--channel-shuffle {args.channel_shuffle}: a probability must lie in [0, 1]")
+    if args.graded and args.none_class:
+        raise UsageError("--graded and --none-class exclude each other: a graded RelNet gives pairs in no "
+                         "relation all-zero targets instead of a class of their own; drop one of them")
+    for option, value in (("--channel-shuffle", args.channel_shuffle), ("--object-recolour", args.object_recolour)):
+        if not 0.0 <= value <= 1.0:
+            raise UsageError(f"{option} {value}: a probability must lie in [0, 1]")
     config = TrainConfig(data=str(args.data), out=str(args.out), val=str(args.val) if args.val else None,
                          variant=args.variant, width=width, height=height, steps=args.steps, batch=args.batch,
                          lr=args.lr, warmup=args.warmup, checkpoint_every=args.checkpoint_every, seed=args.seed,
                          threads=args.threads, augment=not args.no_augment,
                          init=str(args.init) if args.init else None, none_class=args.none_class,
-                         channel_shuffle=args.channel_shuffle,
+                         graded=args.graded, channel_shuffle=args.channel_shuffle,
+                         object_recolour=args.object_recolour,
                          val_limit=args.val_limit,
                          max_images=args.max_images)
     result = train_relnet(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
@@ -179,12 +190,13 @@ def _eval(args: argparse.Namespace) -> int:
     rows, results, cached = [], [], {}
     for path in args.checkpoint:
         model, meta = load_relnet(path)
-        key = (model.config.variant, model.config.width, model.config.height, model.config.none_class)
+        key = (model.config.variant, model.config.width, model.config.height, model.config.learns_unrelated)
         if key not in cached:
             cached[key] = PairDataset(dataset, model.config)
         t0 = time.perf_counter()
         s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet)
-        label = model.config.spec.label + (" + no-relation class" if model.config.none_class else "")
+        label = model.config.spec.label + (" + no-relation class" if model.config.none_class else "") \
+            + (", graded" if model.config.graded else "")
         rows.append((label, s))
         results.append({"checkpoint": str(path), "variant": model.config.variant, "label": label,
                         "step": meta.get("step"), "seconds": round(time.perf_counter() - t0, 1), **s.to_json()})

@@ -13,6 +13,15 @@ teacher's six relation probabilities then fall off where the relation stops hold
 that want the six relations (`hallucination`, `paste`) drop the last column of the softmax, so
 the six no longer need to sum to one.
 
+Graded outputs (an extension, not in the paper; `RelNetConfig.graded`). Softmax posteriors
+answer "which relation", not "how clearly": with or without the none class, the teacher field is
+a plateau wherever a relation holds, and so are the maps learned from it, while people (and the
+test split's annotators) place where a relation is clearest, near the reference and on its axis.
+A graded RelNet has six independent sigmoid outputs trained (binary cross-entropy) to the
+oracle's clarity of each relation, `clip(2 * (score - 0.5), 0, 1)` (0 where it does not hold,
+rising with alignment and nearness, `scene/relations.py`), on every pair, those in no relation
+included (all six targets 0). Its relation posteriors are the sigmoids; its class is the argmax.
+
 The forward pass is split where hallucination cuts in:
 
     features(x)   stem + layer1 + layer2  -> (B, 128, H/8, W/8)   the paper's conv3_x, stride 8
@@ -68,12 +77,16 @@ class RelNetConfig:
     """Channels of the stem/layer1 (64 in ResNet-18; tests use tiny networks with e.g. 8)."""
     none_class: bool = False
     """A seventh output for pairs in no relation (see the module docstring)."""
+    graded: bool = False
+    """Six sigmoid outputs trained to the oracle's clarity of each relation (see the module docstring)."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown RelNet variant {self.variant!r}: known variants are {', '.join(VARIANTS)}")
         if self.width % FEATURE_STRIDE or self.height % FEATURE_STRIDE:
             raise ValueError(f"input size {self.width}x{self.height} must be a multiple of {FEATURE_STRIDE}")
+        if self.graded and self.none_class:
+            raise ValueError("a graded RelNet has no none class: its six outputs are all 0 for pairs in no relation")
 
     @property
     def spec(self) -> VariantSpec:
@@ -89,6 +102,11 @@ class RelNetConfig:
         return NUM_CLASSES + int(self.none_class)
 
     @property
+    def learns_unrelated(self) -> bool:
+        """Whether pairs in no relation are training examples (none class or graded)."""
+        return self.none_class or self.graded
+
+    @property
     def feature_channels(self) -> int:
         return 2 * self.base_width
 
@@ -97,7 +115,7 @@ class RelNetConfig:
 
     @staticmethod
     def from_json(data: dict) -> "RelNetConfig":
-        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width", "none_class") if k in data})
+        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width", "none_class", "graded") if k in data})
 
 
 def _conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
@@ -167,7 +185,10 @@ class RelNet(nn.Module):
         return self.head(self.features(x))
 
     def relation_posteriors(self, logits: torch.Tensor) -> torch.Tensor:
-        """(B, 6) softmax probabilities of the six relations (without the none class, if any)."""
+        """(B, 6): softmax probabilities of the six relations (without the none class, if any),
+        or, for a graded RelNet, each relation's sigmoid clarity."""
+        if self.config.graded:
+            return torch.sigmoid(logits)
         return torch.softmax(logits, dim=1)[:, :NUM_CLASSES]
 
 

@@ -3,8 +3,9 @@
 An ordered pair of visible objects whose oracle verdict holds exactly one relation becomes one
 example (pairs with two relations, e.g. "on top" and "left" at once, are left out: a softmax
 classifier has one right answer per example). Pairs with no relation are left out too, unless
-the RelNet has the "no relation" class (`RelNetConfig.none_class`): then they are examples of
-label `NONE_CLASS`. Directional relations vastly outnumber
+the RelNet learns them (`RelNetConfig.learns_unrelated`: the "no relation" class, or a graded
+RelNet): then they are examples of label `NONE_CLASS`. Every example also carries the oracle's
+clarity of each relation (`clarity`), the targets of a graded RelNet. Directional relations vastly outnumber
 `inside` / `on_top`, so training draws batches with `BalancedSampler`: each example's class is
 drawn uniformly, then an example of that class uniformly (with replacement).
 
@@ -18,7 +19,12 @@ Augmentation (`augment=True`, training only), chosen to keep the labels exact:
   overall scale x U(0.8, 1.2), per-channel gain x U(0.95, 1.05);
 - optionally (`channel_shuffle` > 0, off by default) a random permutation of the R, G, B channels
   with that probability: colour then says nothing about an object's kind (the seen trays and the
-  unseen boards are both wood-coloured), so the network has to go by shape.
+  unseen boards are both wood-coloured), so the network has to go by shape;
+- optionally (`object_recolour` > 0, off by default; needs `segmentation=True`) every segment of
+  the image (each object, the table, the background) gets its own random channel permutation and
+  per-channel gains x U(0.6, 1.4) with that probability: colour then says nothing about any one
+  object (a global shuffle keeps the colours of all objects in step, so a tray and the table
+  beside it keep their contrast).
 No crops or rotations: they would move boxes across the image border and change what "in front"
 looks like from an oblique camera.
 """
@@ -28,6 +34,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import torch
 
@@ -58,12 +65,14 @@ class PairExample:
     subject_box: Box
     reference_box: Box
     label: int  # Relation channel, or NONE_CLASS
+    clarity: np.ndarray  # float32 (6,): clip(2 * (score - 0.5), 0, 1) per relation, in Relation order
 
 
 class PairDataset:
     """All single-relation pairs of a dataset split, with images preloaded at input size."""
 
-    def __init__(self, dataset: Dataset, config: RelNetConfig, max_images: int | None = None) -> None:
+    def __init__(self, dataset: Dataset, config: RelNetConfig, max_images: int | None = None,
+                 segmentation: bool = False) -> None:
         self.config = config
         self.folder = dataset.folder
         ids = dataset.image_ids[:max_images] if max_images else dataset.image_ids
@@ -72,6 +81,7 @@ class PairDataset:
         width, height = dataset.manifest.width, dataset.manifest.height
         self.image_ids: list[str] = []
         self.images: list[np.ndarray] = []
+        self.segmentations: list[np.ndarray] | None = [] if segmentation else None
         self.examples: list[PairExample] = []
         self.skipped_multi = 0
         self.skipped_none = 0
@@ -80,7 +90,7 @@ class PairDataset:
             boxes = {o.name: o.box for o in record.objects}
             kept = []
             for pair in record.pairs:
-                if len(pair.relations) > 1 or (not pair.relations and not config.none_class):
+                if len(pair.relations) > 1 or (not pair.relations and not config.learns_unrelated):
                     self.skipped_multi += len(pair.relations) > 1
                     self.skipped_none += len(pair.relations) == 0
                     continue
@@ -93,9 +103,13 @@ class PairDataset:
             index = len(self.image_ids)
             self.image_ids.append(image_id)
             self.images.append(resize_rgb(dataset.rgb(image_id), config))
+            if self.segmentations is not None:
+                self.segmentations.append(cv2.resize(dataset.segmentation(image_id), (config.width, config.height),
+                                                     interpolation=cv2.INTER_NEAREST))
             for pair, subject_box, reference_box in kept:
                 label = pair.relations[0].channel if pair.relations else NONE_CLASS
-                self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box, label))
+                self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box,
+                                                 label, clarity(pair.scores)))
         self.labels = np.array([e.label for e in self.examples], np.int64)
 
     def __len__(self) -> int:
@@ -103,31 +117,70 @@ class PairDataset:
 
     def class_counts(self) -> dict[str, int]:
         counts = Counter(self.labels.tolist())
-        return {name: int(counts.get(i, 0)) for i, name in enumerate(CLASS_NAMES[:self.config.num_classes])}
+        return {name: int(counts.get(i, 0)) for i, name in enumerate(CLASS_NAMES[:self.num_label_classes])}
+
+    @property
+    def num_label_classes(self) -> int:
+        """Distinct labels: the six relations, and "none" when pairs in no relation are kept."""
+        return len(RELATIONS) + int(self.config.learns_unrelated)
 
     def encode(self, index: int, rng: np.random.Generator | None = None,
-               channel_shuffle: float = 0.0) -> tuple[torch.Tensor, int]:
+               channel_shuffle: float = 0.0, object_recolour: float = 0.0) -> tuple[torch.Tensor, int]:
         """(5, H, W) input and label of one example; augmented when an rng is given."""
+        x, label, _ = self.encode_with_clarity(index, rng, channel_shuffle, object_recolour)
+        return x, label
+
+    def encode_with_clarity(self, index: int, rng: np.random.Generator | None = None,
+                            channel_shuffle: float = 0.0,
+                            object_recolour: float = 0.0) -> tuple[torch.Tensor, int, np.ndarray]:
+        """`encode` plus the (6,) clarity targets, mirrored with the image."""
         example = self.examples[index]
         rgb = self.images[example.image]
         subject, reference, label = example.subject_box, example.reference_box, example.label
+        graded = example.clarity
+        if rng is not None and object_recolour > 0 and rng.random() < object_recolour:
+            if self.segmentations is None:
+                raise ValueError("object recolouring needs the segmentation: PairDataset(..., segmentation=True)")
+            rgb = recolour_segments(rgb, self.segmentations[example.image], rng)
         if rng is not None and channel_shuffle > 0 and rng.random() < channel_shuffle:
             rgb = rgb[..., rng.permutation(3)]
         if rng is not None and rng.random() < 0.5:
             rgb = rgb[:, ::-1]
             subject, reference = flip_box(subject, self.config.width), flip_box(reference, self.config.width)
             label = int(FLIP_LABEL[label])
+            graded = graded[FLIP_RELATION]
         image = rgb_channels(np.ascontiguousarray(rgb), self.config)
         if rng is not None and self.config.spec.uses_image:
             image = jitter(image, rng)
         channels = np.concatenate([image, attention_mask(reference, self.config)[None],
                                    attention_mask(subject, self.config)[None]], axis=0)
-        return torch.from_numpy(channels), label
+        return torch.from_numpy(channels), label, graded
 
     def batch(self, indices, rng: np.random.Generator | None = None,
-              channel_shuffle: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
-        items = [self.encode(int(i), rng, channel_shuffle) for i in indices]
-        return torch.stack([x for x, _ in items]), torch.tensor([y for _, y in items], dtype=torch.int64)
+              channel_shuffle: float = 0.0, object_recolour: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 5, H, W) inputs and (B,) int64 labels."""
+        x, labels, _ = self.batch_with_clarity(indices, rng, channel_shuffle, object_recolour)
+        return x, labels
+
+    def batch_with_clarity(self, indices, rng: np.random.Generator | None = None, channel_shuffle: float = 0.0,
+                           object_recolour: float = 0.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`batch` plus the (B, 6) float32 clarity targets."""
+        items = [self.encode_with_clarity(int(i), rng, channel_shuffle, object_recolour) for i in indices]
+        return (torch.stack([x for x, _, _ in items]), torch.tensor([y for _, y, _ in items], dtype=torch.int64),
+                torch.from_numpy(np.stack([c for _, _, c in items]).astype(np.float32)))
+
+
+def clarity(scores: dict[Relation, float]) -> np.ndarray:
+    """How clearly each relation holds, in Relation order: 0 at or below the oracle's 0.5, 1 at its 1."""
+    return np.clip(2.0 * (np.array([scores[r] for r in RELATIONS], np.float32) - 0.5), 0.0, 1.0)
+
+
+def recolour_segments(rgb: np.ndarray, segmentation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """uint8 (H, W, 3): each segment id's pixels with their own channel permutation and gains."""
+    permutations = np.argsort(rng.random((256, 3)), axis=1)
+    gains = rng.uniform(0.6, 1.4, size=(256, 3)).astype(np.float32)
+    permuted = np.take_along_axis(rgb, permutations[segmentation], axis=2).astype(np.float32)
+    return np.clip(permuted * gains[segmentation], 0, 255).astype(np.uint8)
 
 
 def flip_box(box: Box, width: int) -> Box:

@@ -6,6 +6,8 @@ the paper's "average accuracy over all relations". The pooled accuracy over all 
 reported beside it (dominated by the directional relations). A none-class RelNet is scored on
 the same six relations (a relation pair it calls "no relation" is an error) and, apart, on the
 pairs in no relation (`none`: the share it calls "no relation"); the mean stays over the six.
+A graded RelNet (six sigmoid clarities, no "none" output) is scored by its argmax on the relation
+pairs only, like a six-way one; the pairs in no relation it trained on are left out.
 """
 
 from __future__ import annotations
@@ -71,7 +73,11 @@ def scores(predicted: np.ndarray, true: np.ndarray, num_classes: int = len(Relat
 
 def evaluate(model: RelNet, pairs: PairDataset, batch: int = 64, limit: int | None = None,
              progress: bool = False) -> RelNetScores:
-    return scores(*predict(model, pairs, batch=batch, limit=limit, progress=progress), model.config.num_classes)
+    predicted, true = predict(model, pairs, batch=batch, limit=limit, progress=progress)
+    if model.config.graded:
+        related = true < len(Relation)
+        predicted, true = predicted[related], true[related]
+    return scores(predicted, true, model.config.num_classes)
 
 
 def table_markdown(rows: list[tuple[str, RelNetScores]]) -> str:

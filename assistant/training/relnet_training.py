@@ -67,8 +67,12 @@ class TrainConfig:
     augment: bool = True
     init: str | None = None
     none_class: bool = False
+    graded: bool = False
+    """Sigmoid outputs trained to the oracle's clarity per relation (`models/relnet.py`)."""
     channel_shuffle: float = 0.0
     """Probability of permuting the RGB channels of a training example (`pairs.py`)."""
+    object_recolour: float = 0.0
+    """Probability of recolouring every segment of a training example on its own (`pairs.py`)."""
     val_limit: int | None = None
     max_images: int | None = None
     """Use only the first N images of `data` (smoke runs and tests)."""
@@ -76,14 +80,14 @@ class TrainConfig:
     @property
     def model_config(self) -> RelNetConfig:
         return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width,
-                            none_class=self.none_class)
+                            none_class=self.none_class, graded=self.graded)
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
-RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "batch", "seed", "augment",
-                     "channel_shuffle", "data")
+RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "graded", "batch", "seed", "augment",
+                     "channel_shuffle", "object_recolour", "data")
 
 
 @dataclass
@@ -136,10 +140,11 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     out.mkdir(parents=True, exist_ok=True)
     model_config = config.model_config
     if pairs is None:
-        pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images)
+        pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images,
+                            segmentation=config.object_recolour > 0)
     if val_pairs is None and config.val:
         val_pairs = PairDataset(Dataset(Path(config.val)), model_config)
-    sampler = BalancedSampler(pairs.labels, config.seed, model_config.num_classes)
+    sampler = BalancedSampler(pairs.labels, config.seed, pairs.num_label_classes)
 
     random.seed(config.seed)
     np.random.seed(config.seed)
@@ -156,7 +161,9 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, scheduler,
                                     CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN)
 
-    criterion = nn.CrossEntropyLoss()
+    # Six-way / none-class: cross-entropy on the label. Graded: binary cross-entropy of each
+    # relation's sigmoid against its clarity (a soft target in [0, 1]).
+    criterion = nn.BCEWithLogitsLoss() if model_config.graded else nn.CrossEntropyLoss()
     model.train()
     log = open(out / "train_log.jsonl", "a")
     t_start, images, losses, window_t, window_images = time.perf_counter(), 0, [], time.perf_counter(), 0
@@ -167,8 +174,9 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
         end = config.steps if stop_at is None else min(stop_at, config.steps)
         while step < end:
             indices, rng = sampler.indices(step, config.batch)
-            x, y = pairs.batch(indices, rng if config.augment else None, config.channel_shuffle)
-            loss = criterion(model(x), y)
+            x, y, clarity = pairs.batch_with_clarity(indices, rng if config.augment else None, config.channel_shuffle,
+                                                     config.object_recolour)
+            loss = criterion(model(x), clarity if model_config.graded else y)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
