@@ -310,3 +310,15 @@ def test_object_recolour_changes_each_segment_on_its_own(tiny_set):
     unflipped = [(x, y) for x, y in draws if torch.equal(x[3:], reference[3:])]
     assert unflipped and all(y == reference_label for _, y in unflipped)
     assert all(not torch.allclose(x[:3], reference[:3], atol=0.3) for x, _ in unflipped)
+
+
+def test_train_relnet_refuses_graded_with_none_class_and_bad_probabilities(tmp_path, tiny_set, capsys):
+    """Options that exclude each other, or are no probability, stop with a usage error before any work."""
+    from assistant.cli import main
+
+    base = ["train", "relnet", "--data", str(tiny_set), "--out", str(tmp_path / "run"), "--steps", "1", "--quiet"]
+    assert main(base + ["--graded", "--none-class"]) == 2
+    assert "--graded and --none-class exclude each other" in capsys.readouterr().err
+    assert main(base + ["--object-recolour", "1.5"]) == 2
+    assert "--object-recolour 1.5" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
