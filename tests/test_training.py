@@ -242,10 +242,10 @@ def test_channel_shuffle_permutes_colour_only(pairs):
 
 def test_clarity_is_zero_below_the_oracle_threshold_and_rises_to_one():
     """clip(2 (score - 0.5), 0, 1) per relation, in Relation order."""
-    from assistant.training.pairs import clarity
+    from assistant.training.pairs import relation_clarity
 
     scores = {r: 0.3 for r in Relation} | {Relation.LEFT: 0.75, Relation.ON_TOP: 1.0, Relation.INSIDE: 0.5}
-    assert clarity(scores).tolist() == [0.0, 0.5, 0.0, 0.0, 0.0, 1.0]
+    assert relation_clarity(scores).tolist() == [0.0, 0.5, 0.0, 0.0, 0.0, 1.0]
 
 
 def test_graded_pairs_keep_every_pair_and_mirror_their_clarity(tmp_path):

@@ -29,6 +29,7 @@ from assistant.evaluation.ground_truth import ImageGroundTruth, respray
 from assistant.evaluation.spatial_metrics import Aggregate, compare
 from assistant.models.spatial_relnet import SpatialRelNet, predict_maps
 from assistant.relation import Relation
+from assistant.scene.relations import clarity
 
 
 class MapSource(Protocol):
@@ -66,7 +67,7 @@ class OracleRegionMaps:
 
     def maps(self, rgb, record, reference, truth):
         scores = truth.scores[truth.references.index(reference)].astype(np.float32) / 255.0
-        return np.clip((scores - 0.5) * 2.0, 0.0, 1.0)
+        return clarity(scores)
 
 
 @dataclass

@@ -183,7 +183,8 @@ class Hallucinator:
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:
         """(N, 6) relation posteriors with the subject implanted at each (u, v) of `cells` (N, 2).
 
-        The softmax over RelNet's classes, without the "no relation" column of a none-class RelNet.
+        `RelNet.relation_posteriors`: the softmax without a none-class RelNet's "no relation"
+        column, or a graded RelNet's six sigmoid clarities.
         """
         cells = torch.as_tensor(cells, dtype=torch.long).reshape(-1, 2)
         h, w = self.slice.shape[-2:]

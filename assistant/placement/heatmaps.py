@@ -15,7 +15,7 @@ from assistant.evaluation.ground_truth import placement_region
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
-from assistant.scene.relations import ViewerFrame
+from assistant.scene.relations import ViewerFrame, clarity
 from assistant.scene.world import World
 
 
@@ -55,4 +55,4 @@ class OracleHeatmaps:
         viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
         scores = placement_region(observation, self.world.geometry(reference), self.world.objects[reference].body,
                                   self.world.table, viewer)
-        return Heatmaps(np.clip((scores - 0.5) * 2.0, 0.0, 1.0).astype(np.float32), self.name)
+        return Heatmaps(clarity(scores), self.name)

@@ -135,6 +135,14 @@ def judge(
     return RelationJudgement(subject.name, reference.name, {r: float(scores[r.channel]) for r in Relation})
 
 
+def clarity(scores: np.ndarray) -> np.ndarray:
+    """How clearly a relation holds, from its score: 0 at or below 0.5 (does not hold), 1 at 1.
+
+    The oracle region's map, the oracle heatmaps and a graded RelNet's targets all use this.
+    """
+    return np.clip((np.asarray(scores, dtype=np.float32) - 0.5) * 2.0, 0.0, 1.0)
+
+
 def placement_scores(
     points: np.ndarray,
     reference: ObjectGeometry,

@@ -44,6 +44,7 @@ from assistant.models.relnet import NONE_CLASS, RelNetConfig
 from assistant.models.relnet_input import attention_mask, input_boxes, resize_rgb, rgb_channels
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
+from assistant.scene.relations import clarity
 
 RELATIONS = list(Relation)
 FLIP_RELATION = np.array([RELATIONS.index({Relation.LEFT: Relation.RIGHT, Relation.RIGHT: Relation.LEFT}.get(r, r))
@@ -109,7 +110,7 @@ class PairDataset:
             for pair, subject_box, reference_box in kept:
                 label = pair.relations[0].channel if pair.relations else NONE_CLASS
                 self.examples.append(PairExample(index, pair.subject, pair.reference, subject_box, reference_box,
-                                                 label, clarity(pair.scores)))
+                                                 label, relation_clarity(pair.scores)))
         self.labels = np.array([e.label for e in self.examples], np.int64)
 
     def __len__(self) -> int:
@@ -170,9 +171,9 @@ class PairDataset:
                 torch.from_numpy(np.stack([c for _, _, c in items]).astype(np.float32)))
 
 
-def clarity(scores: dict[Relation, float]) -> np.ndarray:
-    """How clearly each relation holds, in Relation order: 0 at or below the oracle's 0.5, 1 at its 1."""
-    return np.clip(2.0 * (np.array([scores[r] for r in RELATIONS], np.float32) - 0.5), 0.0, 1.0)
+def relation_clarity(scores: dict[Relation, float]) -> np.ndarray:
+    """float32 (6,): how clearly each relation holds (`scene.relations.clarity`), in Relation order."""
+    return clarity(np.array([scores[r] for r in RELATIONS], np.float32))
 
 
 def recolour_segments(rgb: np.ndarray, segmentation: np.ndarray, rng: np.random.Generator) -> np.ndarray:
