@@ -106,3 +106,14 @@ def test_every_type_spawns_and_settles_upright_on_its_own():
                 assert np.linalg.norm(position[:2] - spot) < 0.03, f"{name} rolled away to {position[:2]}"
                 assert position[2] > TABLE_HEIGHT, name
                 assert world.overlapping(name, margin=0.005) == [], name
+
+
+def test_scaled_type_multiplies_the_size_per_axis():
+    """`scaled` is an instance of another size: same kind, walls kept, identity for unit factors."""
+    tray = CATALOG["tray"]
+    big = tray.scaled((1.2, 0.9, 1.5))
+    assert big.size == pytest.approx((1.2 * tray.size[0], 0.9 * tray.size[1], 1.5 * tray.size[2]))
+    assert (big.name, big.container, big.wall) == (tray.name, tray.container, tray.wall)
+    assert tray.scaled((1.0, 1.0, 1.0)) is tray
+    with pytest.raises(ValueError, match="positive"):
+        tray.scaled((1.0, 0.0, 1.0))

@@ -15,7 +15,7 @@ import pytest
 
 from assistant.dataset.format import DATASET_FORMAT, SEGMENTATION_TABLE, Dataset, ImageRecord, read_manifest
 from assistant.dataset.generate import GenerationRequest, generate_dataset
-from assistant.errors import DatasetError
+from assistant.errors import DatasetError, UsageError
 from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.surfaces import TABLECLOTHS
@@ -175,3 +175,49 @@ def test_cli_reports_errors_without_traceback(tmp_path: Path):
     assert result.returncode == DatasetError.exit_code
     assert "Traceback" not in result.stderr
     assert "assistant-dataset/0" in result.stderr
+
+
+def test_size_jitter_draws_other_sizes_records_them_and_guards_resume(tmp_path: Path):
+    """With --size-jitter every object of a scene file carries its factors, the world was built at
+    those sizes (the primary relation still held), the manifest records the setting, and resuming
+    without it is refused by name."""
+    out = tmp_path / "jitter"
+    generate_dataset(GenerationRequest(out=out, split="train", scenes=2, views=1, seed=5, workers=1,
+                                       size_jitter=0.3, **SMALL), progress=False)
+    assert read_manifest(out).size_jitter == 0.3
+    assert json.loads((out / "manifest.json").read_text())["size_jitter"] == 0.3
+    factors = []
+    for scene in sorted((out / "scenes").glob("*.json")):
+        for obj in json.loads(scene.read_text())["objects"]:
+            assert "scale" in obj, obj
+            factors += obj["scale"]
+    assert min(factors) >= 0.7 * 0.85 - 1e-4 and max(factors) <= 1.3 * 1.15 + 1e-4
+    assert max(abs(f - 1.0) for f in factors) > 0.05  # really drawn, not all 1
+    with pytest.raises(DatasetError, match="size_jitter 0.3 .asked 0.0."):
+        generate_dataset(GenerationRequest(out=out, split="train", scenes=2, views=1, seed=5, workers=1, **SMALL),
+                         progress=False)
+    # without jitter nothing is written: old datasets and their manifests stay as they were
+    plain = tmp_path / "plain"
+    _generate(plain, scenes=1, views=1)
+    assert "size_jitter" not in json.loads((plain / "manifest.json").read_text())
+    assert all("scale" not in obj for obj in json.loads((plain / "scenes" / "000000.json").read_text())["objects"])
+
+
+def test_jitter_factors_keep_round_things_round_and_meshes_in_proportion():
+    """Round shapes scale x and y together, meshes, spheres and cubes uniformly, boxes within the bounds."""
+    from assistant.scene.generator import GeneratorConfig, jitter_factors
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        bowl = jitter_factors(rng, CATALOG["bowl"], 0.3)
+        assert bowl[0] == bowl[1] and 0.7 <= bowl[2] <= 1.3
+        for name in ("duck", "ball", "cube"):
+            f = jitter_factors(rng, CATALOG[name], 0.3)
+            assert f[0] == f[1] == f[2]
+        tray = jitter_factors(rng, CATALOG["tray"], 0.3)
+        assert 0.7 * 0.85 <= min(tray[:2]) and max(tray[:2]) <= 1.3 * 1.15
+    with pytest.raises(ValueError, match="0..0.5"):
+        GeneratorConfig(size_jitter=0.6)
+    with pytest.raises(UsageError, match="--size-jitter"):
+        generate_dataset(GenerationRequest(out=Path("/nonexistent/never"), split="train", scenes=1, views=1, seed=1,
+                                           size_jitter=0.9), progress=False)

@@ -298,3 +298,26 @@ def test_non_finite_numbers_are_refused():
     data = {"objects": [{"name": "book", "position": [0.5, 0.1], "yaw": float("nan")}]}
     with pytest.raises(SceneFileError, match=r"objects\[0\]\.yaw must be a finite number"):
         parse_scene(data)
+
+
+def test_scale_round_trips_and_is_bounded():
+    """`scale` survives save and load; factors outside 0.5..2 or of the wrong length name the field."""
+    spec = parse_scene(with_object(scale=[1.2, 0.8, 1.0]))
+    assert spec.objects[0].scale == (1.2, 0.8, 1.0) and spec.objects[1].scale is None
+    assert parse_scene(json.loads(json.dumps(spec.to_json()))) == spec
+    assert "objects[0].scale" in str(error_of(with_object(scale=[1.0, 1.0])))
+    message = str(error_of(with_object(scale=[3.0, 1.0, 1.0])))
+    assert "objects[0].scale" in message and "0.5..2" in message
+
+
+def test_a_scaled_object_is_built_at_its_instance_size():
+    """The world builds a scaled book at the scaled size, and its geometry (what the oracle judges) follows."""
+    spec = parse_scene({"objects": [{"name": "book", "position": [0.5, 0.0], "scale": [1.5, 0.5, 2.0]},
+                                    {"name": "bowl", "position": [0.4, -0.2], "scale": [1.2, 1.2, 0.8]}]})
+    with spec.build(camera=CameraSettings(width=64, height=48), settle=False) as world:
+        book = CATALOG["book"].size
+        assert world.objects["book"].extents == pytest.approx((1.5 * book[0], 0.5 * book[1], 2.0 * book[2]))
+        assert world.objects["book"].otype.size == pytest.approx(world.objects["book"].extents)
+        bowl = world.objects["bowl"].otype
+        assert bowl.wall == CATALOG["bowl"].wall  # walls keep their thickness
+        assert bowl.interior_size[2] == pytest.approx(0.8 * CATALOG["bowl"].size[2] - CATALOG["bowl"].wall)

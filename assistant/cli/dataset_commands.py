@@ -27,6 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: one per core)")
     generate.add_argument("--width", type=int, default=320, help="image width (default 320)")
     generate.add_argument("--height", type=int, default=240, help="image height (default 240)")
+    generate.add_argument("--size-jitter", type=float, default=0.0, metavar="J",
+                          help="draw each object at another size: footprint and height x U(1-J, 1+J), J in 0..0.5 "
+                          "(default 0: catalog sizes), so size stops telling a container from a support")
     generate.add_argument("--json", action="store_true", help="print the report as JSON")
     generate.add_argument("--quiet", action="store_true", help="no progress bar")
     generate.set_defaults(handler=_generate)
@@ -34,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _generate(args: argparse.Namespace) -> int:
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
-                                width=args.width, height=args.height, workers=args.workers)
+                                width=args.width, height=args.height, workers=args.workers, size_jitter=args.size_jitter)
     report = generate_dataset(request, progress=not args.quiet)
     if args.json:
         print_json(report.to_json())

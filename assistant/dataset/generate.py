@@ -47,10 +47,13 @@ class GenerationRequest:
     width: int = 320
     height: int = 240
     workers: int = 1
+    size_jitter: float = 0.0
+    """`GeneratorConfig.size_jitter`: objects drawn at other sizes than the catalog's."""
 
     def manifest(self, complete: bool = False, relation_counts: dict[str, int] | None = None) -> Manifest:
         return Manifest(split=self.split, seed=self.seed, scenes=self.scenes, views=self.views, width=self.width,
-                        height=self.height, complete=complete, relation_counts=relation_counts)
+                        height=self.height, complete=complete, relation_counts=relation_counts,
+                        size_jitter=self.size_jitter)
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,8 @@ def generate_dataset(request: GenerationRequest, progress: bool = True) -> Gener
         raise UsageError(f"unknown split {request.split!r}; choose one of {', '.join(SPLITS)}")
     if request.scenes < 1 or request.views < 1 or request.workers < 1:
         raise UsageError("--scenes, --views and --workers must be at least 1")
+    if not 0.0 <= request.size_jitter <= 0.5:
+        raise UsageError(f"--size-jitter is {request.size_jitter}; give a fraction in 0..0.5 (e.g. 0.3)")
     out = Path(request.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
@@ -148,7 +153,7 @@ def _make_scene(job: tuple[GenerationRequest, int]) -> int:
     out = Path(request.out)
     rng = scene_rng(request.seed, request.split, index)
     relation = list(Relation)[index % len(Relation)]
-    generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test"))
+    generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test", size_jitter=request.size_jitter))
     generated, world = generator.generate(rng, relation, camera=CameraSettings(request.width, request.height))
     try:
         for view, viewpoint in enumerate(scene_viewpoints(rng, request.views)):

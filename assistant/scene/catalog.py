@@ -12,7 +12,7 @@ out: only the test split uses them, as the paper's test set used unseen objects.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from assistant.errors import UnknownObjectError
 
@@ -51,6 +51,18 @@ class ObjectType:
     """Only the test split uses it (unseen in training)."""
     params: dict[str, float] = field(default_factory=dict)
     """Shape-specific extras (e.g. bottle neck ratio, mug handle)."""
+
+    def scaled(self, factors: tuple[float, float, float]) -> "ObjectType":
+        """This type at another size, `size` multiplied per axis (walls keep their thickness).
+
+        The dataset generator's size jitter draws instances this way, so that an object's size
+        stops telling its kind (a tray from a board, a pot from a box).
+        """
+        if any(not f > 0 for f in factors):
+            raise ValueError(f"scale factors must be positive, got {factors}")
+        if tuple(factors) == (1.0, 1.0, 1.0):
+            return self
+        return replace(self, size=tuple(float(s * f) for s, f in zip(self.size, factors)))
 
     @property
     def interior_size(self) -> tuple[float, float, float]:

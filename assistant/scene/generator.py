@@ -38,6 +38,14 @@ class GeneratorConfig:
     """Use the held-out object types and tablecloths (the test split) instead of the seen ones."""
     max_attempts: int = 25
     second_stack_probability: float = 0.6
+    size_jitter: float = 0.0
+    """Draw every object at another size: footprint x U(1 - j, 1 + j) (boxes also stretched in
+    aspect by up to j / 2), height x U(1 - j, 1 + j) (meshes and spheres scale uniformly). 0 keeps
+    the catalog sizes and draws nothing, so datasets made without it are reproduced exactly."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.size_jitter <= 0.5:
+            raise ValueError(f"size_jitter must lie in 0..0.5, got {self.size_jitter}")
 
 
 @dataclass(frozen=True)
@@ -80,19 +88,29 @@ class SceneGenerator:
         self.surfaces = tablecloths(held_out=config.held_out)
         self.viewer = canonical_viewer()
 
+    # -- sizes ----------------------------------------------------------------------------
+    def _scene_types(self, rng: np.random.Generator) -> tuple[list[ObjectType], dict[str, tuple[float, float, float] | None]]:
+        """The types of one scene and each one's size factors: the catalog's (None), or drawn for this scene."""
+        j = self.config.size_jitter
+        if j == 0.0:
+            return list(self.types), {t.name: None for t in self.types}
+        factors = {t.name: jitter_factors(rng, t, j) for t in self.types}
+        return [t.scaled(factors[t.name]) for t in self.types], factors
+
     # -- choosing the primary pair ---------------------------------------------------------
-    def _choose_pair(self, rng: np.random.Generator, relation: Relation) -> tuple[ObjectType, ObjectType]:
-        graspable = [t for t in self.types if t.graspable]
+    def _choose_pair(self, rng: np.random.Generator, relation: Relation,
+                     types: list[ObjectType]) -> tuple[ObjectType, ObjectType]:
+        graspable = [t for t in types if t.graspable]
         if relation is Relation.INSIDE:
-            references = [t for t in self.types if t.container and any(_fits_inside(s, t) for s in graspable)]
+            references = [t for t in types if t.container and any(_fits_inside(s, t) for s in graspable)]
             reference = references[rng.integers(len(references))]
             subjects = [s for s in graspable if _fits_inside(s, reference)]
         elif relation is Relation.ON_TOP:
-            references = [t for t in self.types if t.support and any(_fits_on(s, t) for s in graspable)]
+            references = [t for t in types if t.support and any(_fits_on(s, t) for s in graspable)]
             reference = references[rng.integers(len(references))]
             subjects = [s for s in graspable if _fits_on(s, reference)]
         else:
-            reference = self.types[rng.integers(len(self.types))]
+            reference = types[rng.integers(len(types))]
             subjects = [s for s in graspable if s.name != reference.name]
         if not subjects:
             raise SimulationError(f"no object type can be the subject of {relation.value} here")
@@ -126,14 +144,16 @@ class SceneGenerator:
     def sample_spec(self, rng: np.random.Generator, relation: Relation) -> tuple[SceneSpec, str, str]:
         """An unsettled scene spec with a primary pair set up for `relation`."""
         config = self.config
-        subject, reference = self._choose_pair(rng, relation)
+        types, scale = self._scene_types(rng)
+        subject, reference = self._choose_pair(rng, relation, types)
         (x_lo, x_hi), (y_lo, y_hi) = WORKSPACE
         margin = 0.08
         ref_xy = np.array([rng.uniform(x_lo + margin, x_hi - margin), rng.uniform(y_lo + margin, y_hi - margin)])
         ref_yaw = float(rng.uniform(-math.pi, math.pi))
         subject_xy = self._subject_position(rng, relation, subject, reference, ref_xy, ref_yaw)
-        placed = [PlacedObject(reference.name, tuple(ref_xy), ref_yaw, _color(rng, reference)),
-                  PlacedObject(subject.name, tuple(subject_xy), float(rng.uniform(-math.pi, math.pi)), _color(rng, subject))]
+        placed = [PlacedObject(reference.name, tuple(ref_xy), ref_yaw, _color(rng, reference), scale=scale[reference.name]),
+                  PlacedObject(subject.name, tuple(subject_xy), float(rng.uniform(-math.pi, math.pi)), _color(rng, subject),
+                               scale=scale[subject.name])]
         footprints = [_footprint(reference, tuple(ref_xy), ref_yaw)]
         if relation in DIRECTIONAL:
             footprints.append(_footprint(subject, tuple(subject_xy), placed[1].yaw))
@@ -148,7 +168,7 @@ class SceneGenerator:
             stack_relation = Relation.ON_TOP if rng.random() < 0.5 else Relation.INSIDE
             s2 = r2 = None
             for _ in range(6):  # a pair of types not used yet
-                s2, r2 = self._choose_pair(rng, stack_relation)
+                s2, r2 = self._choose_pair(rng, stack_relation, types)
                 if not {s2.name, r2.name} & used:
                     break
             if s2 is not None and r2 is not None and not {s2.name, r2.name} & used:
@@ -156,12 +176,13 @@ class SceneGenerator:
                 if xy is not None:
                     yaw = float(rng.uniform(-math.pi, math.pi))
                     sxy = self._subject_position(rng, stack_relation, s2, r2, xy, yaw)
-                    placed += [PlacedObject(r2.name, tuple(xy), yaw, _color(rng, r2)),
-                               PlacedObject(s2.name, tuple(sxy), float(rng.uniform(-math.pi, math.pi)), _color(rng, s2))]
+                    placed += [PlacedObject(r2.name, tuple(xy), yaw, _color(rng, r2), scale=scale[r2.name]),
+                               PlacedObject(s2.name, tuple(sxy), float(rng.uniform(-math.pi, math.pi)), _color(rng, s2),
+                                            scale=scale[s2.name])]
                     footprints.append(_footprint(r2, tuple(xy), yaw))
                     used |= {s2.name, r2.name}
 
-        candidates = [t for t in self.types if t.name not in used]
+        candidates = [t for t in types if t.name not in used]
         rng.shuffle(candidates)
         for otype in candidates:
             if len(placed) >= n_objects:
@@ -170,7 +191,7 @@ class SceneGenerator:
             if xy is None:
                 continue
             yaw = float(rng.uniform(-math.pi, math.pi))
-            placed.append(PlacedObject(otype.name, tuple(xy), yaw, _color(rng, otype)))
+            placed.append(PlacedObject(otype.name, tuple(xy), yaw, _color(rng, otype), scale=scale[otype.name]))
             footprints.append(_footprint(otype, tuple(xy), yaw))
             used.add(otype.name)
 
@@ -213,8 +234,21 @@ def _settled_spec(spec: SceneSpec, world: World) -> SceneSpec:
     objects = []
     for obj in spec.objects:
         position, _ = world.pose(obj.name)
-        objects.append(PlacedObject(obj.name, (float(position[0]), float(position[1])), world.yaw(obj.name), obj.color))
+        objects.append(PlacedObject(obj.name, (float(position[0]), float(position[1])), world.yaw(obj.name), obj.color,
+                                    scale=obj.scale))
     return SceneSpec(tuple(objects), spec.viewpoint, spec.tablecloth, spec.lighting, spec.held, spec.floor)
+
+
+def jitter_factors(rng: np.random.Generator, otype: ObjectType, jitter: float) -> tuple[float, float, float]:
+    """Per-axis size factors of one instance (see `GeneratorConfig.size_jitter`)."""
+    footprint = float(rng.uniform(1 - jitter, 1 + jitter))
+    height = float(rng.uniform(1 - jitter, 1 + jitter))
+    if otype.shape in ("mesh", "sphere") or len(set(otype.size)) == 1:  # meshes keep proportions, a cube stays a cube
+        return (footprint, footprint, footprint)
+    if otype.shape in ("box", "open_box"):
+        aspect = float(rng.uniform(1 - jitter / 2, 1 + jitter / 2))
+        return (footprint * aspect, footprint / aspect, height)
+    return (footprint, footprint, height)
 
 
 def _in_view(xy: tuple[float, float], slack: float = 0.06) -> bool:

@@ -20,7 +20,9 @@ Format (version "assistant-scene/1"):
   is (x, y) in metres on the table (the camera looks along +x from near x = 0; the workspace
   is x 0.30..0.70, y -0.28..0.28). Objects are set down in file order on whatever is below them,
   so the duck above lands on the book. Optional: `yaw` (radians), `color` (RGB or RGBA in 0..1),
-  `z` (height of the object's bottom, metres, to override the automatic stacking).
+  `z` (height of the object's bottom, metres, to override the automatic stacking), `scale`
+  ([sx, sy, sz] factors in 0.5..2 on the catalog size; the dataset generator's size jitter
+  writes it).
 * `viewpoint`: one of the named viewpoints (oblique, high, top_down) or an object with
   target/distance/azimuth/elevation[/fov].
 * `tablecloth`: a name from `assistant.scene.surfaces.TABLECLOTHS` (default "white").
@@ -46,6 +48,8 @@ from assistant.scene.surfaces import TABLECLOTHS, Lighting
 from assistant.scene.world import DEFAULT_FLOOR, TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
 
 SCENE_FORMAT = "assistant-scene/1"
+MIN_SCALE, MAX_SCALE = 0.5, 2.0
+"""Allowed per-axis size factors of an object instance."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,8 @@ class PlacedObject:
     yaw: float = 0.0
     color: RGBA | None = None
     z: float | None = None
+    scale: tuple[float, float, float] | None = None
+    """Per-axis factors on the catalog size (an instance of another size); None is the catalog size."""
 
     def to_json(self) -> dict:
         data: dict[str, Any] = {"name": self.name, "position": [round(self.position[0], 5), round(self.position[1], 5)],
@@ -65,6 +71,8 @@ class PlacedObject:
             data["color"] = [round(c, 4) for c in self.color]
         if self.z is not None:
             data["z"] = round(self.z, 5)
+        if self.scale is not None:
+            data["scale"] = [round(f, 4) for f in self.scale]
         return data
 
 
@@ -99,7 +107,7 @@ class SceneSpec:
                       floor_color=self.floor, gui=gui)
         try:
             for obj in self.objects:
-                world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z)
+                world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z, scale=obj.scale)
             if settle:
                 world.settle()
         except BaseException:
@@ -206,10 +214,10 @@ def _number(value: Any, field_name: str) -> float:
 def _parse_object(item: Any, where: str) -> PlacedObject:
     if not isinstance(item, dict):
         raise SceneFileError(f"{where} must be an object with 'name' and 'position'")
-    unknown_fields = set(item) - {"name", "position", "yaw", "color", "z"}
+    unknown_fields = set(item) - {"name", "position", "yaw", "color", "z", "scale"}
     if unknown_fields:
         raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
-                             "allowed: name, position, yaw, color, z")
+                             "allowed: name, position, yaw, color, z, scale")
     name = item.get("name")
     if not isinstance(name, str):
         raise SceneFileError(f"{where}.name must be a catalog name (see `assistant scene objects`)")
@@ -230,7 +238,16 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
         z = _number(item["z"], f"{where}.z")
         if z < TABLE_HEIGHT - 1e-6:
             raise SceneFileError(f"{where}.z is {z}, below the table top at {TABLE_HEIGHT}")
-    return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z)
+    scale = None
+    if "scale" in item:
+        raw = item["scale"]
+        if not isinstance(raw, list) or len(raw) != 3:
+            raise SceneFileError(f"{where}.scale must be [sx, sy, sz], factors on the catalog size")
+        scale = tuple(_number(v, f"{where}.scale") for v in raw)
+        if any(not (MIN_SCALE <= f <= MAX_SCALE) for f in scale):
+            raise SceneFileError(f"{where}.scale {list(scale)} is outside {MIN_SCALE}..{MAX_SCALE}; "
+                                 "give factors on the catalog size such as [1.2, 0.9, 1.0]")
+    return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale)
 
 
 def _parse_color(raw: Any, where: str) -> RGBA:

@@ -146,15 +146,20 @@ class World:
         color: RGBA | None = None,
         bottom_z: float | None = None,
         drop: float = 0.004,
+        scale: tuple[float, float, float] | None = None,
     ) -> ObjectHandle:
         """Put a catalog object at (x, y), turned by `yaw`, resting on whatever is below it.
 
         `bottom_z` overrides the height of the object's bottom; by default it is the top of the
         surface under (x, y) (table, an object's top, or a container's floor) plus `drop`.
+        `scale` multiplies the catalog size per axis (`ObjectType.scaled`); the handle's `otype`
+        is then the scaled type, so geometry, the oracle and rendering all see the instance's size.
         """
         if name in self.objects:
             raise SimulationError(f"the scene already holds a {name!r}; each object type may appear once")
         otype = get_object_type(name)
+        if scale is not None:
+            otype = otype.scaled(tuple(float(f) for f in scale))
         extents = body_extents(otype)
         if bottom_z is None:
             bottom_z = self.surface_height(position)
