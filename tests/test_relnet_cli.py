@@ -38,6 +38,22 @@ def test_eval_prints_table_one(tiny, checkpoint, capsys):
     assert result["variant"] == "full" and result["step"] == 2
     assert set(result["per_relation"]) == {"inside", "left", "right", "in_front", "behind", "on_top"}
     assert report["markdown"].splitlines()[2].startswith("| Full model |")
+    assert "by_reference" not in result
+
+
+def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
+    """--by-reference splits the scored pairs by reference type: the groups add up to the per-relation counts."""
+    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--by-reference", "--json",
+                 "--quiet"]) == 0
+    result = json.loads(capsys.readouterr().out)["results"][0]
+    totals: dict[str, int] = {}
+    for relations in result["by_reference"].values():
+        for relation, group in relations.items():
+            totals[relation] = totals.get(relation, 0) + group["pairs"]
+            assert 0.0 <= group["accuracy"] <= 1.0
+    assert totals == {k: v for k, v in result["counts"].items() if v}
+    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--by-reference", "--quiet"]) == 0
+    assert "by reference:" in capsys.readouterr().out
 
 
 def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):

@@ -130,6 +130,20 @@ def test_scores_and_table():
     assert "| Full model | 72.2 | 50.0 | 66.7 | 100.0 | - | - | - |" in table
 
 
+def test_by_reference_splits_accuracy_by_the_reference_type():
+    """Per (reference type, true relation): pair count, accuracy and what the mistakes were taken for."""
+    from assistant.training.relnet_eval import by_reference, weakest_groups
+
+    refs = ["board", "board", "board", "tray", "tray", "board"]
+    true = np.array([5, 5, 5, 0, 0, 1])   # on_top x3 on the board, inside x2 in the tray, left of the board
+    pred = np.array([0, 0, 5, 0, 0, 1])
+    groups = by_reference(refs, pred, true)
+    assert groups["board"]["on_top"] == {"pairs": 3, "mistaken_for": {"inside": 2}, "accuracy": pytest.approx(1 / 3)}
+    assert groups["tray"]["inside"] == {"pairs": 2, "mistaken_for": {}, "accuracy": 1.0}
+    assert groups["board"]["left"]["accuracy"] == 1.0
+    assert weakest_groups(groups) == ["  on_top the board: 33.3 % of 3 (taken for inside 2)"]
+
+
 @pytest.mark.parametrize("dtype,atol", [("float32", 1e-5), ("float16", 5e-4)])
 def test_teacher_cache_equals_on_the_fly(tmp_path, tiny_set, dtype, atol):
     """Cached posteriors at sampled cells == hallucinating there on the fly with the same frozen RelNet."""

@@ -77,6 +77,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--checkpoint", type=Path, nargs="+", required=True, help="one checkpoint per variant")
     e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     e.add_argument("--limit", type=int, help="evaluate only the first N pairs")
+    e.add_argument("--by-reference", action="store_true",
+                   help="also split the accuracy by the reference object's type (JSON: by_reference; text: the "
+                   "groups below 90 %%)")
     e.add_argument("--json", action="store_true", help="print JSON (one object, all checkpoints)")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(handler=_eval)
@@ -183,7 +186,7 @@ def _eval(args: argparse.Namespace) -> int:
     from assistant.dataset.format import Dataset
     from assistant.models.checkpoint import load_relnet
     from assistant.training.pairs import PairDataset
-    from assistant.training.relnet_eval import evaluate, table_markdown
+    from assistant.training.relnet_eval import evaluate, table_markdown, weakest_groups
 
     torch.set_num_threads(max(1, args.threads))
     dataset = Dataset(args.data)
@@ -194,7 +197,7 @@ def _eval(args: argparse.Namespace) -> int:
         if key not in cached:
             cached[key] = PairDataset(dataset, model.config)
         t0 = time.perf_counter()
-        s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet)
+        s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet, per_reference=args.by_reference)
         label = model.config.spec.label + (" + no-relation class" if model.config.none_class else "") \
             + (", graded" if model.config.graded else "")
         rows.append((label, s))
@@ -206,6 +209,12 @@ def _eval(args: argparse.Namespace) -> int:
     else:
         print(f"RelNet on {args.data} ({sum(rows[0][1].counts.values())} pairs), accuracy in %:")
         print(table)
+        for (label, s), result in zip(rows, results):
+            if s.by_reference is not None:
+                weak = weakest_groups(s.by_reference)
+                print(f"{label} ({result['checkpoint']}), by reference: "
+                      + ("every group at 90 % or more" if not weak else f"{len(weak)} groups below 90 %"))
+                print("\n".join(weak))
     return 0
 
 
