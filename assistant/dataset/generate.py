@@ -29,7 +29,7 @@ from assistant.evaluation.ground_truth import annotate_image
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings
-from assistant.scene.generator import GeneratorConfig, SceneGenerator, scene_viewpoints
+from assistant.scene.generator import MAX_SIZE_JITTER, GeneratorConfig, SceneGenerator, scene_viewpoints
 from assistant.scene.relations import ViewerFrame, judge
 from assistant.scene.world import World
 
@@ -88,8 +88,8 @@ def generate_dataset(request: GenerationRequest, progress: bool = True) -> Gener
         raise UsageError(f"unknown split {request.split!r}; choose one of {', '.join(SPLITS)}")
     if request.scenes < 1 or request.views < 1 or request.workers < 1:
         raise UsageError("--scenes, --views and --workers must be at least 1")
-    if not 0.0 <= request.size_jitter <= 0.5:
-        raise UsageError(f"--size-jitter is {request.size_jitter}; give a fraction in 0..0.5 (e.g. 0.3)")
+    if not 0.0 <= request.size_jitter <= MAX_SIZE_JITTER:
+        raise UsageError(f"--size-jitter is {request.size_jitter}; give a fraction in 0..{MAX_SIZE_JITTER} (e.g. 0.3)")
     out = Path(request.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")

@@ -25,6 +25,9 @@ from assistant.scene.scene_file import PlacedObject, SceneSpec
 from assistant.scene.surfaces import Lighting, tablecloths
 from assistant.scene.world import TABLE_HEIGHT, WORKSPACE, World
 
+MAX_SIZE_JITTER = 0.5
+"""Largest `GeneratorConfig.size_jitter`: beyond it objects could shrink to half their size and less."""
+
 _DIRECTION_ANGLE = {Relation.RIGHT: 0.0, Relation.BEHIND: 90.0, Relation.LEFT: 180.0, Relation.IN_FRONT: -90.0}
 
 
@@ -44,8 +47,8 @@ class GeneratorConfig:
     the catalog sizes and draws nothing, so datasets made without it are reproduced exactly."""
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.size_jitter <= 0.5:
-            raise ValueError(f"size_jitter must lie in 0..0.5, got {self.size_jitter}")
+        if not 0.0 <= self.size_jitter <= MAX_SIZE_JITTER:
+            raise ValueError(f"size_jitter must lie in 0..{MAX_SIZE_JITTER}, got {self.size_jitter}")
 
 
 @dataclass(frozen=True)
