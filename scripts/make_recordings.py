@@ -10,6 +10,12 @@ rejected by the recognizer.
 
     apt-get install -y espeak-ng sox
     python scripts/make_recordings.py            # writes recordings/*.wav + recordings/manifest.jsonl
+    python scripts/make_recordings.py --adaptation   # recordings/adaptation/ (not committed, ~50 MB)
+
+The adaptation set (`--adaptation`) is what `assistant train asr` adapts PocketSphinx's acoustic
+model on: the same voices, speeds, pitches and noises as the main set, saying other sentences
+(none equal to a sentence of recordings/ or recordings/stress/), plus negatives of their own that
+calibrate the rejection threshold. It is never scored.
 """
 
 from __future__ import annotations
@@ -85,6 +91,38 @@ NEAR_MISS = (
 )
 
 
+# The adaptation set: ADAPTATION_ROUNDS x N_POSITIVE sentences drawn like the main set's (own
+# seeds), and negatives that are none of OFF_TOPIC or NEAR_MISS.
+ADAPTATION_SEED = SEED + 100
+ADAPTATION_ROUNDS = 6
+ADAPTATION_NEGATIVES = (
+    "what is on the table",
+    "bring me the newspaper",
+    "place the cup",
+    "put the fork in the drawer",
+    "move the lamp to the left of the sofa",
+    "the mug is blue",
+    "open the window please",
+    "put it down",
+    "robot wait a moment",
+    "can you hear me",
+    "the box and the bowl",
+    "how are you today",
+    "turn off the radio",
+    "put the pen behind the book",
+    "move the plate",
+    "stop moving",
+    "where are my keys",
+    "left of the box",
+    "set a timer for ten minutes",
+    "i like red apples",
+    "please repeat that",
+    "drop the glass into the sink",
+    "put the bottle",
+    "could you help me with this",
+)
+
+
 def run(*cmd: str) -> None:
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
@@ -150,19 +188,25 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: recordings/, or recordings/stress/ with --stress)")
+    parser.add_argument("--adaptation", action="store_true",
+                        help="write the adaptation set instead (recordings/adaptation/): "
+                             f"{ADAPTATION_ROUNDS} x {N_POSITIVE} other sentences and "
+                             f"{len(ADAPTATION_NEGATIVES) + 4} negatives, for `assistant train asr`")
     parser.add_argument("--stress", action="store_true",
                         help=f"write the stress subset instead: {N_STRESS_PER_VOICE} clean positives "
                              f"for each of {', '.join(STRESS_VOICES)}")
     args = parser.parse_args(argv)
     recordings = Path(__file__).resolve().parents[1] / "recordings"
     if args.out is None:
-        args.out = recordings / "stress" if args.stress else recordings
+        args.out = recordings / "stress" if args.stress else recordings / "adaptation" if args.adaptation else recordings
     for tool in ("espeak-ng", "sox"):
         if shutil.which(tool) is None:
             print(f"error: {tool} not found; run: apt-get install -y espeak-ng sox", file=sys.stderr)
             return 2
     if args.stress:
         return write_stress(args.out)
+    if args.adaptation:
+        return write_adaptation(args.out, recordings)
     rng = random.Random(SEED)
     args.out.mkdir(parents=True, exist_ok=True)
     for old in args.out.glob("*.wav"):
@@ -218,6 +262,63 @@ def main(argv: list[str] | None = None) -> int:
             manifest.write(json.dumps(row) + "\n")
     total = sum(p.stat().st_size for p in args.out.glob("*.wav"))
     print(f"wrote {len(rows)} recordings ({total / 1e6:.1f} MB) and manifest.jsonl to {args.out}")
+    return 0
+
+
+def spoken(text: str, voice: str, speed: int, pitch: int, noise_spec, path: Path, tmp: Path) -> None:
+    """Synthesize `text` to `path`, with the noise of `noise_spec` (kind, SNR) mixed in if given."""
+    speech = synthesize(text, voice, speed, pitch, path, tmp)
+    if noise_spec is not None:
+        noise_kind, snr = noise_spec
+        wavfile.write(path, SAMPLE_RATE, mix(speech, noise(noise_kind, len(speech) / SAMPLE_RATE + 0.1, tmp), snr))
+
+
+def write_adaptation(out: Path, recordings: Path) -> int:
+    """The adaptation set: other sentences in the main set's voices and conditions, own negatives."""
+    scored = set()
+    for manifest in (recordings / "manifest.jsonl", recordings / "stress" / "manifest.jsonl"):
+        if manifest.is_file():
+            scored |= {json.loads(line)["text"] for line in manifest.read_text().splitlines() if line.strip()}
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("*.wav"):
+        old.unlink()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        for round_ in range(ADAPTATION_ROUNDS):
+            rng = random.Random(ADAPTATION_SEED + round_)
+            for item in positive_sentences(rng):
+                voice, speed, pitch = rng.choice(VOICES), rng.choice(SPEEDS), rng.choice(PITCHES)
+                noise_spec = rng.choice(NOISES)
+                if item["text"] in scored:
+                    continue
+                name = f"adapt_{len(rows):04d}.wav"
+                spoken(item["text"], voice, speed, pitch, noise_spec, out / name, tmp)
+                rows.append({"file": name, **item, "voice": voice, "speed": speed, "pitch": pitch,
+                             "noise": noise_spec[0] if noise_spec else None,
+                             "snr_db": noise_spec[1] if noise_spec else None, "set": "adaptation"})
+        rng = random.Random(ADAPTATION_SEED - 1)
+        for text in ADAPTATION_NEGATIVES:
+            voice, speed, pitch = rng.choice(VOICES), rng.choice(SPEEDS), rng.choice(PITCHES)
+            noise_spec = rng.choice(NOISES)
+            name = f"adapt_neg_{len(rows):04d}.wav"
+            spoken(text, voice, speed, pitch, noise_spec, out / name, tmp)
+            rows.append({"file": name, "text": text, "subject": None, "reference": None, "relation": None,
+                         "voice": voice, "speed": speed, "pitch": pitch,
+                         "noise": noise_spec[0] if noise_spec else None,
+                         "snr_db": noise_spec[1] if noise_spec else None, "set": "adaptation"})
+        for noise_kind, level in (("whitenoise", 0.1), ("pinknoise", 0.2), ("brownnoise", 0.2), ("pinknoise", 0.05)):
+            name = f"adapt_neg_{len(rows):04d}.wav"
+            signal = noise(noise_kind, 3.5, tmp)[int(1.5 * SAMPLE_RATE):]  # not the main set's samples
+            wavfile.write(out / name, SAMPLE_RATE, np.round(level * signal / np.max(np.abs(signal)) * 32767).astype(np.int16))
+            rows.append({"file": name, "text": "", "subject": None, "reference": None, "relation": None,
+                         "voice": None, "speed": None, "pitch": None, "noise": noise_kind, "snr_db": None,
+                         "set": "adaptation"})
+    with open(out / "manifest.jsonl", "w", encoding="utf-8") as manifest:
+        for row in rows:
+            manifest.write(json.dumps(row) + "\n")
+    total = sum(p.stat().st_size for p in out.glob("*.wav"))
+    print(f"wrote {len(rows)} adaptation recordings ({total / 1e6:.1f} MB) and manifest.jsonl to {out}")
     return 0
 
 

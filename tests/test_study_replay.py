@@ -91,3 +91,9 @@ def test_sigkill_mid_replay_then_rerun_gives_every_trial_once(tmp_path):
     assert after.startswith(complete)
     keys = [r.key for r in read_log(log).records]
     assert sorted(keys) == [("P01", 0), ("P01", 1), ("P02", 0), ("P02", 1)] and len(set(keys)) == 4
+
+
+def test_replay_settings_name_the_acoustic_model_only_when_one_is_used():
+    """Replays made before --acoustic-model existed keep the same settings record, so they resume."""
+    assert ReplaySettings("audio").to_json() == {"speech": "audio", "robot": "panda", "heatmaps": "auto", "repeats": 2}
+    assert ReplaySettings("audio", acoustic_model="/m").to_json()["acoustic_model"] == "/m"

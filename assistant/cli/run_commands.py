@@ -35,7 +35,7 @@ from assistant.placement.sampler import SamplerSettings
 from assistant.scene.inspect import scene_from_seed
 from assistant.scene.scene_file import SceneSpec, load_scene
 from assistant.speech.audio import read_wav
-from assistant.speech.engines import ENGINES, make_recognizer
+from assistant.speech.engines import ENGINES, describe_recognizer, make_recognizer
 from assistant.speech.understanding import understand
 from assistant.study.rating import ask_human_rating
 
@@ -73,6 +73,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
     run.add_argument("--engine", choices=ENGINES, default="auto", help="speech engine for --wav/--mic")
     run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
+    run.add_argument("--acoustic-model", type=Path, metavar="DIR",
+                     help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")
     run.add_argument("--listen-any", action="store_true",
                      help="with --wav/--mic, listen for every object, not only the held one and those on the table")
     run.add_argument("--json", action="store_true", help="print the trial record as JSON")
@@ -125,8 +127,8 @@ def _instruction(args: argparse.Namespace, spec: SceneSpec):
     parser = Parser(vocabulary)
     if args.text is not None:
         return parser.parse(args.text), None
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
-    print(f"assistant: engine: {recognizer.name}", file=sys.stderr)
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
+    print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
     if args.mic:
         from assistant.speech.microphone import record_utterance
 

@@ -5,6 +5,8 @@
     assistant listen --wav recordings/pos_000.wav --json
     assistant listen --mic --engine auto
     assistant bench asr --json
+    assistant train asr --recordings recordings/adaptation --out runs/asr_adapted
+    assistant bench asr --acoustic-model runs/asr_adapted --json
 
 Exit codes: 0 all understood; 5 something was not understood (please repeat); 2 bad input file;
 6 missing engine model or audio device.
@@ -22,8 +24,9 @@ from assistant.errors import AssistantError, UsageError
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
+from assistant.speech.adaptation import INSTALL_HINT
 from assistant.speech.audio import read_wav
-from assistant.speech.engines import ENGINES, VOSK_MODEL_ENV, make_recognizer
+from assistant.speech.engines import ACOUSTIC_MODEL_ENV, ENGINES, VOSK_MODEL_ENV, describe_recognizer, make_recognizer
 from assistant.speech.understanding import Heard, understand
 
 NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
@@ -48,6 +51,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_asr_bench(command_group(subparsers, "bench", "measure speed and accuracy of a stage"))
 
+    train = command_group(subparsers, "train", help="train networks")
+    adapt = train.add_parser("asr", help="adapt PocketSphinx's acoustic model to recorded voices (MAP, SphinxTrain)",
+                             description="Adapt the acoustic model to the speakers of a recordings folder "
+                             "(manifest.jsonl: file, text, subject/reference/relation; rows without a relation "
+                             "calibrate the rejection threshold). Needs: " + INSTALL_HINT)
+    adapt.add_argument("--recordings", type=Path, required=True, metavar="DIR",
+                       help="folder with manifest.jsonl, e.g. recordings/adaptation "
+                       "(python scripts/make_recordings.py --adaptation)")
+    adapt.add_argument("--out", type=Path, required=True, metavar="DIR", help="model directory to write")
+    adapt.add_argument("--json", action="store_true", help="print the model card as JSON")
+    adapt.set_defaults(handler=run_train_asr)
+
 
 def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr = bench.add_parser("asr", help="real-time factor, latency and accuracy over recordings/")
@@ -65,6 +80,8 @@ def _add_engine_arguments(parser: argparse.ArgumentParser) -> None:
                         help="recognizer (auto: vosk when a model is given, else pocketsphinx)")
     parser.add_argument("--vosk-model", type=Path, metavar="DIR",
                         help=f"Vosk model directory (default: ${VOSK_MODEL_ENV})")
+    parser.add_argument("--acoustic-model", type=Path, metavar="DIR",
+                        help=f"adapted PocketSphinx model from `assistant train asr` (default: ${ACOUSTIC_MODEL_ENV})")
 
 
 # --- parse -----------------------------------------------------------------------------------
@@ -124,8 +141,8 @@ def _heard_json(heard: Heard, source: str) -> dict:
 
 def run_listen(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
-    print(f"assistant: engine: {recognizer.name}", file=sys.stderr)
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
+    print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
     parser = Parser(vocabulary)
     failures = 0
     if args.mic:
@@ -152,6 +169,25 @@ def run_listen(args: argparse.Namespace) -> int:
     return NOT_UNDERSTOOD_EXIT if failures else 0
 
 
+# --- train asr -------------------------------------------------------------------------------
+
+
+def run_train_asr(args: argparse.Namespace) -> int:
+    from assistant.speech.adaptation import adapt_acoustic_model, card_json, find_tools
+    from assistant.speech.manifest import load_manifest
+
+    recordings = load_manifest(args.recordings)
+    tools = find_tools()  # before reading a thousand audio files: say what to install first
+    source = f"assistant train asr --recordings {args.recordings} --out {args.out}"
+    model = adapt_acoustic_model(recordings, args.out, load_vocabulary(), source=source, tools=tools,
+                                 report=lambda message: print(f"assistant: {message}", file=sys.stderr))
+    if args.json:
+        print_json(card_json(model))
+    else:
+        print(f"assistant: wrote {model.describe()}; use it with --acoustic-model {args.out}", file=sys.stderr)
+    return 0
+
+
 # --- bench asr -------------------------------------------------------------------------------
 
 
@@ -162,10 +198,12 @@ def run_bench_asr(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
     if args.scene_objects is not None and not 1 <= args.scene_objects < len(vocabulary.objects):
         raise UsageError(f"--scene-objects must be 1..{len(vocabulary.objects) - 1}")
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model)
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
     recordings = load_manifest(args.recordings)
     evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects)
-    summary = {"engine": recognizer.name, "scene_objects": args.scene_objects, **evaluation.summary()}
+    model = getattr(getattr(recognizer, "config", None), "acoustic_model", None)
+    summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model),
+               "scene_objects": args.scene_objects, **evaluation.summary()}
     if args.json:
         print_json(summary)
     else:

@@ -46,6 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
     replay.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
     replay.add_argument("--repeats", type=int, default=2, help="times a participant repeats a not-understood instruction")
+    replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
+                        help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
     replay.add_argument("--json", action="store_true", help="print a summary as JSON")
     replay.set_defaults(handler=_replay)
 
@@ -75,9 +77,10 @@ def _make(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     vocabulary = load_vocabulary()
-    settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats)
+    model = None if args.acoustic_model is None else str(args.acoustic_model.resolve())
+    settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats, model)
     result = replay_study(study, args.out, settings, vocabulary,
-                          recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary),
+                          recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary, acoustic_model=model),
                           progress=not args.json)
     if result.repaired:
         print("assistant: note: cut a torn last line (an interrupted write) from the log", file=sys.stderr)

@@ -14,6 +14,8 @@ from assistant.speech.vosk_engine import MODEL_HINT, VoskRecognizer
 
 ENGINES = ("auto", "pocketsphinx", "vosk")
 VOSK_MODEL_ENV = "VOSK_MODEL_PATH"
+ACOUSTIC_MODEL_ENV = "ASSISTANT_ACOUSTIC_MODEL"
+"""An adapted PocketSphinx acoustic model (`assistant train asr`), when --acoustic-model is not given."""
 
 
 def find_vosk_model(explicit: Path | str | None, environ: Mapping[str, str] = os.environ) -> Path | None:
@@ -22,18 +24,44 @@ def find_vosk_model(explicit: Path | str | None, environ: Mapping[str, str] = os
     return Path(value) if value else None
 
 
+def describe_recognizer(recognizer: Recognizer) -> str:
+    """The engine's name, and the adapted acoustic model when one is used (for the user to see)."""
+    config = getattr(recognizer, "config", None)
+    model = getattr(config, "acoustic_model", None)
+    return recognizer.name if model is None else f"{recognizer.name} (adapted acoustic model {model})"
+
+
+def find_acoustic_model(explicit: Path | str | None, environ: Mapping[str, str] = os.environ) -> Path | None:
+    """The adapted model directory from --acoustic-model, else $ASSISTANT_ACOUSTIC_MODEL, else None."""
+    value = explicit if explicit is not None else environ.get(ACOUSTIC_MODEL_ENV)
+    return Path(value) if value else None
+
+
 def make_recognizer(
     engine: str,
     vocabulary: Vocabulary,
     vosk_model: Path | str | None = None,
     environ: Mapping[str, str] = os.environ,
+    acoustic_model: Path | str | None = None,
 ) -> Recognizer:
-    """Build the named engine; "auto" takes Vosk if a model directory exists, else PocketSphinx."""
+    """Build the named engine; "auto" takes Vosk if a model directory exists, else PocketSphinx.
+
+    `acoustic_model` (or $ASSISTANT_ACOUSTIC_MODEL): an adapted PocketSphinx model, decoded with
+    the warp and threshold its card records.
+    """
     model = find_vosk_model(vosk_model, environ)
+    adapted = find_acoustic_model(acoustic_model, environ)
     if engine == "auto":
         engine = "vosk" if model is not None and model.is_dir() else "pocketsphinx"
     if engine == "pocketsphinx":
+        if adapted is not None:
+            from assistant.speech.adaptation import AdaptedModel
+
+            return PocketSphinxRecognizer(vocabulary, AdaptedModel.load(adapted).recognizer_config())
         return PocketSphinxRecognizer(vocabulary)
+    if adapted is not None and acoustic_model is not None:
+        raise EngineUnavailableError(
+            f"--acoustic-model is a PocketSphinx model; the {engine} engine does not use it (use --engine pocketsphinx)")
     if engine == "vosk":
         if model is None:
             raise EngineUnavailableError(f"the vosk engine needs a model: {MODEL_HINT}")

@@ -52,6 +52,9 @@ class PocketSphinxConfig:
     warp: float = 0.92
     min_confidence: float = 0.80  # rejects all even-indexed negatives (max 0.7956); held-out odd half 17/19
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
+    acoustic_model: Path | None = None
+    """A model directory in place of the wheel's en-us one: one that `assistant train asr` adapted
+    (`assistant.speech.adaptation.AdaptedModel.recognizer_config` sets warp and threshold to match)."""
 
 
 def model_dir() -> Path:
@@ -77,6 +80,18 @@ def missing_pronunciations(vocabulary: Vocabulary, dictionary: Path | None = Non
     return [w for w in vocabulary.words() if w not in known]
 
 
+def dithered_pcm(audio: Audio, seed: int) -> bytes:
+    """16-bit PCM with +-1 LSB of repeatable dither (digital silence otherwise upsets CMN).
+
+    Acoustic-model adaptation computes its features from exactly these bytes, as decoding does.
+    """
+    rng = np.random.default_rng(seed)
+    dithered = np.clip(
+        audio.samples.astype(np.int32) + rng.integers(-1, 2, len(audio.samples)), -32768, 32767
+    )
+    return dithered.astype("<i2").tobytes()
+
+
 class PocketSphinxRecognizer:
     """Decodes 16 kHz audio against the JSGF compiled from grammar/, with a phone-loop check."""
 
@@ -94,6 +109,8 @@ class PocketSphinxRecognizer:
         common = dict(samprate=SAMPLE_RATE, loglevel="FATAL", dither=False)
         if config.warp != 1.0:
             common.update(warp_type="inverse_linear", warp_params=f"{config.warp:g}")
+        if config.acoustic_model is not None:
+            common.update(hmm=str(config.acoustic_model))
         # Two decoders, because -lw is per decoder: the grammar decode and the phone loop.
         self._grammar = Decoder(lw=config.language_weight, **common)
         self._grammar.add_jsgf_string(GRAMMAR_SEARCH, compile_jsgf(vocabulary))
@@ -138,11 +155,7 @@ class PocketSphinxRecognizer:
     def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
         self._activate(context)
-        rng = np.random.default_rng(self.config.dither_seed)
-        dithered = np.clip(
-            audio.samples.astype(np.int32) + rng.integers(-1, 2, len(audio.samples)), -32768, 32767
-        ).astype("<i2")
-        pcm = dithered.tobytes()
+        pcm = dithered_pcm(audio, self.config.dither_seed)
         transcript, grammar_score = self._decode(self._grammar, pcm)
         frames = max(self._grammar.n_frames(), 1)
         rejection = None

@@ -73,9 +73,14 @@ class ReplaySettings:
     heatmaps: str = "auto"
     repeats: int = 2
     """How often a participant repeats an instruction the assistant did not understand."""
+    acoustic_model: str | None = None
+    """An adapted PocketSphinx model (`assistant train asr`) for --speech audio; None: the wheel's."""
 
     def to_json(self) -> dict:
-        return {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
+        settings = {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
+        if self.acoustic_model is not None:  # absent otherwise, so earlier replays still resume
+            settings["acoustic_model"] = self.acoustic_model
+        return settings
 
 
 @dataclass(frozen=True)
