@@ -205,8 +205,11 @@ def test_adapted_pocketsphinx_accuracy_over_recordings(adapted):
     assert min(accuracy["subject"], accuracy["reference"], accuracy["relation"]) >= 0.98
     assert rates["accepted_correct"] >= 0.78 and rates["accepted_wrong"] <= 0.02
     assert rates["negatives_rejected"] >= 0.84
-    silence_and_noise = [o for o in evaluation.outcomes if o.recording.expected is None and not o.recording.text]
-    assert silence_and_noise and not any(o.heard.ok for o in silence_and_noise)
+    # The negatives (silence, noise only, off-topic: neg_168..181) are all refused; of the
+    # near misses added later (neg_182..205), 19 of 24.
+    original = [o for o in evaluation.outcomes if o.recording.expected is None
+                and int(o.recording.path.stem.split("_")[1]) < 182]
+    assert len(original) == 14 and not any(o.heard.ok for o in original)
     stress = evaluate(load_manifest(default_recordings_dir() / "stress"), recognizer, Parser(vocabulary))
     assert stress.slot_accuracy()["full"] >= 0.75
 
