@@ -26,7 +26,14 @@ from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.speech.adaptation import INSTALL_HINT
 from assistant.speech.audio import read_wav
-from assistant.speech.engines import ACOUSTIC_MODEL_ENV, ENGINES, VOSK_MODEL_ENV, describe_recognizer, make_recognizer
+from assistant.speech.engines import (
+    ACOUSTIC_MODEL_ENV,
+    ENGINES,
+    VOSK_MODEL_ENV,
+    acoustic_model_of,
+    describe_recognizer,
+    make_recognizer,
+)
 from assistant.speech.understanding import Heard, understand
 
 NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
@@ -201,7 +208,7 @@ def run_bench_asr(args: argparse.Namespace) -> int:
     recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
     recordings = load_manifest(args.recordings)
     evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects)
-    model = getattr(getattr(recognizer, "config", None), "acoustic_model", None)
+    model = acoustic_model_of(recognizer)
     summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model),
                "scene_objects": args.scene_objects, **evaluation.summary()}
     if args.json:

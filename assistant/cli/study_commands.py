@@ -18,7 +18,7 @@ from assistant.errors import UsageError
 from assistant.language.grammar import load_vocabulary
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
 from assistant.pipeline.run import HEATMAP_CHOICES
-from assistant.speech.engines import make_recognizer
+from assistant.speech.engines import find_acoustic_model, make_recognizer
 from assistant.study.log import read_log
 from assistant.study.make import MakeSettings, make_study
 from assistant.study.replay import SPEECH_MODES, ReplaySettings, replay_study
@@ -77,7 +77,8 @@ def _make(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     vocabulary = load_vocabulary()
-    model = None if args.acoustic_model is None else str(args.acoustic_model.resolve())
+    model = find_acoustic_model(args.acoustic_model)  # $ASSISTANT_ACOUSTIC_MODEL too: recorded either way
+    model = None if model is None else str(model.resolve())
     settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats, model)
     result = replay_study(study, args.out, settings, vocabulary,
                           recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary, acoustic_model=model),

@@ -24,10 +24,14 @@ def find_vosk_model(explicit: Path | str | None, environ: Mapping[str, str] = os
     return Path(value) if value else None
 
 
+def acoustic_model_of(recognizer: Recognizer) -> Path | None:
+    """The adapted acoustic model a recognizer decodes with (None: the engine's own)."""
+    return getattr(getattr(recognizer, "config", None), "acoustic_model", None)
+
+
 def describe_recognizer(recognizer: Recognizer) -> str:
     """The engine's name, and the adapted acoustic model when one is used (for the user to see)."""
-    config = getattr(recognizer, "config", None)
-    model = getattr(config, "acoustic_model", None)
+    model = acoustic_model_of(recognizer)
     return recognizer.name if model is None else f"{recognizer.name} (adapted acoustic model {model})"
 
 
