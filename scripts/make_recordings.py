@@ -33,6 +33,7 @@ import numpy as np
 from scipy.io import wavfile
 
 from assistant.language import load_vocabulary
+from assistant.speech.prompts import instruction_sentences
 
 SEED = 20261213
 SAMPLE_RATE = 16000
@@ -156,32 +157,8 @@ def mix(speech: np.ndarray, noise_signal: np.ndarray, snr_db: float) -> np.ndarr
 
 
 def positive_sentences(rng: random.Random) -> list[dict]:
-    """Sentences cycling through every verb, relation phrase and object phrase (synonyms too)."""
-    vocabulary = load_vocabulary()
-    objects = [(p, name) for name, phrases in vocabulary.objects.items() for p in phrases]
-    relations = [(p, r.value) for r, phrases in vocabulary.relations.items() for p in phrases]
-    openings = ("", "", "", "please", "robot", "could you", "can you", "would you", "robot please")
-    closings = ("", "", "", "please", "for me", "for me please")
-    subjects = objects[:]
-    references = objects[:]
-    rng.shuffle(subjects)
-    rng.shuffle(references)
-    items = []
-    for i in range(N_POSITIVE):
-        verb = vocabulary.verbs[i % len(vocabulary.verbs)]
-        relation_phrase, relation = relations[i % len(relations)]
-        subject_phrase, subject = subjects[i % len(subjects)]
-        k = i
-        while references[k % len(references)][1] == subject:
-            k += 1
-        reference_phrase, reference = references[k % len(references)]
-        article = lambda: rng.choice(("the", "the", "the", "a", ""))  # noqa: E731
-        words = [rng.choice(openings), verb, article(), subject_phrase, relation_phrase,
-                 article(), reference_phrase, rng.choice(closings)]
-        text = " ".join(w for w in words if w)
-        items.append({"text": text, "subject": subject, "reference": reference,
-                      "relation": relation})
-    return items
+    """N_POSITIVE sentences cycling through every verb, relation phrase and object phrase."""
+    return instruction_sentences(load_vocabulary(), N_POSITIVE, rng)
 
 
 def main(argv: list[str] | None = None) -> int:

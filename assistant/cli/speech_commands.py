@@ -25,6 +25,8 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.speech.adaptation import INSTALL_HINT
+from assistant.speech.enrolment import EnrolmentSettings
+from assistant.speech.errors import MicrophoneUnavailableError
 from assistant.speech.audio import read_wav
 from assistant.speech.engines import (
     ACOUSTIC_MODEL_ENV,
@@ -57,6 +59,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     listen.set_defaults(handler=run_listen)
 
     add_asr_bench(command_group(subparsers, "bench", "measure speed and accuracy of a stage"))
+
+    enrol = subparsers.add_parser("enrol", help="read prompted sentences into the microphone: your own adaptation set",
+                                  description="Shows sentences to read aloud and records each one (16 kHz WAV + "
+                                  "manifest.jsonl in --out); rerun the same command to resume. Then adapt with: "
+                                  "assistant train asr --recordings OUT --out MODEL")
+    enrol.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the takes and manifest.jsonl")
+    enrol_defaults = EnrolmentSettings()
+    enrol.add_argument("--sentences", type=int, default=enrol_defaults.sentences,
+                       help=f"instruction prompts (default {enrol_defaults.sentences})")
+    enrol.add_argument("--negatives", type=int, default=enrol_defaults.negatives,
+                       help=f"off-topic prompts, for the rejection threshold (default {enrol_defaults.negatives})")
+    enrol.add_argument("--seed", type=int, default=enrol_defaults.seed, help="which prompts (default 0)")
+    enrol.add_argument("--timeout", type=float, default=8.0, help="seconds to wait for speech (default 8)")
+    enrol.set_defaults(handler=run_enrol)
 
     train = command_group(subparsers, "train", help="train networks")
     adapt = train.add_parser("asr", help="adapt PocketSphinx's acoustic model to recorded voices (MAP, SphinxTrain)",
@@ -174,6 +190,27 @@ def run_listen(args: argparse.Namespace) -> int:
             raise heard.error
         _report(_heard_json(heard, name), args.json)
     return NOT_UNDERSTOOD_EXIT if failures else 0
+
+
+# --- enrol -----------------------------------------------------------------------------------
+
+
+def run_enrol(args: argparse.Namespace) -> int:
+    from assistant.speech.enrolment import enrol
+    from assistant.speech.microphone import input_devices, record_utterance
+
+    if not input_devices(instead=""):  # before any file is written: no microphone, no enrolment
+        raise MicrophoneUnavailableError("no audio input device found (PortAudio sees none); plug in a microphone")
+
+    def show(index: int, total: int, prompt) -> None:
+        print(f"[{index + 1}/{total}] please say: {prompt.text}", file=sys.stderr)
+
+    result = enrol(args.out, load_vocabulary(), EnrolmentSettings(args.sentences, args.negatives, args.seed),
+                   record=lambda: record_utterance(timeout_seconds=args.timeout), show=show)
+    print(f"assistant: {result.recorded_before + result.recorded_now} of {result.total} prompts recorded in "
+          f"{result.manifest}; next: assistant train asr --recordings {args.out} --out {args.out}/model",
+          file=sys.stderr)
+    return 0
 
 
 # --- train asr -------------------------------------------------------------------------------

@@ -15,20 +15,20 @@ from assistant.speech.errors import MicrophoneUnavailableError, NoSpeechError
 from assistant.speech.vad import Endpointer, VadConfig
 
 
-def _sounddevice():
+def _sounddevice(instead: str = " or use --wav FILE"):
     try:
         import sounddevice
     except OSError as error:
         raise MicrophoneUnavailableError(
             f"cannot use the microphone: {error}; install PortAudio "
-            "(Debian/Ubuntu: apt-get install libportaudio2) or use --wav FILE"
+            f"(Debian/Ubuntu: apt-get install libportaudio2){instead}"
         ) from None
     return sounddevice
 
 
-def input_devices() -> list[str]:
-    """Names of the input devices PortAudio sees."""
-    sd = _sounddevice()
+def input_devices(instead: str = " or use --wav FILE") -> list[str]:
+    """Names of the input devices PortAudio sees; `instead` ends the error (what else to do)."""
+    sd = _sounddevice(instead)
     return [d["name"] for d in sd.query_devices() if d.get("max_input_channels", 0) > 0]
 
 
