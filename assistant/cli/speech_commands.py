@@ -1,10 +1,11 @@
-"""`assistant parse`, `assistant listen` and `assistant bench asr`: the speech and language front end.
+"""`assistant parse`, `listen`, `enrol`, `train asr` and `bench asr`: the speech and language front end.
 
     assistant parse "could you put the duck in the bowl please" --json
     assistant parse --file lines.txt --json          # one JSON object per line
     assistant listen --wav recordings/pos_000.wav --json
     assistant listen --mic --engine auto
     assistant bench asr --json
+    assistant enrol --out runs/me                    # read prompts aloud: your own adaptation set
     assistant train asr --recordings recordings/adaptation --out runs/asr_adapted
     assistant bench asr --acoustic-model runs/asr_adapted --json
 
