@@ -201,14 +201,7 @@ def adapt_acoustic_model(
     with tempfile.TemporaryDirectory(prefix="adapt-", dir=out.parent) as work_name:
         work = Path(work_name)
         report(f"reading {len(positives)} utterances")
-        seconds = 0.0
-        with open(work / "adapt.fileids", "w") as ids, open(work / "adapt.transcription", "w") as lsn:
-            for k, recording in enumerate(positives):
-                audio = read_wav(recording.path)
-                seconds += audio.seconds
-                (work / f"u{k:05d}.raw").write_bytes(dithered_pcm(audio, config.dither_seed))
-                ids.write(f"u{k:05d}\n")
-                lsn.write(f"<s> {' '.join(transcript_words(recording.text))} </s> (u{k:05d})\n")
+        seconds = _write_utterances(positives, work, config.dither_seed)
         report("features (sphinx_fe)")
         warp = ["-warp_type", "inverse_linear", "-warp_params", f"{config.warp:g}"] if config.warp != 1.0 else []
         _run(tools["sphinx_fe"], ["-argfile", str(base / "feat.params"), "-samprate", "16000",
@@ -216,17 +209,8 @@ def adapt_acoustic_model(
                                   "-ei", "raw", "-eo", "mfc", "-raw", "yes", "-input_endian", "little",
                                   "-dither", "no", *warp], work / "sphinx_fe.log", timeout=600)
         report("base model in SphinxTrain's formats")
-        _run(tools["pocketsphinx_mdef_convert"], ["-text", str(base / "mdef"), str(work / "mdef.txt")],
-             work / "mdef_convert.log", timeout=60)
-        mixture_weights = base / "mixture_weights"
-        if not mixture_weights.is_file():
-            mixture_weights = work / "mixture_weights"
-            write_s3_array(mixture_weights, read_sendump(base / "sendump"))
+        model_args = _sphinxtrain_model(base, work, tools)
         params = feature_params(base / "feat.params")
-        model_type = {"ptm": ".ptm.", "cont": ".cont.", "semi": ".semi."}.get(params.get("-model", "ptm"), ".ptm.")
-        model_args = ["-moddeffn", str(work / "mdef.txt"), "-ts2cbfn", model_type,
-                      "-meanfn", str(base / "means"), "-varfn", str(base / "variances"),
-                      "-mixwfn", str(mixture_weights), "-tmatfn", str(base / "transition_matrices")]
         report(f"counts over {seconds:.0f} s of speech (bw)")
         (work / "accum").mkdir()
         _run(tools["bw"], [*model_args,
@@ -262,6 +246,34 @@ def adapt_acoustic_model(
             shutil.rmtree(out)
         shutil.move(str(model), str(out))
     return AdaptedModel.load(out)
+
+
+def _write_utterances(positives: Sequence[Recording], work: Path, dither_seed: int) -> float:
+    """Raw PCM (dithered exactly as decoding does), the control file and the transcripts; seconds."""
+    seconds = 0.0
+    with open(work / "adapt.fileids", "w") as ids, open(work / "adapt.transcription", "w") as lsn:
+        for k, recording in enumerate(positives):
+            audio = read_wav(recording.path)
+            seconds += audio.seconds
+            (work / f"u{k:05d}.raw").write_bytes(dithered_pcm(audio, dither_seed))
+            ids.write(f"u{k:05d}\n")
+            lsn.write(f"<s> {' '.join(transcript_words(recording.text))} </s> (u{k:05d})\n")
+    return seconds
+
+
+def _sphinxtrain_model(base: Path, work: Path, tools: dict[str, Path]) -> list[str]:
+    """The base model as SphinxTrain reads it (text mdef, float mixture weights), as arguments."""
+    _run(tools["pocketsphinx_mdef_convert"], ["-text", str(base / "mdef"), str(work / "mdef.txt")],
+         work / "mdef_convert.log", timeout=60)
+    mixture_weights = base / "mixture_weights"
+    if not mixture_weights.is_file():
+        mixture_weights = work / "mixture_weights"
+        write_s3_array(mixture_weights, read_sendump(base / "sendump"))
+    model_type = {"ptm": ".ptm.", "cont": ".cont.", "semi": ".semi."}.get(
+        feature_params(base / "feat.params").get("-model", "ptm"), ".ptm.")
+    return ["-moddeffn", str(work / "mdef.txt"), "-ts2cbfn", model_type,
+            "-meanfn", str(base / "means"), "-varfn", str(base / "variances"),
+            "-mixwfn", str(mixture_weights), "-tmatfn", str(base / "transition_matrices")]
 
 
 def calibrate_threshold(model: AdaptedModel, negatives: Sequence[Recording], vocabulary: Vocabulary,
