@@ -10,7 +10,7 @@ rejected by the recognizer.
 
     apt-get install -y espeak-ng sox
     python scripts/make_recordings.py            # writes recordings/*.wav + recordings/manifest.jsonl
-    python scripts/make_recordings.py --adaptation   # recordings/adaptation/ (not committed, ~50 MB)
+    python scripts/make_recordings.py --adaptation   # recordings/adaptation/ (not committed, ~90 MB)
 
 The adaptation set (`--adaptation`) is what `assistant train asr` adapts PocketSphinx's acoustic
 model on: the same voices, speeds, pitches and noises as the main set, saying other sentences
@@ -164,7 +164,8 @@ def positive_sentences(rng: random.Random) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=None,
-                        help="output folder (default: recordings/, or recordings/stress/ with --stress)")
+                        help="output folder (default: recordings/, or recordings/stress/ with --stress, "
+                             "recordings/adaptation/ with --adaptation)")
     parser.add_argument("--adaptation", action="store_true",
                         help="write the adaptation set instead (recordings/adaptation/): "
                              f"{ADAPTATION_ROUNDS} x {N_POSITIVE} other sentences and "
@@ -199,10 +200,7 @@ def main(argv: list[str] | None = None) -> int:
             kind = "pos" if item["relation"] else "neg"
             name = f"{kind}_{i:03d}.wav"
             path = args.out / name
-            speech = synthesize(item["text"], voice, speed, pitch, path, tmp)
-            if noise_spec is not None:
-                noise_kind, snr = noise_spec
-                wavfile.write(path, SAMPLE_RATE, mix(speech, noise(noise_kind, len(speech) / SAMPLE_RATE + 0.1, tmp), snr))
+            spoken(item["text"], voice, speed, pitch, noise_spec, path, tmp)
             rows.append({"file": name, **item, "voice": voice, "speed": speed, "pitch": pitch,
                          "noise": noise_spec[0] if noise_spec else None,
                          "snr_db": noise_spec[1] if noise_spec else None})
@@ -226,10 +224,7 @@ def main(argv: list[str] | None = None) -> int:
             noise_spec = extra.choice(NOISES)
             name = f"neg_{len(rows):03d}.wav"
             path = args.out / name
-            speech = synthesize(text, voice, speed, pitch, path, tmp)
-            if noise_spec is not None:
-                noise_kind, snr = noise_spec
-                wavfile.write(path, SAMPLE_RATE, mix(speech, noise(noise_kind, len(speech) / SAMPLE_RATE + 0.1, tmp), snr))
+            spoken(text, voice, speed, pitch, noise_spec, path, tmp)
             rows.append({"file": name, "text": text, "subject": None, "reference": None,
                          "relation": None, "voice": voice, "speed": speed, "pitch": pitch,
                          "noise": noise_spec[0] if noise_spec else None,
