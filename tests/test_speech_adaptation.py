@@ -207,9 +207,7 @@ def test_adapted_pocketsphinx_accuracy_over_recordings(adapted):
     assert rates["negatives_rejected"] >= 0.84
     # The issue's negatives (silence, noise only, off-topic: neg_168..181) are all refused; of the
     # near misses added later (neg_182..205), 19 of 24.
-    original = [o for o in evaluation.outcomes if o.recording.expected is None
-                and int(o.recording.path.stem.split("_")[1]) < 182]
-    assert len(original) == 14 and not any(o.heard.ok for o in original)
+    assert evaluation.negatives_rejected_by_set()["original"] == "14/14"
     stress = evaluate(load_manifest(default_recordings_dir() / "stress"), recognizer, Parser(vocabulary))
     assert stress.slot_accuracy()["full"] >= 0.75
 
@@ -240,3 +238,20 @@ def test_cli_listen_with_the_adapted_model(adapted):
     assert (heard["subject"], heard["reference"], heard["relation"]) == (
         recording.expected.subject, recording.expected.reference, recording.expected.relation.value)
     assert "adapted acoustic model" in done.stderr
+
+
+def test_negatives_are_counted_per_manifest_set(tmp_path):
+    """The summary says how many of the original negatives and of the later near misses were refused."""
+    from assistant.language.errors import NotUnderstoodError
+    from assistant.speech.evaluation import Evaluation, Outcome
+    from assistant.speech.understanding import Heard
+
+    def negative(subset, refused):
+        recording = Recording(tmp_path / "n.wav", "tell me a joke", None, None, None, None, subset)
+        instruction = None if refused else Instruction("mug", "box", Relation.parse("left"), "x")
+        return Outcome(recording, Heard(None, instruction, NotUnderstoodError("no") if refused else None, 0.1), None)
+
+    evaluation = Evaluation((negative(None, True), negative(None, True), negative("near_miss", False),
+                             negative("near_miss", True)))
+    assert evaluation.negatives_rejected_by_set() == {"original": "2/2", "near_miss": "1/2"}
+    assert {r.subset for r in load_manifest() if r.expected is None} == {None, "near_miss"}

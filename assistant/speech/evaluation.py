@@ -67,6 +67,13 @@ class Evaluation:
             "negatives_rejected": sum(not o.heard.ok for o in negatives) / max(len(negatives), 1),
         }
 
+    def negatives_rejected_by_set(self) -> dict[str, str]:
+        """Rejected / total negatives per manifest set ("original": silence, noise, off-topic)."""
+        groups: dict[str, list[Outcome]] = {}
+        for o in self._negatives():
+            groups.setdefault(o.recording.subset or "original", []).append(o)
+        return {name: f"{sum(not o.heard.ok for o in group)}/{len(group)}" for name, group in groups.items()}
+
     def timing(self) -> dict[str, float]:
         """Median real-time factor and end-of-speech latency (decode + parse) over decoded files."""
         decoded = [o.heard for o in self.outcomes if o.heard.recognition is not None]
@@ -83,6 +90,7 @@ class Evaluation:
             "negatives": len(self._negatives()),
             **{f"{k}_accuracy": round(v, 4) for k, v in self.slot_accuracy().items()},
             **{k: round(v, 4) for k, v in self.accepted_rates().items()},
+            "negatives_rejected_by_set": self.negatives_rejected_by_set(),
             **{k: round(v, 4) for k, v in self.timing().items()},
         }
 

@@ -27,6 +27,8 @@ class Recording:
     voice: str | None
     noise: str | None
     snr_db: float | None
+    subset: str | None = None
+    """The manifest's "set" (e.g. "near_miss": negatives added after the original ones)."""
 
 
 def load_manifest(directory: Path | str | None = None) -> list[Recording]:
@@ -48,7 +50,7 @@ def load_manifest(directory: Path | str | None = None) -> list[Recording]:
                     row["subject"], row["reference"], Relation.parse(row["relation"]), row["text"]
                 )
             rows.append(Recording(directory / row["file"], row.get("text", ""), expected,
-                                  row.get("voice"), row.get("noise"), row.get("snr_db")))
+                                  row.get("voice"), row.get("noise"), row.get("snr_db"), row.get("set")))
         except (KeyError, ValueError, TypeError) as error:
             raise AudioInputError(f"{path}:{number}: malformed manifest row ({error})") from None
     return rows
