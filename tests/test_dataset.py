@@ -221,3 +221,56 @@ def test_jitter_factors_keep_round_things_round_and_meshes_in_proportion():
     with pytest.raises(UsageError, match="--size-jitter"):
         generate_dataset(GenerationRequest(out=Path("/nonexistent/never"), split="train", scenes=1, views=1, seed=1,
                                            size_jitter=0.9), progress=False)
+
+
+def test_random_shapes_draw_containers_and_supports_anew_and_guard_resume(tmp_path: Path):
+    """With --random-shapes 1 every container and support that cannot be held is drawn at a size
+    from the random-shape ranges (round ones stay round); the objects
+    that can be held keep their catalog size; the manifest records it and a resume without it,
+    or a test split with it, is refused by name."""
+    from assistant.scene.generator import RANDOM_SHAPE_FOOTPRINT, RANDOM_SHAPE_HEIGHT
+
+    out = tmp_path / "shapes"
+    generate_dataset(GenerationRequest(out=out, split="train", scenes=4, views=1, seed=5, workers=1,
+                                       random_shapes=1.0, **SMALL), progress=False)
+    assert json.loads((out / "manifest.json").read_text())["random_shapes"] == 1.0
+    drawn = 0
+    for scene in sorted((out / "scenes").glob("*.json")):
+        for obj in json.loads(scene.read_text())["objects"]:
+            otype = CATALOG[obj["name"]]
+            if otype.graspable or not (otype.container or otype.support):
+                assert "scale" not in obj, obj
+                continue
+            drawn += 1
+            size = [s * f for s, f in zip(otype.size, obj["scale"])]
+            lo, hi = RANDOM_SHAPE_FOOTPRINT
+            assert all(lo - 1e-3 <= s <= hi + 1e-3 for s in size[:2]), (obj, size)
+            z_lo, z_hi = RANDOM_SHAPE_HEIGHT["container" if otype.container else "support"]
+            assert z_lo - 1e-3 <= size[2] <= z_hi + 1e-3, (obj, size)
+            if otype.shape in ("round_container", "cylinder"):
+                assert size[0] == pytest.approx(size[1], abs=1e-3)
+    assert drawn >= 4
+    with pytest.raises(DatasetError, match="random_shapes 1.0 .asked 0.0."):
+        generate_dataset(GenerationRequest(out=out, split="train", scenes=4, views=1, seed=5, workers=1, **SMALL),
+                         progress=False)
+    with pytest.raises(UsageError, match="test split keeps its held-out objects"):
+        generate_dataset(GenerationRequest(out=tmp_path / "t", split="test", scenes=1, views=1, seed=5,
+                                           random_shapes=0.5, **SMALL), progress=False)
+    with pytest.raises(UsageError, match="--random-shapes"):
+        generate_dataset(GenerationRequest(out=tmp_path / "p", split="train", scenes=1, views=1, seed=5,
+                                           random_shapes=1.5, **SMALL), progress=False)
+
+
+def test_random_shapes_take_any_colour_and_the_others_keep_their_palette():
+    """A random-shape brick (a red palette) comes in every hue; a plain one stays red."""
+    from assistant.scene.generator import SceneTypes
+
+    rng = np.random.default_rng(0)
+    brick = CATALOG["brick"]
+    drawn = SceneTypes([brick], {"brick": None}, frozenset({"brick"}))
+    plain = SceneTypes([brick], {"brick": None}, frozenset())
+    random_colours = np.array([drawn.color(rng, brick)[:3] for _ in range(200)])
+    plain_colours = np.array([plain.color(rng, brick)[:3] for _ in range(200)])
+    assert (plain_colours[:, 0] > plain_colours[:, 1:].max(axis=1)).all()  # red the strongest channel
+    strongest = np.bincount(random_colours.argmax(axis=1), minlength=3)
+    assert (strongest > 30).all(), strongest  # each channel the strongest in a good share of draws

@@ -30,6 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate.add_argument("--size-jitter", type=float, default=0.0, metavar="J",
                           help="draw each object at another size: footprint and height x U(1-J, 1+J), J in 0..0.5 "
                           "(default 0: catalog sizes), so size stops telling a container from a support")
+    generate.add_argument("--random-shapes", type=float, default=0.0, metavar="P",
+                          help="with probability P per scene, draw each container and support that cannot be held "
+                          "(tray, box, book...) at a random size and colour, so only its rim tells inside from "
+                          "on top (default 0; train and val splits)")
     generate.add_argument("--json", action="store_true", help="print the report as JSON")
     generate.add_argument("--quiet", action="store_true", help="no progress bar")
     generate.set_defaults(handler=_generate)
@@ -37,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _generate(args: argparse.Namespace) -> int:
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
-                                width=args.width, height=args.height, workers=args.workers, size_jitter=args.size_jitter)
+                                width=args.width, height=args.height, workers=args.workers, size_jitter=args.size_jitter,
+                                random_shapes=args.random_shapes)
     report = generate_dataset(request, progress=not args.quiet)
     if args.json:
         print_json(report.to_json())

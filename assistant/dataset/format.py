@@ -140,17 +140,20 @@ class Manifest:
     relation_counts: dict[str, int] | None = None
     size_jitter: float = 0.0
     """The generator's `size_jitter` (0: every object at its catalog size; manifests without it)."""
+    random_shapes: float = 0.0
+    """The generator's `random_shapes` (0: none; manifests without it)."""
     format: str = DATASET_FORMAT
 
     def settings_match(self, other: "Manifest") -> list[str]:
         """Names of the generation settings that differ (the scene count may grow)."""
-        return [name for name in ("split", "seed", "views", "width", "height", "size_jitter")
+        return [name for name in ("split", "seed", "views", "width", "height", "size_jitter", "random_shapes")
                 if getattr(self, name) != getattr(other, name)]
 
     def to_json(self) -> dict:
         return {"format": self.format, "split": self.split, "seed": self.seed, "scenes": self.scenes,
                 "views": self.views, "width": self.width, "height": self.height, "complete": self.complete,
-                "relation_counts": self.relation_counts or {}} | ({"size_jitter": self.size_jitter} if self.size_jitter else {})
+                "relation_counts": self.relation_counts or {}} | ({"size_jitter": self.size_jitter} if self.size_jitter else {}) \
+            | ({"random_shapes": self.random_shapes} if self.random_shapes else {})
 
 
 def read_versioned_manifest(folder: Path, expected: str, what: str, fix: str) -> dict | None:
@@ -180,7 +183,8 @@ def read_manifest(folder: Path) -> Manifest | None:
         return Manifest(split=data["split"], seed=int(data["seed"]), scenes=int(data["scenes"]), views=int(data["views"]),
                         width=int(data["width"]), height=int(data["height"]), complete=bool(data.get("complete", False)),
                         relation_counts=data.get("relation_counts") or {},
-                        size_jitter=float(data.get("size_jitter", 0.0)))
+                        size_jitter=float(data.get("size_jitter", 0.0)),
+                        random_shapes=float(data.get("random_shapes", 0.0)))
     except (KeyError, TypeError, ValueError) as error:
         raise DatasetError(f"{path} is missing field {error}; regenerate the dataset into an empty folder") from None
 

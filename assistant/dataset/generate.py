@@ -49,11 +49,13 @@ class GenerationRequest:
     workers: int = 1
     size_jitter: float = 0.0
     """`GeneratorConfig.size_jitter`: objects drawn at other sizes than the catalog's."""
+    random_shapes: float = 0.0
+    """`GeneratorConfig.random_shapes`: containers and supports drawn at random sizes and colours."""
 
     def manifest(self, complete: bool = False, relation_counts: dict[str, int] | None = None) -> Manifest:
         return Manifest(split=self.split, seed=self.seed, scenes=self.scenes, views=self.views, width=self.width,
                         height=self.height, complete=complete, relation_counts=relation_counts,
-                        size_jitter=self.size_jitter)
+                        size_jitter=self.size_jitter, random_shapes=self.random_shapes)
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,10 @@ def generate_dataset(request: GenerationRequest, progress: bool = True) -> Gener
         raise UsageError("--scenes, --views and --workers must be at least 1")
     if not 0.0 <= request.size_jitter <= MAX_SIZE_JITTER:
         raise UsageError(f"--size-jitter is {request.size_jitter}; give a fraction in 0..{MAX_SIZE_JITTER} (e.g. 0.3)")
+    if not 0.0 <= request.random_shapes <= 1.0:
+        raise UsageError(f"--random-shapes is {request.random_shapes}; give a probability in 0..1 (e.g. 0.5)")
+    if request.random_shapes and request.split == "test":
+        raise UsageError("--random-shapes is for training data; the test split keeps its held-out objects as they are")
     out = Path(request.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
@@ -153,7 +159,8 @@ def _make_scene(job: tuple[GenerationRequest, int]) -> int:
     out = Path(request.out)
     rng = scene_rng(request.seed, request.split, index)
     relation = list(Relation)[index % len(Relation)]
-    generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test", size_jitter=request.size_jitter))
+    generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test", size_jitter=request.size_jitter,
+                                                random_shapes=request.random_shapes))
     generated, world = generator.generate(rng, relation, camera=CameraSettings(request.width, request.height))
     try:
         for view, viewpoint in enumerate(scene_viewpoints(rng, request.views)):

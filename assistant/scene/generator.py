@@ -28,6 +28,12 @@ from assistant.scene.world import TABLE_HEIGHT, WORKSPACE, World
 MAX_SIZE_JITTER = 0.5
 """Largest `GeneratorConfig.size_jitter`: beyond it objects could shrink to half their size and less."""
 
+RANDOM_SHAPE_FOOTPRINT = (0.10, 0.32)
+"""Side lengths (metres) a random-shape reference draws from, x and y apart (round ones: one diameter)."""
+RANDOM_SHAPE_HEIGHT = {"container": (0.03, 0.13), "support": (0.012, 0.12)}
+"""Heights (metres) a random-shape container (rim) or support (top) draws from: the ranges overlap,
+so that only the rim tells one from the other."""
+
 _DIRECTION_ANGLE = {Relation.RIGHT: 0.0, Relation.BEHIND: 90.0, Relation.LEFT: 180.0, Relation.IN_FRONT: -90.0}
 
 
@@ -45,10 +51,35 @@ class GeneratorConfig:
     """Draw every object at another size: footprint x U(1 - j, 1 + j) (boxes also stretched in
     aspect by up to j / 2), height x U(1 - j, 1 + j) (meshes and spheres scale uniformly). 0 keeps
     the catalog sizes and draws nothing, so datasets made without it are reproduced exactly."""
+    random_shapes: float = 0.0
+    """Probability that a container or support which cannot be held (tray, box, book...) is drawn,
+    for one scene, at a random size (`RANDOM_SHAPE_FOOTPRINT`, `RANDOM_SHAPE_HEIGHT`) in a random
+    colour: with 4-5 seen types per kind, a RelNet can tell *inside* from *on top* by which type
+    it sees; over random shapes only the rim says it. 0 draws nothing (datasets reproduced exactly)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.size_jitter <= MAX_SIZE_JITTER:
             raise ValueError(f"size_jitter must lie in 0..{MAX_SIZE_JITTER}, got {self.size_jitter}")
+        if not 0.0 <= self.random_shapes <= 1.0:
+            raise ValueError(f"random_shapes is a probability in 0..1, got {self.random_shapes}")
+
+
+@dataclass(frozen=True)
+class SceneTypes:
+    """The object types one scene draws from, as drawn for it."""
+
+    types: list[ObjectType]
+    scale: dict[str, tuple[float, float, float] | None]
+    """Per type, its size factors against the catalog (None: the catalog's size)."""
+    random_shapes: frozenset[str]
+    """Types drawn as random shapes: their colour is drawn at random too."""
+
+    def color(self, rng: np.random.Generator, otype: ObjectType):
+        return _random_color(rng) if otype.name in self.random_shapes else _color(rng, otype)
+
+    def place(self, rng: np.random.Generator, otype: ObjectType, xy, yaw: float) -> PlacedObject:
+        """`otype` at (x, y, yaw) in its colour and size for this scene."""
+        return PlacedObject(otype.name, tuple(xy), yaw, self.color(rng, otype), scale=self.scale[otype.name])
 
 
 @dataclass(frozen=True)
@@ -92,13 +123,20 @@ class SceneGenerator:
         self.viewer = canonical_viewer()
 
     # -- sizes ----------------------------------------------------------------------------
-    def _scene_types(self, rng: np.random.Generator) -> tuple[list[ObjectType], dict[str, tuple[float, float, float] | None]]:
-        """The types of one scene and each one's size factors: the catalog's (None), or drawn for this scene."""
-        j = self.config.size_jitter
-        if j == 0.0:
-            return list(self.types), {t.name: None for t in self.types}
-        factors = {t.name: jitter_factors(rng, t, j) for t in self.types}
-        return [t.scaled(factors[t.name]) for t in self.types], factors
+    def _scene_types(self, rng: np.random.Generator) -> "SceneTypes":
+        """The types of one scene, each one's size factors (None: the catalog's) and which are random shapes."""
+        j, p = self.config.size_jitter, self.config.random_shapes
+        factors: dict[str, tuple[float, float, float] | None] = {t.name: None for t in self.types}
+        if j > 0.0:
+            factors = {t.name: jitter_factors(rng, t, j) for t in self.types}
+        random_shapes: set[str] = set()
+        if p > 0.0:
+            for t in self.types:
+                if (t.container or t.support) and not t.graspable and rng.random() < p:
+                    factors[t.name] = random_shape_factors(rng, t)
+                    random_shapes.add(t.name)
+        types = [t if factors[t.name] is None else t.scaled(factors[t.name]) for t in self.types]
+        return SceneTypes(types, factors, frozenset(random_shapes))
 
     # -- choosing the primary pair ---------------------------------------------------------
     def _choose_pair(self, rng: np.random.Generator, relation: Relation,
@@ -147,16 +185,16 @@ class SceneGenerator:
     def sample_spec(self, rng: np.random.Generator, relation: Relation) -> tuple[SceneSpec, str, str]:
         """An unsettled scene spec with a primary pair set up for `relation`."""
         config = self.config
-        types, scale = self._scene_types(rng)
+        drawn = self._scene_types(rng)
+        types = drawn.types
         subject, reference = self._choose_pair(rng, relation, types)
         (x_lo, x_hi), (y_lo, y_hi) = WORKSPACE
         margin = 0.08
         ref_xy = np.array([rng.uniform(x_lo + margin, x_hi - margin), rng.uniform(y_lo + margin, y_hi - margin)])
         ref_yaw = float(rng.uniform(-math.pi, math.pi))
         subject_xy = self._subject_position(rng, relation, subject, reference, ref_xy, ref_yaw)
-        placed = [PlacedObject(reference.name, tuple(ref_xy), ref_yaw, _color(rng, reference), scale=scale[reference.name]),
-                  PlacedObject(subject.name, tuple(subject_xy), float(rng.uniform(-math.pi, math.pi)), _color(rng, subject),
-                               scale=scale[subject.name])]
+        placed = [drawn.place(rng, reference, ref_xy, ref_yaw)]
+        placed.append(drawn.place(rng, subject, subject_xy, float(rng.uniform(-math.pi, math.pi))))
         footprints = [_footprint(reference, tuple(ref_xy), ref_yaw)]
         if relation in DIRECTIONAL:
             footprints.append(_footprint(subject, tuple(subject_xy), placed[1].yaw))
@@ -179,9 +217,8 @@ class SceneGenerator:
                 if xy is not None:
                     yaw = float(rng.uniform(-math.pi, math.pi))
                     sxy = self._subject_position(rng, stack_relation, s2, r2, xy, yaw)
-                    placed += [PlacedObject(r2.name, tuple(xy), yaw, _color(rng, r2), scale=scale[r2.name]),
-                               PlacedObject(s2.name, tuple(sxy), float(rng.uniform(-math.pi, math.pi)), _color(rng, s2),
-                                            scale=scale[s2.name])]
+                    placed.append(drawn.place(rng, r2, xy, yaw))
+                    placed.append(drawn.place(rng, s2, sxy, float(rng.uniform(-math.pi, math.pi))))
                     footprints.append(_footprint(r2, tuple(xy), yaw))
                     used |= {s2.name, r2.name}
 
@@ -194,7 +231,7 @@ class SceneGenerator:
             if xy is None:
                 continue
             yaw = float(rng.uniform(-math.pi, math.pi))
-            placed.append(PlacedObject(otype.name, tuple(xy), yaw, _color(rng, otype), scale=scale[otype.name]))
+            placed.append(drawn.place(rng, otype, xy, yaw))
             footprints.append(_footprint(otype, tuple(xy), yaw))
             used.add(otype.name)
 
@@ -254,6 +291,15 @@ def jitter_factors(rng: np.random.Generator, otype: ObjectType, jitter: float) -
     return (footprint, footprint, height)
 
 
+def random_shape_factors(rng: np.random.Generator, otype: ObjectType) -> tuple[float, float, float]:
+    """Size factors that give `otype` a random footprint and height (see `GeneratorConfig.random_shapes`)."""
+    lo, hi = RANDOM_SHAPE_FOOTPRINT
+    x = float(rng.uniform(lo, hi))
+    y = x if otype.shape in ("round_container", "cylinder") else float(rng.uniform(lo, hi))
+    z = float(rng.uniform(*RANDOM_SHAPE_HEIGHT["container" if otype.container else "support"]))
+    return (x / otype.size[0], y / otype.size[1], z / otype.size[2])
+
+
 def _in_view(xy: tuple[float, float], slack: float = 0.06) -> bool:
     """Inside the workspace (with some slack): seen by every viewpoint, within the arm's reach."""
     (x_lo, x_hi), (y_lo, y_hi) = WORKSPACE
@@ -263,6 +309,13 @@ def _in_view(xy: tuple[float, float], slack: float = 0.06) -> bool:
 def _room_floor(rng: np.random.Generator):
     """A floor colour of a random room: greys, wood browns, muted blues and greens."""
     hue, saturation, value = rng.uniform(0, 1), rng.uniform(0.05, 0.45), rng.uniform(0.25, 0.8)
+    r, g, b = colorsys.hsv_to_rgb(hue, saturation, value)
+    return (float(r), float(g), float(b), 1.0)
+
+
+def _random_color(rng: np.random.Generator):
+    """Any hue, from greyish to saturated, neither black nor white."""
+    hue, saturation, value = rng.uniform(0, 1), rng.uniform(0.0, 0.9), rng.uniform(0.2, 0.95)
     r, g, b = colorsys.hsv_to_rgb(hue, saturation, value)
     return (float(r), float(g), float(b), 1.0)
 
