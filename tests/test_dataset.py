@@ -18,6 +18,7 @@ from assistant.dataset.generate import GenerationRequest, generate_dataset
 from assistant.errors import DatasetError, UsageError
 from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
+from assistant.scene.scene_file import load_scene
 from assistant.scene.surfaces import TABLECLOTHS
 
 SMALL = dict(width=96, height=72)
@@ -236,6 +237,7 @@ def test_random_shapes_draw_containers_and_supports_anew_and_guard_resume(tmp_pa
     assert json.loads((out / "manifest.json").read_text())["random_shapes"] == 1.0
     drawn = 0
     for scene in sorted((out / "scenes").glob("*.json")):
+        load_scene(scene)  # a person (or `assistant scene show`) can open what was drawn
         for obj in json.loads(scene.read_text())["objects"]:
             otype = CATALOG[obj["name"]]
             if otype.graspable or not (otype.container or otype.support):

@@ -301,13 +301,18 @@ def test_non_finite_numbers_are_refused():
 
 
 def test_scale_round_trips_and_is_bounded():
-    """`scale` survives save and load; factors outside 0.5..2 or of the wrong length name the field."""
+    """`scale` survives save and load; factors outside 0.1..10, sizes beyond 0.5..45 cm or the wrong
+    length name the field."""
     spec = parse_scene(with_object(scale=[1.2, 0.8, 1.0]))
     assert spec.objects[0].scale == (1.2, 0.8, 1.0) and spec.objects[1].scale is None
     assert parse_scene(json.loads(json.dumps(spec.to_json()))) == spec
     assert "objects[0].scale" in str(error_of(with_object(scale=[1.0, 1.0])))
-    message = str(error_of(with_object(scale=[3.0, 1.0, 1.0])))
-    assert "objects[0].scale" in message and "0.5..2" in message
+    message = str(error_of(with_object(scale=[12.0, 1.0, 1.0])))
+    assert "objects[0].scale" in message and "0.1..10" in message
+    name = with_object(scale=[1.0, 1.0, 1.0])["objects"][0]["name"]
+    too_long = 0.5 / CATALOG[name].size[0]
+    message = str(error_of(with_object(scale=[too_long, 1.0, 1.0])))
+    assert "objects[0].scale" in message and "0.5..45 cm" in message and name in message
 
 
 def test_a_scaled_object_is_built_at_its_instance_size():

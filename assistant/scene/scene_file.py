@@ -21,8 +21,8 @@ Format (version "assistant-scene/1"):
   is x 0.30..0.70, y -0.28..0.28). Objects are set down in file order on whatever is below them,
   so the duck above lands on the book. Optional: `yaw` (radians), `color` (RGB or RGBA in 0..1),
   `z` (height of the object's bottom, metres, to override the automatic stacking), `scale`
-  ([sx, sy, sz] factors in 0.5..2 on the catalog size; the dataset generator's size jitter
-  writes it).
+  ([sx, sy, sz] factors in 0.1..10 on the catalog size, each side then 0.5..45 cm; the dataset
+  generator's size jitter and random shapes write it).
 * `viewpoint`: one of the named viewpoints (oblique, high, top_down) or an object with
   target/distance/azimuth/elevation[/fov].
 * `tablecloth`: a name from `assistant.scene.surfaces.TABLECLOTHS` (default "white").
@@ -48,8 +48,10 @@ from assistant.scene.surfaces import TABLECLOTHS, Lighting
 from assistant.scene.world import DEFAULT_FLOOR, TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
 
 SCENE_FORMAT = "assistant-scene/1"
-MIN_SCALE, MAX_SCALE = 0.5, 2.0
-"""Allowed per-axis size factors of an object instance."""
+MIN_SCALE, MAX_SCALE = 0.1, 10.0
+"""Allowed per-axis size factors of an object instance (the dataset's random shapes reach 0.12 and 8)."""
+MIN_EXTENT, MAX_EXTENT = 0.005, 0.45
+"""Allowed extent (metres) of a scaled object along each axis: from a thin slab to the workspace's width."""
 
 
 @dataclass(frozen=True)
@@ -245,8 +247,13 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
             raise SceneFileError(f"{where}.scale must be [sx, sy, sz], factors on the catalog size")
         scale = tuple(_number(v, f"{where}.scale") for v in raw)
         if any(not (MIN_SCALE <= f <= MAX_SCALE) for f in scale):
-            raise SceneFileError(f"{where}.scale {list(scale)} is outside {MIN_SCALE}..{MAX_SCALE}; "
+            raise SceneFileError(f"{where}.scale {list(scale)} is outside {MIN_SCALE:g}..{MAX_SCALE:g}; "
                                  "give factors on the catalog size such as [1.2, 0.9, 1.0]")
+        extent = [f * s for f, s in zip(scale, CATALOG[name].size)]
+        if any(not (MIN_EXTENT <= e <= MAX_EXTENT) for e in extent):
+            raise SceneFileError(f"{where}.scale {list(scale)} makes the {name} "
+                                 f"{' x '.join(f'{e * 100:.1f}' for e in extent)} cm; each side must lie in "
+                                 f"{MIN_EXTENT * 100:g}..{MAX_EXTENT * 100:g} cm")
     return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale)
 
 
