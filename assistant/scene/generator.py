@@ -123,7 +123,7 @@ class SceneGenerator:
         self.viewer = canonical_viewer()
 
     # -- sizes ----------------------------------------------------------------------------
-    def _scene_types(self, rng: np.random.Generator) -> "SceneTypes":
+    def _scene_types(self, rng: np.random.Generator) -> SceneTypes:
         """The types of one scene, each one's size factors (None: the catalog's) and which are random shapes."""
         j, p = self.config.size_jitter, self.config.random_shapes
         factors: dict[str, tuple[float, float, float] | None] = {t.name: None for t in self.types}
