@@ -71,3 +71,13 @@ def test_eval_spatial_refuses_a_split_without_ground_truth(tmp_path, tiny_checkp
     code = main(["eval", "spatial", "--data", str(data), "--checkpoint", f"T={tiny_checkpoint}", "--quiet"])
     assert code == 3
     assert "has no ground truth" in capsys.readouterr().err
+
+
+def test_train_spatial_refuses_an_init_that_is_not_a_spatial_relnet(tmp_path, capsys):
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    code = main(["train", "spatial", "--data", str(tmp_path / "d"), "--cache", str(tmp_path / "c"), "--out",
+                 str(tmp_path / "o"), "--init", str(foreign), "--quiet"])
+    err = capsys.readouterr().err
+    assert code != 0 and "--init" in err and "Traceback" not in err
+    assert not (tmp_path / "o" / "last.pt").exists()

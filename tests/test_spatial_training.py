@@ -15,6 +15,7 @@ from assistant.errors import UsageError
 from assistant.models.checkpoint import save_checkpoint
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.spatial_relnet import SpatialRelNetConfig
+from assistant.models.spatial_weights import load_spatial_relnet
 from assistant.relation import Relation
 from assistant.training.spatial_examples import SpatialExamples
 from assistant.training.spatial_loss import (dense_loss, sample_pixels, sampled_loss, sobel_penalty,
@@ -145,3 +146,28 @@ def test_config_refusals():
         SpatialTrainConfig(data="d", cache="c", out="o", loss="l1")
     with pytest.raises(UsageError, match="--batch"):
         SpatialTrainConfig(data="d", cache="c", out="o", batch=0)
+
+
+def test_init_starts_from_another_run_and_refuses_a_foreign_shape(tmp_path, cached_set):
+    data, cache_dir = cached_set
+    base = SpatialTrainConfig(data=str(data), cache=str(cache_dir), out=str(tmp_path / "base"), val=str(data),
+                              val_cache=str(cache_dir), steps=30, batch=4, lr=3e-3, checkpoint_every=10, threads=1,
+                              augment=False, **TINY)
+    trained = train_spatial(base, progress=False)
+    # one step at a negligible learning rate: the weights are the trained run's (Adam moves each by ~lr)
+    carried = train_spatial(replace(base, out=str(tmp_path / "carried"), init=trained.checkpoint, steps=1,
+                                    lr=1e-9, checkpoint_every=1), progress=False)
+    fresh = train_spatial(replace(base, out=str(tmp_path / "fresh"), steps=1, lr=1e-9, checkpoint_every=1),
+                          progress=False)
+    source = dict(load_spatial_relnet(Path(trained.checkpoint))[0].named_parameters())
+    for run, same in ((carried, True), (fresh, False)):
+        params = dict(load_spatial_relnet(Path(run.checkpoint))[0].named_parameters())
+        gaps = [float((params[name] - value).abs().max()) for name, value in source.items()]
+        assert (max(gaps) < 1e-6) == same, (run.checkpoint, max(gaps))
+    with pytest.raises(UsageError, match="--init .*config"):
+        train_spatial(replace(base, out=str(tmp_path / "wide"), init=trained.checkpoint, width_multiplier=0.5),
+                      progress=False)
+    with pytest.raises(UsageError, match="--init"):
+        train_spatial(replace(base, out=str(tmp_path / "missing"), init=str(tmp_path / "none.pt")), progress=False)
+    with pytest.raises(UsageError, match="other settings.*init"):
+        train_spatial(replace(base, init=trained.checkpoint, steps=40), resume=True, progress=False)

@@ -52,6 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
     t.add_argument("--max-examples", type=int, help="train on the first N cached examples only")
+    t.add_argument("--init", type=Path, help="start from the weights of this Spatial-RelNet (a training checkpoint or "
+                   "an exported file, e.g. the shipped one) instead of random ones; the optimizer starts fresh")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--stop-at", type=int, help="stop this invocation after step N")
     t.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -107,7 +109,8 @@ def _train(args: argparse.Namespace) -> int:
                                 steps=args.steps, batch=args.batch, lr=args.lr, samples_per_map=args.samples_per_map,
                                 sobel_weight=args.sobel_weight, uniform_mix=args.uniform_mix,
                                 checkpoint_every=args.checkpoint_every, seed=args.seed, threads=args.threads,
-                                augment=not args.no_augment, max_examples=args.max_examples)
+                                augment=not args.no_augment, max_examples=args.max_examples,
+                                init=str(args.init) if args.init else None)
     result = train_spatial(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
     report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),
               "images_per_second": round(result.images_per_second, 2), "last_loss": result.last_loss,

@@ -1,6 +1,9 @@
 """The Spatial-RelNet training loop: no pixel labels, only the frozen teacher's cached verdicts.
 
-Optimisation as in the paper: Adam, learning rate 1e-3 (constant), random initialisation. Each
+Optimisation as in the paper: Adam, learning rate 1e-3 (constant), random initialisation (or, with
+`init`, the weights of an earlier Spatial-RelNet, e.g. to carry a trained one over to another
+teacher or another training set without paying its whole budget again; the optimizer starts
+fresh). Each
 step draws `batch` examples uniformly (the draw and the augmentation of step t depend only on
 (seed, t), as in RelNet's loop), predicts the six maps and takes the loss of `loss`:
 - "sampled" (the paper): `spatial_loss.sampled_loss`, 20 pixels sampled per map, plus
@@ -40,7 +43,7 @@ from assistant.training.teacher_cache import TeacherCache
 
 LOSSES = ("sampled", "dense")
 RESUME_MUST_MATCH = ("data", "cache", "loss", "width", "height", "width_multiplier", "batch", "seed",
-                     "samples_per_map", "sobel_weight", "uniform_mix", "augment")
+                     "samples_per_map", "sobel_weight", "uniform_mix", "augment", "init")
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ class SpatialTrainConfig:
     augment: bool = True
     max_examples: int | None = None
     val_limit: int | None = 200
+    init: str | None = None
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -141,6 +145,7 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
     model_config = config.model_config
+    init = _read_init(Path(config.init), model_config) if config.init else None  # refuse a bad file before loading data
     if examples is None:
         examples = load_examples(config.data, config.cache, model_config, config.max_examples)
     if val_examples is None and config.val and config.val_cache:
@@ -150,6 +155,8 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
     np.random.seed(config.seed)
     torch.manual_seed(config.seed)
     model = SpatialRelNet(model_config)
+    if init is not None:
+        model.load_state_dict(init)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, None,
                                     SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN)
@@ -201,6 +208,20 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
     seconds = time.perf_counter() - t_start
     return SpatialTrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9),
                               last_loss=last_loss, checkpoint=str(out / "last.pt"), examples=len(examples), metrics=metrics)
+
+
+def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch.Tensor]:
+    """The state dict of another Spatial-RelNet (training checkpoint or export) of the shape this run builds."""
+    from assistant.models.spatial_weights import load_spatial_relnet
+
+    try:
+        source, _ = load_spatial_relnet(path)
+    except UsageError as error:
+        raise UsageError(f"--init: {error}") from None
+    if source.config != model_config:
+        raise UsageError(f"--init {path}: a Spatial-RelNet of config {source.config.to_json()}, but this run builds "
+                         f"{model_config.to_json()}; start from a network of the same shape or from scratch")
+    return source.state_dict()
 
 
 def _save(out: Path, step: int, model, optimizer, config: SpatialTrainConfig, metrics: list[dict]) -> None:
