@@ -34,7 +34,7 @@ from tqdm import tqdm
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
-from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN
+from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN, load_spatial_relnet
 from assistant.training.spatial_examples import SpatialExamples
 from assistant.training.spatial_loss import dense_loss, sampled_loss, sobel_penalty, teacher_targets
 from assistant.training.run_state import rng_state, save_step, start_or_resume
@@ -211,8 +211,6 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
 
 def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch.Tensor]:
     """The state dict of another Spatial-RelNet (training checkpoint or export) of the shape this run builds."""
-    from assistant.models.spatial_weights import load_spatial_relnet
-
     try:
         source, _ = load_spatial_relnet(path)
     except UsageError as error:
