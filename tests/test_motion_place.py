@@ -11,7 +11,7 @@ from assistant.motion.profiles import get_profile
 from assistant.motion.robot import Robot
 from assistant.scene.world import TABLE_HEIGHT, World
 
-STAGES = ["ik", "plan_approach", "approach", "descend", "release", "retreat", "plan_home", "home", "settle"]
+STAGES = ["ik", "plan_approach", "check_home", "approach", "descend", "release", "retreat", "plan_home", "home", "settle"]
 
 
 def _held_world(subject: str = "cube") -> tuple[World, Robot]:

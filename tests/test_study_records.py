@@ -46,6 +46,7 @@ def test_failure_stage_of_maps_pipeline_stages():
     ok = {"stage": "ik", "status": "ok"}
     assert failure_stage_of([ok]) == "wrong_relation"
     assert failure_stage_of([ok, {"stage": "plan_approach", "status": "no_path"}]) == "planning"
+    assert failure_stage_of([ok, {"stage": "check_home", "status": "no_path"}]) == "planning"
     assert failure_stage_of([{"stage": "reach", "status": "out_of_reach"}]) == "no_reachable_place"
     assert failure_stage_of([{"stage": "ik", "status": "out_of_reach"}, {"stage": "descend", "status": "execution_failed"}]) == "execution"
 

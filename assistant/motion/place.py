@@ -9,6 +9,10 @@ the object). `place` then runs, each stage with a typed outcome and its time:
 2. `approach`  OMPL plan from the current configuration to the approach pose, then execution;
                when the planner finds no path, the same place in other IK branches (shoulder,
                elbow or wrist flipped: `other_branches`) is tried, up to `ik_branches` in all;
+   `check_home` before the approach is executed: a plan from the approach pose back home with
+               the object already resting on the target (`way_home_after`); a place the arm
+               could not leave again is refused while the object is still held, so the caller
+               can try another spot (a UR5 folded over a spot next to its own base);
 3. `descend`   the straight joint segment down to the place pose, executed slowly;
 4. `release`   open the gripper, remove the constraint, let the object drop the clearance;
 5. `retreat`   straight back up to the approach pose (the placed object is not an obstacle yet);
@@ -34,6 +38,7 @@ from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_p
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
     MotionStatus,
+    PlanResult,
     get_collision_fn,
     get_extend_fn,
     plan_joint_motion,
@@ -77,6 +82,8 @@ class PlaceSettings:
     ik_branches: int = 3
     """IK branches planned to, in all, when the planner finds no path to the first (`other_branches`)."""
     settle_seconds: float = 2.0
+    check_home: bool = True
+    """Plan the way home past the placed object before moving (`way_home_after`)."""
     ik: IKSettings = IKSettings()
 
 
@@ -117,6 +124,12 @@ class PlaceOutcome:
     @property
     def seconds(self) -> float:
         return float(sum(s.seconds for s in self.stages))
+
+    @property
+    def refused_for_the_way_home(self) -> bool:
+        """The place was refused before the arm moved: no way home past the placed object."""
+        last = self.stages[-1] if self.stages else None
+        return last is not None and last.stage == "check_home" and last.status is not MotionStatus.OK
 
     def stage(self, name: str) -> StageOutcome | None:
         return next((s for s in self.stages if s.stage == name), None)
@@ -241,6 +254,26 @@ def _same_branch(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.all(np.abs([wrap_angle(float(d)) for d in (a - b)[:3]]) < 0.5))
 
 
+def way_home_after(robot: Robot, poses: PlacePoses, target_xyz: np.ndarray, settings: PlaceSettings) -> PlanResult:
+    """A plan from the approach pose back home, with the held object already resting on the target.
+
+    A probe: the object is put where the release at `poses.place` leaves it, lowered onto the
+    target surface, and is then an obstacle like any other; nothing moves for real, and the robot
+    still holds the object afterwards.
+    """
+    kin = robot.kinematics
+    name = robot.held.name
+    ez = robot.world.objects[name].extents[2]
+    with robot.released_at(poses.place) as body:
+        (x, y, _), quaternion = p.getBasePositionAndOrientation(body, physicsClientId=robot.client)
+        p.resetBasePositionAndOrientation(body, (x, y, float(target_xyz[2]) + ez / 2), quaternion,
+                                          physicsClientId=robot.client)
+        collision = get_collision_fn(robot, world_obstacles(robot), margin=settings.margin)
+        return plan_joint_motion(poses.approach, kin.home, lower=kin.lower, upper=kin.upper, collision_fn=collision,
+                                 planner=settings.planner, timeout=settings.plan_timeout,
+                                 resolution=settings.resolution)
+
+
 def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
           settings: PlaceSettings = PlaceSettings()) -> PlaceOutcome:
     """Place the held `object_name` with its bottom centre on `target_xyz`; see the module docstring."""
@@ -295,6 +328,13 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
     stages.append(StageOutcome("plan_approach", plan.status, time.perf_counter() - started, message))
     if not plan.ok:
         return done(poses.yaw)
+    if settings.check_home:
+        started = time.perf_counter()
+        back = way_home_after(robot, poses, np.array(target), settings)
+        message = "" if back.ok else f"no way home past the placed {object_name}: {back.message}"
+        stages.append(StageOutcome("check_home", back.status, time.perf_counter() - started, message))
+        if not back.ok:
+            return done(poses.yaw)
     started = time.perf_counter()
     result = run(plan.path, robot.profile.max_joint_speed)
     stages.append(StageOutcome("approach", result.status, time.perf_counter() - started, result.message))

@@ -406,6 +406,25 @@ class Robot:
                 p.resetBasePositionAndOrientation(held.body, position, quaternion, physicsClientId=self.client)
                 p.resetBaseVelocity(held.body, linear, angular, physicsClientId=self.client)
 
+    @contextmanager
+    def released_at(self, q: np.ndarray) -> Iterator[int]:
+        """A probe of the world after a place: the held object left where `q` puts it, the arm free.
+
+        Yields the object's body, to be passed to the collision checker as an obstacle (its
+        contacts with the fingers stay filtered off, which `getClosestPoints` ignores anyway).
+        Arm, gripper, object and the holding are all restored on exit: nothing is let go.
+        """
+        held = self.held
+        if held is None:
+            raise SimulationError("released_at needs a held object; hold one first (Robot.hold)")
+        with self.saved_state():
+            self.set_configuration(q)
+            self.held = None
+            try:
+                yield held.body
+            finally:
+                self.held = held
+
     # -- structure used by the collision checker --------------------------------------------------
     def moving_links(self) -> list[int]:
         """Links that move when an arm joint moves (the arm below its first joint, the gripper)."""

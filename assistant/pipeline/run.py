@@ -7,13 +7,17 @@ The subject starts in the gripper, as in the paper's study. A scene either names
 robot holds (`held`) or leaves it open, in which case the instruction's subject is put in the
 gripper. Candidates are drawn from heatmap x placement mask (free surface, footprint, and the
 robot's cached coarse reach map), then each is checked exactly for reach and collisions with the
-arm's IK, and the arm tries the first `max_attempts` feasible ones until a place succeeds.
+arm's IK, and the arm tries the first `max_attempts` feasible ones until a place succeeds; spots
+the arm could not get home from once the object stands there are refused before it moves and
+do not count (up to `max_home_refusals` of them).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -75,6 +79,9 @@ class RunRequest:
     """Show the simulation in PyBullet's window (needs a display)."""
     max_attempts: int = 4
     """Feasible candidates the arm actually tries before giving up."""
+    max_home_refusals: int = 8
+    """Feasible candidates refused, besides, because the arm could not get home past the placed
+    object (`check_home`: nothing moved, so they do not count as attempts)."""
     sampler: SamplerSettings = SamplerSettings()
     """How candidates are drawn from the map (`assistant.placement.sampler`)."""
 
@@ -195,24 +202,33 @@ def run_instruction(request: RunRequest) -> Trial:
         stage("sampling")
 
         settings = PlaceSettings()
-        feasible = _feasible(robot, candidates, settings, request.max_attempts)
-        if not feasible:
+        feasible = _feasible(robot, candidates, settings)
+        first = next(feasible, None)
+        if first is None:
             stage("reach", MotionStatus.OUT_OF_REACH.value, "no drawn candidate is reachable without collision")
             raise NothingReachableError(f"no place {_phrase(instruction)} that the {profile.name} can reach without "
                                         f"collisions ({len(candidates)} candidates checked)")
         stage("reach")
 
         outcome = None
-        attempts = 0
+        attempts = tries = refusals = 0
         chosen: PlacementCandidate | None = None
-        for candidate in feasible:
-            attempts += 1
+        for candidate in itertools.chain([first], feasible):
+            tries += 1
             chosen = candidate
             outcome = place(world, robot, subject, candidate.point, settings=settings)
             for s in outcome.stages:
                 stages.append(StageTiming(s.stage, s.status.value, s.seconds, s.message))
             clock = time.perf_counter()
             if outcome.success or robot.held is None:  # done, or the object has left the gripper
+                break
+            if outcome.refused_for_the_way_home:  # nothing moved: another spot costs only planning time
+                refusals += 1
+                if refusals >= request.max_home_refusals:
+                    break
+                continue
+            attempts += 1
+            if attempts >= request.max_attempts:
                 break
         assert outcome is not None and chosen is not None
 
@@ -228,7 +244,7 @@ def run_instruction(request: RunRequest) -> Trial:
             status = "ok" if rating.success else "wrong_relation"
         trial = Trial(
             instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
-            pixel=chosen.pixel, target=chosen.point, attempts=attempts, stages=tuple(stages),
+            pixel=chosen.pixel, target=chosen.point, attempts=tries, stages=tuple(stages),
             rating=rating, status=status, transcript=request.transcript,
             final_position=outcome.final_position, notes=tuple(notes),
         )
@@ -246,18 +262,14 @@ def _phrase(instruction: Instruction) -> str:
     return f"{instruction.relation.phrase} the {instruction.reference}"
 
 
-def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings, wanted: int) -> list[PlacementCandidate]:
-    """The first `wanted` candidates, in draw order, with collision-free place and approach poses."""
+def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings) -> Iterator[PlacementCandidate]:
+    """The candidates, in draw order, with collision-free place and approach poses (checked as asked for)."""
     obstacles = world_obstacles(robot)
-    feasible = []
     for candidate in candidates:
         with robot.saved_state():
             poses, _, _ = place_poses(robot, np.asarray(candidate.point), None, settings, obstacles)
         if poses is not None:
-            feasible.append(candidate)
-            if len(feasible) >= wanted:
-                break
-    return feasible
+            yield candidate
 
 
 def _failed_rating(rating):

@@ -12,7 +12,7 @@ per-stage outcomes and timings), and how it was judged (success, Likert 1-10, ra
 * parsing: the (typed or recognized) text is not an instruction of the grammar;
 * scene: the instruction does not fit the scene (should not happen for a made study);
 * no_reachable_place: no pixel of the map is free, on the table and reachable;
-* planning: IK or the motion planner failed (ik, plan_approach, plan_home);
+* planning: IK or the motion planner failed (ik, plan_approach, check_home, plan_home);
 * execution: the arm did not carry the plan out (approach, descend, release, retreat, home, settle);
 * wrong_relation: the arm finished but the rater says the asked relation does not hold.
 """
@@ -27,7 +27,7 @@ from assistant.relation import Relation
 
 RECORD_FORMAT = "assistant-study-trial/1"
 FAILURE_STAGES = ("speech", "parsing", "scene", "no_reachable_place", "planning", "execution", "wrong_relation")
-PLANNING_STAGES = frozenset({"ik", "plan_approach", "plan_home"})
+PLANNING_STAGES = frozenset({"ik", "plan_approach", "check_home", "plan_home"})
 REACH_STAGES = frozenset({"reach", "sampling"})
 
 
