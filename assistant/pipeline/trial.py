@@ -38,7 +38,7 @@ class Trial:
     pixel: tuple[int, int] | None
     target: tuple[float, float, float] | None
     attempts: int
-    """How many drawn candidates the arm tried."""
+    """How many feasible drawn candidates were tried, those refused for the way home included."""
     stages: tuple[StageTiming, ...]
     rating: Rating | None
     status: str = "ok"
