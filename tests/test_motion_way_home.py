@@ -102,5 +102,6 @@ def test_the_pipeline_moves_on_to_a_spot_it_can_leave():
     refused = [s for s in trial.stages if s.stage == "check_home" and s.status != "ok"]
     assert refused and all("no way home" in s.message for s in refused)
     assert trial.attempts == len(refused) + 1
+    assert [s.stage for s in trial.stages].count("reach") == trial.attempts  # each exact check timed
     assert trial.status == "ok", [s for s in trial.stages if s.status != "ok"]
     assert [s.status for s in trial.stages if s.stage == "home"] == ["ok"]

@@ -14,7 +14,6 @@ do not count (up to `max_home_refusals` of them).
 
 from __future__ import annotations
 
-import itertools
 import json
 import time
 from collections.abc import Iterator
@@ -213,7 +212,8 @@ def run_instruction(request: RunRequest) -> Trial:
         outcome = None
         attempts = tries = refusals = 0
         chosen: PlacementCandidate | None = None
-        for candidate in itertools.chain([first], feasible):
+        candidate: PlacementCandidate | None = first
+        while candidate is not None:
             tries += 1
             chosen = candidate
             outcome = place(world, robot, subject, candidate.point, settings=settings)
@@ -226,10 +226,12 @@ def run_instruction(request: RunRequest) -> Trial:
                 refusals += 1
                 if refusals >= request.max_home_refusals:
                     break
-                continue
-            attempts += 1
-            if attempts >= request.max_attempts:
-                break
+            else:
+                attempts += 1
+                if attempts >= request.max_attempts:
+                    break
+            candidate = next(feasible, None)
+            stage("reach")  # the exact check of the candidates up to the next feasible one
         assert outcome is not None and chosen is not None
 
         viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
