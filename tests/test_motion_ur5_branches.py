@@ -15,8 +15,8 @@ import pytest
 from assistant.motion.place import PlaceSettings, other_branches, place, place_poses
 from assistant.motion.planning import MotionStatus, world_obstacles
 from assistant.motion.profiles import get_profile
-from assistant.motion.robot import Robot
 from assistant.pipeline.evaluate import placement_task
+from assistant.pipeline.run import robot_holding
 
 TARGET = (0.448, 0.037, 0.625)
 """The first candidate of task 2 on the table, right of the bunny."""
@@ -25,11 +25,7 @@ TARGET = (0.448, 0.037, 0.625)
 def _holding_world():
     instruction, spec = placement_task(2)
     world = spec.build()
-    robot = Robot(world, get_profile("ur5"))
-    tcp = robot.world_T_tcp()[:3, 3]
-    world.add_object(instruction.subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
-    robot.hold(instruction.subject)
-    return world, robot, instruction.subject
+    return world, robot_holding(world, get_profile("ur5"), instruction.subject), instruction.subject
 
 
 def test_other_branches_differ_in_the_arm_joints_and_are_free():

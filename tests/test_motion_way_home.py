@@ -18,7 +18,7 @@ from assistant.motion.planning import MotionStatus, world_obstacles
 from assistant.motion.profiles import get_profile
 from assistant.motion.robot import Robot
 from assistant.pipeline.evaluate import placement_task
-from assistant.pipeline.run import RunRequest, run_instruction
+from assistant.pipeline.run import RunRequest, robot_holding, run_instruction
 from assistant.scene.world import TABLE_HEIGHT, World
 
 BLOCKED = (0.778, -0.055, 0.625)
@@ -30,11 +30,7 @@ OPEN = (0.45, 0.05, 0.625)
 def _holding_world():
     instruction, spec = placement_task(58)
     world = spec.build()
-    robot = Robot(world, get_profile("ur5"))
-    tcp = robot.world_T_tcp()[:3, 3]
-    world.add_object(instruction.subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
-    robot.hold(instruction.subject)
-    return world, robot, instruction.subject
+    return world, robot_holding(world, get_profile("ur5"), instruction.subject), instruction.subject
 
 
 def test_released_at_leaves_the_object_and_puts_everything_back():
