@@ -22,7 +22,7 @@ from assistant.pipeline.run import RunRequest, robot_holding, run_instruction
 from assistant.scene.world import TABLE_HEIGHT, World
 
 BLOCKED = (0.778, -0.055, 0.625)
-"""The first candidate of task 58 on the table, behind the reference, next to the UR5's base."""
+"""One of the first drawn spots of task 58 (its fourth), behind the reference, next to the UR5's base."""
 OPEN = (0.45, 0.05, 0.625)
 """A spot in front of the UR5, well away from its base."""
 
