@@ -18,19 +18,13 @@ from assistant.motion.planning import MotionStatus, world_obstacles
 from assistant.motion.profiles import get_profile
 from assistant.motion.robot import Robot
 from assistant.pipeline.evaluate import placement_task
-from assistant.pipeline.run import RunRequest, robot_holding, run_instruction
+from assistant.pipeline.run import RunRequest, run_instruction
 from assistant.scene.world import TABLE_HEIGHT, World
 
 BLOCKED = (0.778, -0.055, 0.625)
 """One of the first drawn spots of task 58 (its fourth), behind the reference, next to the UR5's base."""
 OPEN = (0.45, 0.05, 0.625)
 """A spot in front of the UR5, well away from its base."""
-
-
-def _holding_world():
-    instruction, spec = placement_task(58)
-    world = spec.build()
-    return world, robot_holding(world, get_profile("ur5"), instruction.subject), instruction.subject
 
 
 def test_released_at_leaves_the_object_and_puts_everything_back():
@@ -58,35 +52,29 @@ def test_released_at_leaves_the_object_and_puts_everything_back():
         assert np.allclose(world.pose("cube")[0], home_object, atol=1e-6)
 
 
-def test_a_place_with_no_way_home_stops_before_the_arm_moves():
-    world, robot, subject = _holding_world()
-    try:
-        settings = replace(PlaceSettings(), plan_timeout=0.5)
-        start = robot.configuration()
-        outcome = place(world, robot, subject, BLOCKED, settings=settings)
-        assert outcome.status is MotionStatus.NO_PATH
-        assert [s.stage for s in outcome.stages] == ["ik", "plan_approach", "check_home"]
-        assert f"no way home past the placed {subject}" in outcome.stage("check_home").message
-        assert outcome.refused_for_the_way_home
-        assert robot.held is not None and robot.held.name == subject
-        assert np.allclose(robot.configuration(), start)
-        position, _ = world.pose(subject)
-        assert np.hypot(*(position[:2] - robot.world_T_tcp()[:2, 3])) < 1e-3  # still in the hand
-    finally:
-        world.close()
+def test_a_place_with_no_way_home_stops_before_the_arm_moves(ur5_holding):
+    world, robot, subject = ur5_holding(58)
+    settings = replace(PlaceSettings(), plan_timeout=0.5)
+    start = robot.configuration()
+    outcome = place(world, robot, subject, BLOCKED, settings=settings)
+    assert outcome.status is MotionStatus.NO_PATH
+    assert [s.stage for s in outcome.stages] == ["ik", "plan_approach", "check_home"]
+    assert f"no way home past the placed {subject}" in outcome.stage("check_home").message
+    assert outcome.refused_for_the_way_home
+    assert robot.held is not None and robot.held.name == subject
+    assert np.allclose(robot.configuration(), start)
+    position, _ = world.pose(subject)
+    assert np.hypot(*(position[:2] - robot.world_T_tcp()[:2, 3])) < 1e-3  # still in the hand
 
 
-def test_the_way_home_from_an_open_spot_is_found():
-    world, robot, _ = _holding_world()
-    try:
-        settings = PlaceSettings()
-        with robot.saved_state():
-            poses, status, _ = place_poses(robot, np.array(OPEN), None, settings, world_obstacles(robot))
-        assert status is MotionStatus.OK
-        assert way_home_after(robot, poses, np.array(OPEN), settings).ok
-        assert robot.held is not None
-    finally:
-        world.close()
+def test_the_way_home_from_an_open_spot_is_found(ur5_holding):
+    _, robot, _ = ur5_holding(58)
+    settings = PlaceSettings()
+    with robot.saved_state():
+        poses, status, _ = place_poses(robot, np.array(OPEN), None, settings, world_obstacles(robot))
+    assert status is MotionStatus.OK
+    assert way_home_after(robot, poses, np.array(OPEN), settings).ok
+    assert robot.held is not None
 
 
 @pytest.mark.slow
