@@ -41,6 +41,16 @@ def test_eval_prints_table_one(tiny, checkpoint, capsys):
     assert "by_reference" not in result
 
 
+def test_eval_names_the_run_when_two_models_share_a_label(tiny, checkpoint, tmp_path, capsys):
+    twin = tmp_path / "other_run" / "last.pt"
+    twin.parent.mkdir()
+    twin.write_bytes(checkpoint.read_bytes())
+    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), str(twin), "--json",
+                 "--quiet"]) == 0
+    labels = [r["label"] for r in json.loads(capsys.readouterr().out)["results"]]
+    assert labels == [f"Full model ({checkpoint.parent.name})", "Full model (other_run)"]
+
+
 def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
     """--by-reference splits the scored pairs by reference type: the groups add up to the per-relation counts."""
     assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--by-reference", "--json",

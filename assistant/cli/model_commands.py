@@ -203,6 +203,11 @@ def _eval(args: argparse.Namespace) -> int:
         rows.append((label, s))
         results.append({"checkpoint": str(path), "variant": model.config.variant, "label": label,
                         "step": meta.get("step"), "seconds": round(time.perf_counter() - t0, 1), **s.to_json()})
+    labels = [label for label, _ in rows]
+    rows = [(f"{label} ({Path(path).parent.name or path})" if labels.count(label) > 1 else label, s)
+            for (label, s), path in zip(rows, args.checkpoint)]  # two graded full models: say which run is which
+    for (label, _), result in zip(rows, results):
+        result["label"] = label
     table = table_markdown(rows)
     if args.json:
         print_json({"data": str(args.data), "results": results, "markdown": table})
