@@ -86,15 +86,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     cache = subparsers.add_parser("cache", help="precomputed training signals").add_subparsers(
         dest="cache_command", metavar="WHAT", required=True)
-    from assistant.training.teacher_cache import TEACHERS
+    from assistant.training.teacher_cache import RELNET_TEACHERS, TEACHERS
 
     c = cache.add_parser("teacher", help="RelNet's hallucination posteriors at every grid cell (resumable)")
     c.add_argument("--data", type=Path, required=True, help="dataset folder")
-    c.add_argument("--checkpoint", type=Path, required=True, help="frozen RelNet checkpoint")
+    c.add_argument("--checkpoint", type=Path, help="frozen RelNet checkpoint (not for --teacher oracle)")
     c.add_argument("--out", type=Path, required=True, help="cache folder")
     c.add_argument("--teacher", choices=TEACHERS, default="implant",
-                   help="implant the subject's RelNet features (the paper's method, default) or paste its pixels "
-                   "into the RGB image (the paper's baseline)")
+                   help="implant the subject's RelNet features (the paper's method, default), paste its pixels "
+                   "into the RGB image (the paper's baseline), or oracle: the relation oracle's clarity on the same "
+                   "grid, what a perfect RelNet would say (a diagnostic upper bound; it uses the 3-D scene)")
     c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
@@ -119,7 +120,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--relation", required=True, help="relation id: " + ", ".join(r.value for r in Relation))
     h.add_argument("--checkpoint", type=Path, required=True, help="RelNet checkpoint")
     h.add_argument("--out", type=Path, required=True, help="output PNG")
-    h.add_argument("--teacher", choices=TEACHERS, default="implant",
+    h.add_argument("--teacher", choices=RELNET_TEACHERS, default="implant",
                    help="implant features (default) or paste pixels (the paper's baseline)")
     h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
@@ -227,6 +228,8 @@ def _cache(args: argparse.Namespace) -> int:
     from assistant.models.hallucination import MaskMode
     from assistant.training.teacher_cache import CacheRequest, benchmark_cache, build_teacher_cache
 
+    if args.benchmark and args.teacher == "oracle":
+        raise UsageError("--benchmark times a RelNet teacher against its cache; the oracle teacher asks no RelNet")
     request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
                            max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher)

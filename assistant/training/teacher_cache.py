@@ -19,7 +19,9 @@ written atomically once all its pairs are done, so an interrupted build resumes 
 Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's features) or
 "paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
 subject mask always follows, and it has no slice). A manifest without the key predates the
-choice and means "implant".
+choice and means "implant". "oracle" is no RelNet at all but a diagnostic: the relation oracle's
+clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give; it
+needs no checkpoint, and its manifest's checkpoint and relnet are null.
 
 Precision: float16 by default (fields are probabilities; the rounding error is below 5e-4 and
 halves the size); `dtype="float32"` stores exactly what the on-the-fly computation gives.
@@ -41,11 +43,14 @@ from assistant.errors import DatasetError, UsageError
 from assistant.models.checkpoint import load_relnet
 from assistant.models.hallucination import Hallucinator, MaskMode
 from assistant.models.paste import Paster, subject_pixels
-from assistant.models.relnet import RelNet
+from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+from assistant.training.oracle_fields import OracleFields
 
 CACHE_FORMAT = "assistant-teacher-cache/1"
-TEACHERS = ("implant", "paste")
+RELNET_TEACHERS = ("implant", "paste")
+"""Teachers that ask a RelNet (the ones `hallucinate` can draw)."""
+TEACHERS = RELNET_TEACHERS + ("oracle",)
 _MANIFEST_DEFAULTS = {"teacher": "implant"}
 """Values of manifest keys added after format /1 was fixed, for manifests written before them."""
 
@@ -53,7 +58,7 @@ _MANIFEST_DEFAULTS = {"teacher": "implant"}
 @dataclass(frozen=True)
 class CacheRequest:
     data: Path
-    checkpoint: Path
+    checkpoint: Path | None
     out: Path
     mask_mode: MaskMode = MaskMode.FOLLOW
     slice_size: tuple[int, int] | None = None
@@ -77,12 +82,12 @@ def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
 
 
 def check_teacher(teacher: str, mask_mode: MaskMode, slice_size: tuple[int, int] | None) -> None:
-    """UsageError for an unknown teacher or implant-only settings given to the paste teacher."""
+    """UsageError for an unknown teacher or implant-only settings given to another teacher."""
     if teacher not in TEACHERS:
         raise UsageError(f"teacher {teacher!r}: use one of {', '.join(TEACHERS)}")
-    if teacher == "paste" and (MaskMode(mask_mode) is not MaskMode.FOLLOW or slice_size is not None):
-        raise UsageError("--mask-mode and --slice-size belong to the implant teacher; the paste teacher always "
-                         "moves the subject mask with the pasted pixels (leave them at their defaults)")
+    if teacher != "implant" and (MaskMode(mask_mode) is not MaskMode.FOLLOW or slice_size is not None):
+        raise UsageError(f"--mask-mode and --slice-size belong to the implant teacher; the {teacher} teacher "
+                         "implants no features (leave them at their defaults)")
 
 
 def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subject: str, teacher: str = "implant",
@@ -128,16 +133,39 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
     check_teacher(request.teacher, request.mask_mode, request.slice_size)
     dataset = Dataset(request.data)
-    model, meta = load_relnet(request.checkpoint)
+    if request.teacher == "oracle":
+        if request.checkpoint is not None:
+            raise UsageError("--teacher oracle asks no RelNet; leave out --checkpoint")
+        oracle = OracleFields(dataset, RelNetConfig().feature_size)
+        grid, checkpoint, step, relnet = oracle.grid, None, None, None
+        fields_of = oracle.image_fields
+    else:
+        if request.checkpoint is None:
+            raise UsageError(f"--checkpoint: the frozen RelNet whose posteriors the {request.teacher} teacher caches")
+        model, meta = load_relnet(request.checkpoint)
+        oracle = None
+        grid, checkpoint, step, relnet = model.config.feature_size, str(request.checkpoint), meta.get("step"), \
+            model.config.to_json()
+
+        def fields_of(record, pairs):
+            return image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
+                                request.teacher)
+    try:
+        return _fill_cache(request, dataset, fields_of, {
+            "format": CACHE_FORMAT, "checkpoint": checkpoint, "checkpoint_step": step, "relnet": relnet,
+            "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
+            "slice_size": list(request.slice_size) if request.slice_size else None,
+            "grid": list(grid), "dtype": request.dtype, "data": str(request.data),
+            "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
+        }, progress)
+    finally:
+        if oracle is not None:
+            oracle.close()
+
+
+def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: dict, progress: bool) -> dict:
     out = Path(request.out)
     (out / "fields").mkdir(parents=True, exist_ok=True)
-    manifest = {
-        "format": CACHE_FORMAT, "checkpoint": str(request.checkpoint), "checkpoint_step": meta.get("step"),
-        "relnet": model.config.to_json(), "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
-        "slice_size": list(request.slice_size) if request.slice_size else None,
-        "grid": list(model.config.feature_size), "dtype": request.dtype, "data": str(request.data),
-        "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
-    }
     old = _read_manifest(out)
     if old is not None:
         keys = ("checkpoint", "checkpoint_step", "relnet", "teacher", "mask_mode", "slice_size", "dtype", "data",
@@ -157,8 +185,7 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
             continue
         record = dataset.record_by_id(image_id)
         pairs = image_pairs(record, request.pairs_per_image, request.seed)
-        fields = image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
-                              request.teacher)
+        fields = fields_of(record, pairs)
         tmp = path.with_name(path.stem + ".tmp.npz")
         np.savez(tmp, fields=fields.astype(request.dtype), references=np.array([r for r, _ in pairs], dtype=str),
                  subjects=np.array([s for _, s in pairs], dtype=str))
@@ -191,7 +218,7 @@ class TeacherCache:
 
     @property
     def teacher(self) -> str:
-        """"implant" or "paste": which teacher computed the fields (older caches: implant)."""
+        """"implant", "paste" or "oracle": which teacher computed the fields (older caches: implant)."""
         return self.manifest.get("teacher", _MANIFEST_DEFAULTS["teacher"])
 
     def _image(self, image_id: str):
@@ -239,6 +266,8 @@ def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example:
     """
     torch.set_num_threads(max(1, request.threads))
     cache = TeacherCache(request.out)
+    if cache.teacher not in RELNET_TEACHERS:
+        raise UsageError(f"--benchmark times a RelNet teacher against its cache; the {cache.teacher} teacher has none")
     dataset = Dataset(request.data)
     model, _ = load_relnet(request.checkpoint)
     cfg = model.config

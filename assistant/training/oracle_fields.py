@@ -1,0 +1,85 @@
+"""The oracle as a teacher: what a perfect graded RelNet's field would be, for a diagnostic.
+
+Spatial-RelNet learns nothing but its teacher's field, so training it once on a perfect field
+separates what RelNet's mistakes cost the maps from what the learner itself loses (its
+architecture, the sampled loss, a few hundred images, generalising to unseen objects). The
+perfect field of an (image, reference): for every stride-8 cell, the mean over its pixels of the
+oracle's clarity of each relation for a small subject set down there, `clip(2 (score - 0.5), 0,
+1)`, the target a graded RelNet is trained to (`scene/relations.py`). The scores are those of the
+test split's ground truth (`evaluation.ground_truth.placement_region`): the free surface lifted to
+3-D with the depth image, zero elsewhere. So unlike any RelNet field this one also knows which
+surface is free and where the table ends.
+
+This uses the 3-D scene, i.e. labels: it is an upper bound for the learner, not the paper's
+method. The scene is rebuilt from the dataset's settled scene file (no physics) and rendered again
+at the image's viewpoint; `rendered_rgb` lets a test check that this is the image the dataset holds.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from assistant.dataset.format import Dataset
+from assistant.evaluation.ground_truth import placement_region
+from assistant.relation import Relation
+from assistant.scene.camera import CameraSettings, Observation
+from assistant.scene.relations import ViewerFrame, clarity
+from assistant.scene.scene_file import load_scene
+from assistant.scene.world import World
+
+
+class OracleFields:
+    """Fields (P, 6, Hf, Wf) of an image's (reference, subject) pairs; reuses one world per scene.
+
+    The subject does not enter the oracle's field (it scores a small generic subject), so every
+    pair of one reference gets the same field. Close it (or use `with`) to free the simulation.
+    """
+
+    def __init__(self, dataset: Dataset, grid: tuple[int, int]) -> None:
+        self.dataset = dataset
+        self.grid = grid
+        self._scene: int | None = None
+        self._world: World | None = None
+
+    def __enter__(self) -> "OracleFields":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+        self._world, self._scene = None, None
+
+    def _world_of(self, scene: int) -> World:
+        if self._scene != scene:
+            self.close()
+            spec = load_scene(self.dataset.folder / "scenes" / f"{scene:06d}.json")
+            camera = CameraSettings(self.dataset.manifest.width, self.dataset.manifest.height)
+            self._world, self._scene = spec.build(camera=camera, settle=False), scene
+        return self._world
+
+    def _observation(self, record) -> tuple[World, Observation]:
+        world = self._world_of(record.scene)
+        return world, world.render(record.viewpoint)
+
+    def rendered_rgb(self, record) -> np.ndarray:
+        """The image as rendered again from the scene file (uint8 H x W x 3)."""
+        return self._observation(record)[1].rgb
+
+    def image_fields(self, record, pairs: list[tuple[str, str]]) -> np.ndarray:
+        hf, wf = self.grid
+        if not pairs:
+            return np.zeros((0, len(Relation), hf, wf), np.float32)
+        world, observation = self._observation(record)
+        viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+        by_reference: dict[str, np.ndarray] = {}
+        for reference, _ in pairs:
+            if reference not in by_reference:
+                region = placement_region(observation, world.geometry(reference), world.objects[reference].body,
+                                          world.table, viewer)
+                by_reference[reference] = np.stack([cv2.resize(channel, (wf, hf), interpolation=cv2.INTER_AREA)
+                                                    for channel in clarity(region)])
+        return np.stack([by_reference[reference] for reference, _ in pairs]).astype(np.float32)
