@@ -40,12 +40,15 @@ def test_eval_spatial_scores_every_method_and_writes_table_and_figure(tmp_path, 
                  "--quiet", "--markdown", str(md), "--figure", str(fig), "--figure-rows", "1", "--threads", "1"])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    assert set(report["results"]) == {"Tiny", "Uniform", "Oracle region", "Annotators again"}
+    assert set(report["results"]) == {"Tiny", "Uniform", "Oracle region", "Oracle on the teacher's grid",
+                                      "Annotators again"}
     assert report["cases"] > 0 and report["images"] == 1
     oracle, uniform = report["results"]["Oracle region"]["mean"], report["results"]["Uniform"]["mean"]
     # the region the annotators sprayed into is far closer to their distribution than a flat map
     assert oracle["iou_50"] > uniform["iou_50"] and oracle["js"] < uniform["js"]
     assert uniform["iou_25"] < 0.2  # a flat map thresholds to the whole image
+    on_grid = report["results"]["Oracle on the teacher's grid"]["mean"]
+    assert on_grid["js"] < uniform["js"] and on_grid["mode_px"] < uniform["mode_px"]
     again = report["results"]["Annotators again"]["mean"]
     assert again["iou_50"] > uniform["iou_50"] and again["mode_px"] < uniform["mode_px"]
     text = md.read_text()

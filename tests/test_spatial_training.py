@@ -162,7 +162,7 @@ def test_init_starts_from_another_run_and_refuses_a_foreign_shape(tmp_path, cach
     source = dict(load_spatial_relnet(Path(trained.checkpoint))[0].named_parameters())
     for run, same in ((carried, True), (fresh, False)):
         params = dict(load_spatial_relnet(Path(run.checkpoint))[0].named_parameters())
-        gaps = [float((params[name] - value).abs().max()) for name, value in source.items()]
+        gaps = [float((params[name] - value).detach().abs().max()) for name, value in source.items()]
         assert (max(gaps) < 1e-6) == same, (run.checkpoint, max(gaps))
     with pytest.raises(UsageError, match="--init .*config"):
         train_spatial(replace(base, out=str(tmp_path / "wide"), init=trained.checkpoint, width_multiplier=0.5),

@@ -127,8 +127,8 @@ def _eval(args: argparse.Namespace) -> int:
     import torch
 
     from assistant.dataset.format import Dataset
-    from assistant.evaluation.spatial_eval import (ModelMaps, OracleRegionMaps, ResprayMaps, UniformMaps,
-                                                   evaluate_spatial)
+    from assistant.evaluation.spatial_eval import (ModelMaps, OracleGridMaps, OracleRegionMaps, ResprayMaps,
+                                                   UniformMaps, evaluate_spatial)
     from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
     from assistant.models.spatial_weights import load_spatial_relnet
 
@@ -143,7 +143,7 @@ def _eval(args: argparse.Namespace) -> int:
     if not args.no_uniform:
         sources.append(UniformMaps())
     if not args.no_oracle:
-        sources.extend([OracleRegionMaps(), ResprayMaps()])
+        sources.extend([OracleRegionMaps(), OracleGridMaps(), ResprayMaps()])
     t0 = time.perf_counter()
     evaluation = evaluate_spatial(dataset, sources, limit=args.limit, seed=args.seed, progress=not args.quiet)
     seconds = time.perf_counter() - t0

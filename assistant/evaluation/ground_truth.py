@@ -26,7 +26,7 @@ from assistant.perception.projection import depth_image_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
 from assistant.scene.geometry import ObjectGeometry
-from assistant.scene.relations import OracleConfig, ViewerFrame, placement_scores
+from assistant.scene.relations import OracleConfig, ViewerFrame, clarity, placement_scores
 
 KERNEL_SIGMA_PX = 6.0
 """Width of the fixed kernel that turns sprayed points into a dense distribution (320x240 images)."""
@@ -68,6 +68,15 @@ def placement_region(
     if free.any():
         scores[:, free] = placement_scores(points[free], reference, viewer, config=config)
     return scores
+
+
+def clarity_on_grid(scores: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
+    """(6, Hf, Wf): the clarity of oracle scores (6, H, W) averaged over each cell of a (Hf, Wf) grid.
+
+    What a perfect graded RelNet would say on its stride-8 grid (`training/oracle_fields.py`).
+    """
+    hf, wf = grid
+    return np.stack([cv2.resize(channel, (wf, hf), interpolation=cv2.INTER_AREA) for channel in clarity(scores)])
 
 
 def spray(scores: np.ndarray, annotator: Annotator, reference_center: tuple[float, float],

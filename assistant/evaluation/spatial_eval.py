@@ -8,7 +8,8 @@ network maps are upsampled bilinearly). Cases without sprayed points are counted
 
 Methods (`MapSource`): a Spatial-RelNet checkpoint (ours, the dense-distillation ablation and the
 paste baseline are all such checkpoints), the uniform map (a floor), the oracle region itself
-(`OracleRegionMaps`: the scores the annotators sprayed into), and the same annotators spraying once
+(`OracleRegionMaps`: the scores the annotators sprayed into), that region on the teacher's grid
+(`OracleGridMaps`: a perfect teacher's field as training reads it), and the same annotators spraying once
 more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the ceiling a
 map that knew the annotators' habits could hope for). Every method sees the same random draws per
 case (the generator is seeded by (seed, image, reference, relation)), so differences are the maps',
@@ -20,13 +21,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
 from assistant.dataset.format import Dataset, ImageRecord
 from assistant.errors import DatasetError
-from assistant.evaluation.ground_truth import ImageGroundTruth, respray
+from assistant.evaluation.ground_truth import ImageGroundTruth, clarity_on_grid, respray
 from assistant.evaluation.spatial_metrics import Aggregate, compare
+from assistant.models.relnet import RelNetConfig
 from assistant.models.spatial_relnet import SpatialRelNet, predict_maps
 from assistant.relation import Relation
 from assistant.scene.relations import clarity
@@ -68,6 +71,22 @@ class OracleRegionMaps:
     def maps(self, rgb, record, reference, truth):
         scores = truth.scores[truth.references.index(reference)].astype(np.float32) / 255.0
         return clarity(scores)
+
+
+@dataclass
+class OracleGridMaps:
+    """The oracle region as a teacher field hands it on: averaged over each cell of the stride-8 grid of a
+    128 x 96 RelNet, then interpolated bilinearly between cell centres, as Spatial-RelNet training reads a
+    field. The most a map learned from a perfect teacher on that grid could reach."""
+
+    name: str = "Oracle on the teacher's grid"
+    grid: tuple[int, int] = RelNetConfig().feature_size
+
+    def maps(self, rgb, record, reference, truth):
+        scores = truth.scores[truth.references.index(reference)].astype(np.float32) / 255.0
+        height, width = scores.shape[1:]
+        return np.stack([cv2.resize(cell, (width, height), interpolation=cv2.INTER_LINEAR)
+                         for cell in clarity_on_grid(scores, self.grid)])
 
 
 @dataclass

@@ -17,14 +17,13 @@ at the image's viewpoint; `rendered_rgb` lets a test check that this is the imag
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from assistant.dataset.format import Dataset
-from assistant.evaluation.ground_truth import placement_region
+from assistant.evaluation.ground_truth import clarity_on_grid, placement_region
 from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings, Observation
-from assistant.scene.relations import ViewerFrame, clarity
+from assistant.scene.relations import ViewerFrame
 from assistant.scene.scene_file import load_scene
 from assistant.scene.world import World
 
@@ -80,6 +79,5 @@ class OracleFields:
             if reference not in by_reference:
                 region = placement_region(observation, world.geometry(reference), world.objects[reference].body,
                                           world.table, viewer)
-                by_reference[reference] = np.stack([cv2.resize(channel, (wf, hf), interpolation=cv2.INTER_AREA)
-                                                    for channel in clarity(region)])
+                by_reference[reference] = clarity_on_grid(region, self.grid)
         return np.stack([by_reference[reference] for reference, _ in pairs]).astype(np.float32)
