@@ -15,7 +15,8 @@ from assistant.dataset.generate import GenerationRequest, generate_dataset
 from assistant.models.relnet import RelNetConfig
 from assistant.relation import Relation
 from assistant.scene.relations import clarity
-from assistant.training.oracle_fields import OracleFields
+from assistant.perception.projection import depth_image_to_world
+from assistant.training.oracle_fields import OracleFields, table_plane_points
 from assistant.training.teacher_cache import TeacherCache
 
 
@@ -50,6 +51,29 @@ def test_the_field_is_the_ground_truths_clarity_averaged_over_each_cell(test_spl
         pooled = np.stack([cv2.resize(c, (wf, hf), interpolation=cv2.INTER_AREA) for c in stored])
         assert np.abs(fields[slot] - pooled).max() < 0.05, reference
     assert fields.max() > 0.5  # some relation holds clearly somewhere
+
+
+def test_the_table_plane_is_where_the_camera_sees_the_table(test_split):
+    dataset = Dataset(test_split)
+    record = dataset.record(0)
+    with OracleFields(dataset, RelNetConfig().feature_size) as oracle:
+        world, observation = oracle._observation(record)
+        table = observation.segmentation == world.table
+    plane, hits = table_plane_points(observation)
+    seen = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
+    assert hits[table].all()
+    assert np.percentile(np.linalg.norm(plane[table] - seen[table], axis=1), 95) < 0.01  # metres
+
+
+def test_the_field_anywhere_adds_to_the_free_surface_and_takes_nothing_away(test_split):
+    dataset = Dataset(test_split)
+    grid = RelNetConfig().feature_size
+    record = dataset.record(0)
+    pairs = [(o.name, "anything") for o in record.objects]
+    with OracleFields(dataset, grid) as free, OracleFields(dataset, grid, anywhere=True) as anywhere:
+        on_free, everywhere = free.image_fields(record, pairs), anywhere.image_fields(record, pairs)
+    assert (everywhere >= on_free - 0.02).all()  # seen free pixels score alike; the rest only adds
+    assert everywhere.sum() > on_free.sum()  # over other objects and off the seen table
 
 
 @pytest.mark.slow

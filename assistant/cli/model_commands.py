@@ -95,7 +95,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--teacher", choices=TEACHERS, default="implant",
                    help="implant the subject's RelNet features (the paper's method, default), paste its pixels "
                    "into the RGB image (the paper's baseline), or oracle: the relation oracle's clarity on the same "
-                   "grid, what a perfect RelNet would say (a diagnostic upper bound; it uses the 3-D scene)")
+                   "grid, what a perfect RelNet would say (a diagnostic upper bound; it uses the 3-D scene); oracle_anywhere: "
+                   "the same at every pixel, not only on the free surface it sees")
     c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
@@ -226,10 +227,11 @@ def _eval(args: argparse.Namespace) -> int:
 
 def _cache(args: argparse.Namespace) -> int:
     from assistant.models.hallucination import MaskMode
-    from assistant.training.teacher_cache import CacheRequest, benchmark_cache, build_teacher_cache
+    from assistant.training.teacher_cache import RELNET_TEACHERS, CacheRequest, benchmark_cache, build_teacher_cache
 
-    if args.benchmark and args.teacher == "oracle":
-        raise UsageError("--benchmark times a RelNet teacher against its cache; the oracle teacher asks no RelNet")
+    if args.benchmark and args.teacher not in RELNET_TEACHERS:
+        raise UsageError(f"--benchmark times a RelNet teacher against its cache; the {args.teacher} teacher asks "
+                         "no RelNet")
     request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
                            max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher)

@@ -10,6 +10,12 @@ test split's ground truth (`evaluation.ground_truth.placement_region`): the free
 3-D with the depth image, zero elsewhere. So unlike any RelNet field this one also knows which
 surface is free and where the table ends.
 
+`anywhere=True` takes that knowledge away, to tell how much of the learner's gain it is: every
+pixel gets a score, the table and the reference at their depth as before, every other pixel (other
+objects, floor, background) at the point where its ray meets the table's plane, as if the subject
+stood there with nothing in the way. That is closer to what a RelNet can know: it judges a
+subject implanted anywhere in the image, over an object or off the table alike.
+
 This uses the 3-D scene, i.e. labels: it is an upper bound for the learner, not the paper's
 method. The scene is rebuilt from the dataset's settled scene file (no physics) and rendered again
 at the image's viewpoint; `rendered_rgb` lets a test check that this is the image the dataset holds.
@@ -21,11 +27,13 @@ import numpy as np
 
 from assistant.dataset.format import Dataset
 from assistant.evaluation.ground_truth import clarity_on_grid, placement_region
+from assistant.perception.projection import depth_image_to_world, pixels_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings, Observation
-from assistant.scene.relations import ViewerFrame
+from assistant.scene.geometry import ObjectGeometry
+from assistant.scene.relations import ViewerFrame, placement_scores
 from assistant.scene.scene_file import load_scene
-from assistant.scene.world import World
+from assistant.scene.world import TABLE_HEIGHT, World
 
 
 class OracleFields:
@@ -35,9 +43,10 @@ class OracleFields:
     pair of one reference gets the same field. Close it (or use `with`) to free the simulation.
     """
 
-    def __init__(self, dataset: Dataset, grid: tuple[int, int]) -> None:
+    def __init__(self, dataset: Dataset, grid: tuple[int, int], anywhere: bool = False) -> None:
         self.dataset = dataset
         self.grid = grid
+        self.anywhere = anywhere
         self._scene: int | None = None
         self._world: World | None = None
 
@@ -77,7 +86,32 @@ class OracleFields:
         by_reference: dict[str, np.ndarray] = {}
         for reference, _ in pairs:
             if reference not in by_reference:
-                region = placement_region(observation, world.geometry(reference), world.objects[reference].body,
-                                          world.table, viewer)
+                geometry, body = world.geometry(reference), world.objects[reference].body
+                if self.anywhere:
+                    region = _scores_everywhere(observation, geometry, body, world.table, viewer)
+                else:
+                    region = placement_region(observation, geometry, body, world.table, viewer)
                 by_reference[reference] = clarity_on_grid(region, self.grid)
         return np.stack([by_reference[reference] for reference, _ in pairs]).astype(np.float32)
+
+
+def table_plane_points(observation: Observation, height: float = TABLE_HEIGHT) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) points where each pixel's ray meets the plane z = `height`, and (H, W) where it does (ahead)."""
+    origin = observation.world_T_camera[:3, 3]
+    v, u = np.mgrid[0:observation.depth.shape[0], 0:observation.depth.shape[1]]
+    direction = pixels_to_world(u, v, np.ones(u.shape), observation.intrinsics, observation.world_T_camera) - origin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (height - origin[2]) / direction[..., 2]
+    hits = np.isfinite(t) & (t > 0)
+    return origin + np.where(hits, t, 0.0)[..., None] * direction, hits
+
+
+def _scores_everywhere(observation: Observation, reference: ObjectGeometry, reference_body: int, table_body: int,
+                       viewer: ViewerFrame) -> np.ndarray:
+    """Oracle scores (6, H, W) at every pixel: seen free surface at its depth, the rest on the table's plane."""
+    seen = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
+    plane, hits = table_plane_points(observation)
+    free = (observation.segmentation == table_body) | (observation.segmentation == reference_body)
+    points = np.where(free[..., None], seen, plane)
+    scores = placement_scores(points, reference, viewer)
+    return np.where((free | hits)[None], scores, 0.0).astype(np.float32)

@@ -20,8 +20,9 @@ Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's
 "paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
 subject mask always follows, and it has no slice). A manifest without the key predates the
 choice and means "implant". "oracle" is no RelNet at all but a diagnostic: the relation oracle's
-clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give; it
-needs no checkpoint, and its manifest's checkpoint and relnet are null.
+clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give;
+"oracle_anywhere" the same at every pixel, not only on the seen free surface. They need no
+checkpoint, and their manifest's checkpoint and relnet are null.
 
 Precision: float16 by default (fields are probabilities; the rounding error is below 5e-4 and
 halves the size); `dtype="float32"` stores exactly what the on-the-fly computation gives.
@@ -50,7 +51,9 @@ from assistant.training.oracle_fields import OracleFields
 CACHE_FORMAT = "assistant-teacher-cache/1"
 RELNET_TEACHERS = ("implant", "paste")
 """Teachers that ask a RelNet (the ones `hallucinate` can draw)."""
-TEACHERS = RELNET_TEACHERS + ("oracle",)
+ORACLE_TEACHERS = ("oracle", "oracle_anywhere")
+"""Diagnostics, not RelNets: the oracle's field on the free surface, or at every pixel (`oracle_fields.py`)."""
+TEACHERS = RELNET_TEACHERS + ORACLE_TEACHERS
 _MANIFEST_DEFAULTS = {"teacher": "implant"}
 """Values of manifest keys added after format /1 was fixed, for manifests written before them."""
 
@@ -133,10 +136,10 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
     check_teacher(request.teacher, request.mask_mode, request.slice_size)
     dataset = Dataset(request.data)
-    if request.teacher == "oracle":
+    if request.teacher in ORACLE_TEACHERS:
         if request.checkpoint is not None:
-            raise UsageError("--teacher oracle asks no RelNet; leave out --checkpoint")
-        oracle = OracleFields(dataset, RelNetConfig().feature_size)
+            raise UsageError(f"--teacher {request.teacher} asks no RelNet; leave out --checkpoint")
+        oracle = OracleFields(dataset, RelNetConfig().feature_size, anywhere=request.teacher == "oracle_anywhere")
         grid, checkpoint, step, relnet = oracle.grid, None, None, None
         fields_of = oracle.image_fields
     else:
