@@ -90,7 +90,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     c = cache.add_parser("teacher", help="RelNet's hallucination posteriors at every grid cell (resumable)")
     c.add_argument("--data", type=Path, required=True, help="dataset folder")
-    c.add_argument("--checkpoint", type=Path, help="frozen RelNet checkpoint (not for --teacher oracle)")
+    c.add_argument("--checkpoint", type=Path, help="frozen RelNet checkpoint (not for the oracle teachers)")
     c.add_argument("--out", type=Path, required=True, help="cache folder")
     c.add_argument("--teacher", choices=TEACHERS, default="implant",
                    help="implant the subject's RelNet features (the paper's method, default), paste its pixels "
