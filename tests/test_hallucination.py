@@ -1,12 +1,13 @@
-"""Implanting subject features: the summation, its locality, batching, and the posterior field."""
+"""Implanting subject features: the summation (and the replacing ablation), its locality, batching, and the
+posterior field."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
-from assistant.models.hallucination import (Hallucinator, MaskMode, cut_slice, feature_cells, grid_cells, implant,
-                                            implant_one, moved_box)
+from assistant.models.hallucination import (Hallucinator, ImplantOp, MaskMode, cut_slice, feature_cells, grid_cells,
+                                            implant, implant_one, moved_box)
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.perception.boxes import Box
 
@@ -56,6 +57,39 @@ def test_batched_implant_equals_looped():
     for i, (h, w) in enumerate(sizes.tolist()):
         u, v = cells[i].tolist()
         assert torch.allclose(out[i], implant_one(maps[i], slices[i, :, :h, :w], u, v))
+
+
+@pytest.mark.parametrize("u,v", [(3, 2), (0, 0), (7, 5)])
+def test_replace_overwrites_the_covered_cells_with_the_slice(u, v):
+    """REPLACE: inside the slice's (clipped) footprint the map equals the slice, outside it is untouched."""
+    m = torch.randn(4, 6, 8)
+    s = torch.rand(4, 3, 2) + 1.0
+    out = implant(m, s, torch.tensor([3, 2]), torch.tensor([[u, v]]), ImplantOp.REPLACE)[0]
+    footprint = torch.zeros(6, 8, dtype=torch.bool)
+    footprint[max(v - 1, 0):v + 2, max(u - 1, 0):u + 1] = True
+    assert torch.equal(out[:, ~footprint], m[:, ~footprint])
+    top, left = v - 1, u - 1
+    for j, k in footprint.nonzero().tolist():
+        assert torch.equal(out[:, j, k], s[:, j - top, k - left])
+    assert torch.allclose(out, implant_one(m, s, u, v, ImplantOp.REPLACE))
+    # the sum would have kept the scene's features under the slice
+    assert not torch.allclose(out, implant(m, s, torch.tensor([3, 2]), torch.tensor([[u, v]]))[0])
+
+
+def test_batched_replace_with_padded_slices_equals_looped():
+    """Zero padding beyond a slice's true size must not erase scene cells when replacing."""
+    torch.manual_seed(4)
+    maps = torch.randn(4, 4, 6, 8)
+    sizes = torch.tensor([[1, 1], [3, 2], [2, 4], [3, 3]])
+    slices = torch.zeros(4, 4, 3, 4)
+    for i, (h, w) in enumerate(sizes.tolist()):
+        slices[i, :, :h, :w] = torch.randn(4, h, w)
+    cells = torch.tensor([[0, 0], [7, 5], [4, 3], [2, 1]])
+    out = implant(maps, slices, sizes, cells, ImplantOp.REPLACE)
+    for i, (h, w) in enumerate(sizes.tolist()):
+        u, v = cells[i].tolist()
+        assert torch.equal(out[i], implant_one(maps[i], slices[i, :, :h, :w], u, v, ImplantOp.REPLACE))
+        assert int((out[i] != maps[i]).any(0).sum()) <= h * w
 
 
 def test_implant_changes_only_expected_cells_before_layer3(model):

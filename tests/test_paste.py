@@ -197,3 +197,35 @@ def test_hallucinate_command_with_the_paste_teacher(tmp_path, tiny_set, checkpoi
                  "paste", "--checkpoint", str(checkpoint), "--out", str(png), "--threads", "1", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["teacher"] == "paste" and summary["grid"] == [6, 8] and png.exists()
+
+
+def test_replace_implant_cache_records_its_operation(tmp_path, tiny_set, checkpoint, model):
+    """`--implant replace` reaches the Hallucinator, is kept in the manifest, and old manifests mean "add"."""
+    from assistant.models.hallucination import ImplantOp
+    from assistant.training.teacher_cache import CacheRequest, TeacherCache, build_teacher_cache, pair_teacher
+
+    request = CacheRequest(data=tiny_set, checkpoint=checkpoint, out=tmp_path / "replace", pairs_per_image=1,
+                           threads=1, dtype="float32", implant_op=ImplantOp.REPLACE)
+    build_teacher_cache(request, progress=False)
+    cache = TeacherCache(tmp_path / "replace")
+    assert cache.implant_op == "replace"
+    image_id, reference, subject = cache.entries()[0]
+    dataset = Dataset(tiny_set)
+    record = dataset.record_by_id(image_id)
+    replaced = pair_teacher(model, dataset, record, reference, subject, implant_op=ImplantOp.REPLACE).field().numpy()
+    added = pair_teacher(model, dataset, record, reference, subject).field().numpy()
+    assert np.allclose(cache.field(image_id, reference, subject), replaced, atol=1e-5)
+    assert not np.allclose(replaced, added, atol=1e-4)
+    with pytest.raises(UsageError, match=r"other settings \(implant_op\)"):
+        build_teacher_cache(replace(request, implant_op=ImplantOp.ADD), progress=False)
+    with pytest.raises(UsageError, match="implant teacher"):
+        build_teacher_cache(replace(request, out=tmp_path / "p", teacher="paste"), progress=False)
+    # a manifest from before the setting resumes as a summing cache
+    summed = replace(request, out=tmp_path / "old", implant_op=ImplantOp.ADD)
+    build_teacher_cache(summed, progress=False)
+    path = tmp_path / "old" / "manifest.json"
+    manifest = json.loads(path.read_text())
+    assert manifest.pop("implant_op") == "add"
+    path.write_text(json.dumps(manifest))
+    assert TeacherCache(tmp_path / "old").implant_op == "add"
+    assert build_teacher_cache(summed, progress=False)["images_resumed"] == 2

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 import torch
 
@@ -84,3 +85,60 @@ def test_train_spatial_refuses_an_init_that_is_not_a_spatial_relnet(tmp_path, ca
     err = capsys.readouterr().err
     assert code != 0 and "--init" in err and "Traceback" not in err
     assert not (tmp_path / "o" / "last.pt").exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_relnet(tmp_path_factory) -> Path:
+    from assistant.models.relnet import RelNet, RelNetConfig
+
+    torch.manual_seed(0)
+    model = RelNet(RelNetConfig(base_width=8))
+    path = tmp_path_factory.mktemp("relnet") / "relnet.pt"
+    save_checkpoint(path, {"config": model.config.to_json(), "model": model.state_dict(), "step": 7})
+    return path
+
+
+def test_teacher_field_maps_are_the_smallest_subjects_field_upsampled(test_split, tiny_relnet):
+    """The teacher-field diagnostic implants the smallest other object and reads the field as training does."""
+    from assistant.dataset.format import Dataset
+    from assistant.evaluation.spatial_eval import TeacherFieldMaps
+    from assistant.models.checkpoint import load_relnet
+    from assistant.models.hallucination import ImplantOp, field_to_image
+    from assistant.training.teacher_cache import pair_teacher
+
+    dataset = Dataset(test_split)
+    relnet, _ = load_relnet(tiny_relnet)
+    record = next(r for r in dataset.records() if r.has_ground_truth)
+    truth = dataset.ground_truth(record.image_id)
+    rgb = dataset.rgb(record.image_id)
+    reference = truth.references[0]
+    others = [o for o in record.objects if o.name != reference]
+    smallest = min(others, key=lambda o: o.box.width * o.box.height).name
+    for op in ImplantOp:
+        maps = TeacherFieldMaps("t", relnet, dataset, "implant", op).maps(rgb, record, reference, truth)
+        field = pair_teacher(relnet, dataset, record, reference, smallest, implant_op=op).field().numpy()
+        assert maps.shape == (6,) + rgb.shape[:2]
+        assert np.allclose(maps[2], field_to_image(field[2], rgb.shape[1], rgb.shape[0]), atol=1e-6)
+        assert maps.min() >= 0.0 and maps.max() <= 1.0
+
+
+@pytest.mark.slow
+def test_eval_spatial_scores_teacher_fields(test_split, tiny_relnet, capsys):
+    code = main(["eval", "spatial", "--data", str(test_split), "--no-oracle", "--json", "--quiet", "--threads", "1",
+                 "--teacher-field", f"implant:{tiny_relnet}", "--teacher-field", f"replace:{tiny_relnet}",
+                 "--teacher-field", f"paste:{tiny_relnet}"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    names = [f"Teacher field: {kind}, {tiny_relnet.parent.name} step 7" for kind in ("implant", "replace", "paste")]
+    assert set(names) <= set(report["results"])
+    means = [report["results"][n]["mean"] for n in names]
+    assert all(m["mode_px"] > 0 for m in means)
+    assert means[0] != means[1]  # replacing the covered cells is not summing into them
+    assert [m["implant_op"] for m in report["models"][1:]] == ["add", "replace", "add"]
+
+
+def test_eval_spatial_refuses_a_bad_teacher_field(test_split, tiny_relnet, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["eval", "spatial", "--data", str(test_split), "--teacher-field", f"glue:{tiny_relnet}"])
+    assert exit_info.value.code == 2
+    assert "KIND:PATH" in capsys.readouterr().err

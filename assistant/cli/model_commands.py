@@ -100,6 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
+    c.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
+                   help="add the subject's slice to the scene's features (the paper, default) or replace the cells it "
+                   "covers (an ablation: what pasted pixels do to the image); implant only")
     c.add_argument("--pairs-per-image", type=int, help="cache at most N (reference, subject) pairs per image")
     c.add_argument("--max-images", type=int, help="only the first N images")
     c.add_argument("--dtype", choices=("float16", "float32"), default="float16", help="stored precision")
@@ -126,6 +129,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     h.add_argument("--slice-size", type=_slice_size, help="resample the subject slice to HxW cells")
+    h.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
+                   help="add the slice to the scene's features (the paper, default) or replace the cells it covers")
     h.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     h.add_argument("--json", action="store_true", help="print a JSON summary")
     h.set_defaults(handler=_hallucinate)
@@ -135,6 +140,12 @@ def _mask_modes():
     from assistant.models.hallucination import MaskMode
 
     return list(MaskMode)
+
+
+def _implant_ops():
+    from assistant.models.hallucination import ImplantOp
+
+    return list(ImplantOp)
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -226,7 +237,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _cache(args: argparse.Namespace) -> int:
-    from assistant.models.hallucination import MaskMode
+    from assistant.models.hallucination import ImplantOp, MaskMode
     from assistant.training.teacher_cache import RELNET_TEACHERS, CacheRequest, benchmark_cache, build_teacher_cache
 
     if args.benchmark and args.teacher not in RELNET_TEACHERS:
@@ -234,7 +245,8 @@ def _cache(args: argparse.Namespace) -> int:
                          "no RelNet")
     request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
-                           max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher)
+                           max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher,
+                           implant_op=ImplantOp(args.implant))
     report = build_teacher_cache(request, progress=not args.quiet)
     if args.benchmark:
         report["benchmark"] = benchmark_cache(request, examples=args.benchmark)
@@ -256,7 +268,7 @@ def _hallucinate(args: argparse.Namespace) -> int:
 
     from assistant.dataset.format import Dataset
     from assistant.models.checkpoint import load_relnet
-    from assistant.models.hallucination import MaskMode
+    from assistant.models.hallucination import ImplantOp, MaskMode
     from assistant.training.teacher_cache import check_teacher, pair_teacher
 
     try:
@@ -275,12 +287,12 @@ def _hallucinate(args: argparse.Namespace) -> int:
             raise UsageError(f"--{role} {name!r} is not visible in image {args.image}; visible: {', '.join(boxes)}")
     if args.reference == args.subject:
         raise UsageError("--reference and --subject must be different objects")
-    check_teacher(args.teacher, MaskMode(args.mask_mode), args.slice_size)
+    check_teacher(args.teacher, MaskMode(args.mask_mode), args.slice_size, ImplantOp(args.implant))
     model, _ = load_relnet(args.checkpoint)
     rgb_full = dataset.rgb(args.image)
     t0 = time.perf_counter()
     field = pair_teacher(model, dataset, record, args.reference, args.subject, args.teacher, MaskMode(args.mask_mode),
-                         args.slice_size).field().numpy()
+                         args.slice_size, implant_op=ImplantOp(args.implant)).field().numpy()
     seconds = time.perf_counter() - t0
     channel = field[relation.channel]
     height, width = rgb_full.shape[:2]

@@ -28,6 +28,18 @@ def _labelled(text: str) -> tuple[str, Path]:
     return label, Path(path)
 
 
+TEACHER_FIELD_KINDS = ("implant", "replace", "paste")
+"""`eval spatial --teacher-field` kinds: the paper's summing implant, the replacing one, the paste baseline."""
+
+
+def _teacher_field(text: str) -> tuple[str, Path]:
+    kind, sep, path = text.partition(":")
+    if not sep or kind not in TEACHER_FIELD_KINDS or not path:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected KIND:PATH with KIND one of {', '.join(TEACHER_FIELD_KINDS)}, "
+                                         "e.g. implant:runs/relnet_graded/last.pt")
+    return kind, Path(path)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     train = command_group(subparsers, "train", help="train networks")
     t = train.add_parser("spatial", help="train Spatial-RelNet from a teacher cache (resumable)",
@@ -70,6 +82,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--no-uniform", action="store_true", help="leave out the uniform-map reference")
     e.add_argument("--no-oracle", action="store_true",
                    help="leave out the oracle region and the annotators sprayed again (the ceilings)")
+    e.add_argument("--teacher-field", type=_teacher_field, action="append", metavar="KIND:PATH",
+                   help="also score a RelNet teacher's own field (KIND: implant, replace or paste; PATH: a RelNet "
+                   "checkpoint), as Spatial-RelNet would be taught; repeatable. About 2 s per reference and image: "
+                   "use --limit")
     e.add_argument("--limit", type=int, help="only the first N ground-truth images")
     e.add_argument("--seed", type=int, default=0, help="seed of the metric samples (default 0)")
     e.add_argument("--markdown", type=Path, help="write the tables (Markdown) to this file")
@@ -128,7 +144,9 @@ def _eval(args: argparse.Namespace) -> int:
 
     from assistant.dataset.format import Dataset
     from assistant.evaluation.spatial_eval import (ModelMaps, OracleGridMaps, OracleRegionMaps, ResprayMaps,
-                                                   UniformMaps, evaluate_spatial)
+                                                   TeacherFieldMaps, UniformMaps, evaluate_spatial)
+    from assistant.models.checkpoint import load_relnet
+    from assistant.models.hallucination import ImplantOp
     from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
     from assistant.models.spatial_weights import load_spatial_relnet
 
@@ -140,6 +158,14 @@ def _eval(args: argparse.Namespace) -> int:
         sources.append(ModelMaps(label, model))
         loaded.append({"label": label, "path": meta["path"], "step": meta.get("step"),
                        "loss": (meta.get("train") or {}).get("loss"), "cache": (meta.get("train") or {}).get("cache")})
+    for kind, path in args.teacher_field or []:
+        relnet, meta = load_relnet(path)
+        teacher, op = ("paste", ImplantOp.ADD) if kind == "paste" else \
+            ("implant", ImplantOp.REPLACE if kind == "replace" else ImplantOp.ADD)
+        label = f"Teacher field: {kind}, {path.parent.name or path.name} step {meta.get('step')}"
+        sources.append(TeacherFieldMaps(label, relnet, dataset, teacher, op))
+        loaded.append({"label": label, "path": str(path), "step": meta.get("step"), "teacher": teacher,
+                       "implant_op": op.value})
     if not args.no_uniform:
         sources.append(UniformMaps())
     if not args.no_oracle:

@@ -11,7 +11,8 @@ paste baseline are all such checkpoints), the uniform map (a floor), the oracle 
 (`OracleRegionMaps`: the scores the annotators sprayed into), that region on the teacher's grid
 (`OracleGridMaps`: a perfect teacher's field as training reads it), and the same annotators spraying once
 more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the ceiling a
-map that knew the annotators' habits could hope for). Every method sees the same random draws per
+map that knew the annotators' habits could hope for). `TeacherFieldMaps` scores a RelNet teacher's own
+field, before any Spatial-RelNet learns from it: what a teacher is worth, measured in minutes. Every method sees the same random draws per
 case (the generator is seeded by (seed, image, reference, relation)), so differences are the maps',
 not the dice's.
 """
@@ -29,7 +30,8 @@ from assistant.dataset.format import Dataset, ImageRecord
 from assistant.errors import DatasetError
 from assistant.evaluation.ground_truth import ImageGroundTruth, clarity_on_grid, respray
 from assistant.evaluation.spatial_metrics import Aggregate, compare
-from assistant.models.relnet import RelNetConfig
+from assistant.models.hallucination import ImplantOp
+from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.spatial_relnet import SpatialRelNet, predict_maps
 from assistant.relation import Relation
 from assistant.scene.relations import clarity
@@ -87,6 +89,35 @@ class OracleGridMaps:
         height, width = scores.shape[1:]
         return np.stack([cv2.resize(cell, (width, height), interpolation=cv2.INTER_LINEAR)
                          for cell in clarity_on_grid(scores, self.grid)])
+
+
+@dataclass
+class TeacherFieldMaps:
+    """A RelNet teacher's field for the reference, interpolated between cell centres as training reads it.
+
+    The field needs a subject to implant (or paste); the annotators sprayed for a small hypothetical
+    one, so the subject is the other visible object with the smallest box. An image with no other
+    object gets uniform maps. A diagnostic: it says how good the signal is that Spatial-RelNet would
+    learn from, without training it.
+    """
+
+    name: str
+    model: RelNet
+    dataset: Dataset
+    teacher: str = "implant"
+    implant_op: ImplantOp = ImplantOp.ADD
+
+    def maps(self, rgb, record, reference, truth):
+        from assistant.training.teacher_cache import pair_teacher
+
+        height, width = rgb.shape[:2]
+        others = [o for o in record.objects if o.name != reference]
+        if not others:
+            return np.ones((len(Relation), height, width), np.float32)
+        subject = min(others, key=lambda o: (o.box.width * o.box.height, o.name)).name
+        field = pair_teacher(self.model, self.dataset, record, reference, subject, self.teacher,
+                             implant_op=self.implant_op).field().numpy()
+        return np.stack([cv2.resize(cell, (width, height), interpolation=cv2.INTER_LINEAR) for cell in field])
 
 
 @dataclass

@@ -32,6 +32,12 @@ subject's true box, so it is a strong cue (the masks-only model reaches most of 
   really is, which tends to make the posterior field flat.
 - NONE: the subject mask channel is zero when computing M_o (RelNet never saw that in training).
 The subject's own pixels stay where they are in the image in every mode (we implant, never erase).
+
+Operation. `ImplantOp.ADD` (default) is the paper's summation M_o + M_s. `ImplantOp.REPLACE` is an
+ablation beyond the paper: the cells the slice covers take the slice's values instead,
+phi = M_o * (1 - C) + M_s with C the slice's footprint, as pasted pixels hide what was under
+them. Where the subject lands on the reference (in front of it, seen from an oblique camera), a
+sum holds both objects' features at once, twice as strong as any cell RelNet was trained on.
 """
 
 from __future__ import annotations
@@ -54,6 +60,13 @@ class MaskMode(str, Enum):
     NONE = "none"
 
 
+class ImplantOp(str, Enum):
+    """How the subject's slice enters the scene's feature map (see the module docstring)."""
+
+    ADD = "add"
+    REPLACE = "replace"
+
+
 def feature_cells(box: Box, feature_hw: tuple[int, int]) -> tuple[int, int, int, int]:
     """(row0, row1, col0, col1) of the stride-8 cells an input-resolution box covers."""
     hf, wf = feature_hw
@@ -73,8 +86,9 @@ def cut_slice(features: torch.Tensor, box: Box, slice_size: tuple[int, int] | No
     return s
 
 
-def implant(features: torch.Tensor, slices: torch.Tensor, sizes: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
-    """Batched phi(M_o, s, u, v) = M_o + M_s(u, v).
+def implant(features: torch.Tensor, slices: torch.Tensor, sizes: torch.Tensor, cells: torch.Tensor,
+            op: ImplantOp = ImplantOp.ADD) -> torch.Tensor:
+    """Batched phi(M_o, s, u, v) = M_o + M_s(u, v), or with `op=REPLACE` M_o * (1 - C) + M_s(u, v).
 
     features: (N, C, Hf, Wf) scene maps M_o (or (C, Hf, Wf), shared by all N implants)
     slices:   (N, C, hmax, wmax) slices, each in the top-left corner of its zero-padded block
@@ -101,10 +115,14 @@ def implant(features: torch.Tensor, slices: torch.Tensor, sizes: torch.Tensor, c
     padded = F.pad(slices, (0, 1, 0, 1))  # (N, C, hmax + 1, wmax + 1), last row/col zero
     batch = torch.arange(n)[:, None, None]
     m_s = padded.permute(0, 2, 3, 1)[batch, dj[:, :, None], dk[:, None, :]]  # (N, Hf, Wf, C)
-    return features + m_s.permute(0, 3, 1, 2)
+    m_s = m_s.permute(0, 3, 1, 2)
+    if ImplantOp(op) is ImplantOp.ADD:
+        return features + m_s
+    covered = (dj < hmax)[:, :, None] & (dk < wmax)[:, None, :]  # (N, Hf, Wf): the slice's footprint C
+    return torch.where(covered[:, None], m_s, features)
 
 
-def implant_one(features: torch.Tensor, s: torch.Tensor, u: int, v: int) -> torch.Tensor:
+def implant_one(features: torch.Tensor, s: torch.Tensor, u: int, v: int, op: ImplantOp = ImplantOp.ADD) -> torch.Tensor:
     """Reference (unbatched, loop-free-of-tricks) implant of one slice at cell (u, v), for tests."""
     out = features.clone()
     h, w = s.shape[-2:]
@@ -113,7 +131,10 @@ def implant_one(features: torch.Tensor, s: torch.Tensor, u: int, v: int) -> torc
     for j in range(h):
         for k in range(w):
             if 0 <= top + j < hf and 0 <= left + k < wf:
-                out[..., top + j, left + k] += s[..., j, k]
+                if ImplantOp(op) is ImplantOp.ADD:
+                    out[..., top + j, left + k] += s[..., j, k]
+                else:
+                    out[..., top + j, left + k] = s[..., j, k]
     return out
 
 
@@ -147,10 +168,11 @@ class Hallucinator:
 
     def __init__(self, model: RelNet, image_input: torch.Tensor, subject_box: Box,
                  mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None,
-                 batch: int = 96) -> None:
+                 batch: int = 96, op: ImplantOp = ImplantOp.ADD) -> None:
         self.model = model.eval()
         self.config = model.config
         self.mode = MaskMode(mask_mode)
+        self.op = ImplantOp(op)
         self.subject_box = subject_box
         self.batch = batch
         self.input = image_input
@@ -192,7 +214,7 @@ class Hallucinator:
         with torch.inference_mode():
             for start in range(0, cells.shape[0], self.batch):
                 chunk = cells[start:start + self.batch]
-                maps = implant(self._scene_maps(chunk), self.slice, torch.tensor([h, w]), chunk)
+                maps = implant(self._scene_maps(chunk), self.slice, torch.tensor([h, w]), chunk, self.op)
                 out.append(self.model.relation_posteriors(self.model.head(maps)))
         return torch.cat(out) if out else torch.zeros(0, 6)
 

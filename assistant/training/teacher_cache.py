@@ -8,7 +8,8 @@ RelNet's head (and, in the default FOLLOW mask mode, its stem) for every sample.
 Layout of a cache folder (format "assistant-teacher-cache/1"):
 
     manifest.json          format, checkpoint (path, step, config), teacher, mask mode, slice size,
-                           grid, dtype, the dataset folder, images done, complete flag
+                           implant operation, grid, dtype, the dataset folder, images done,
+                           complete flag
     fields/<image_id>.npz  fields (P, 6, Hf, Wf) in `dtype`, references (P,) and subjects (P,)
                            object names; pair p is "subject p implanted for reference p"
 
@@ -19,7 +20,8 @@ written atomically once all its pairs are done, so an interrupted build resumes 
 Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's features) or
 "paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
 subject mask always follows, and it has no slice). A manifest without the key predates the
-choice and means "implant". "oracle" is no RelNet at all but a diagnostic: the relation oracle's
+choice and means "implant"; one without "implant_op" means "add" (the paper's summation; "replace"
+is the ablation of `hallucination.ImplantOp`). "oracle" is no RelNet at all but a diagnostic: the relation oracle's
 clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give;
 "oracle_anywhere" the same at every pixel, not only on the seen free surface. They need no
 checkpoint, and their manifest's checkpoint and relnet are null.
@@ -42,7 +44,7 @@ from tqdm import tqdm
 from assistant.dataset.format import Dataset, read_versioned_manifest, write_json_atomic
 from assistant.errors import DatasetError, UsageError
 from assistant.models.checkpoint import load_relnet
-from assistant.models.hallucination import Hallucinator, MaskMode
+from assistant.models.hallucination import Hallucinator, ImplantOp, MaskMode
 from assistant.models.paste import Paster, subject_pixels
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.relnet_input import encode, input_boxes, resize_rgb
@@ -54,7 +56,7 @@ RELNET_TEACHERS = ("implant", "paste")
 ORACLE_TEACHERS = ("oracle", "oracle_anywhere")
 """Diagnostics, not RelNets: the oracle's field on the free surface, or at every pixel (`oracle_fields.py`)."""
 TEACHERS = RELNET_TEACHERS + ORACLE_TEACHERS
-_MANIFEST_DEFAULTS = {"teacher": "implant"}
+_MANIFEST_DEFAULTS = {"teacher": "implant", "implant_op": ImplantOp.ADD.value}
 """Values of manifest keys added after format /1 was fixed, for manifests written before them."""
 
 
@@ -72,6 +74,7 @@ class CacheRequest:
     threads: int = 2
     batch: int = 96
     teacher: str = "implant"
+    implant_op: ImplantOp = ImplantOp.ADD
 
 
 def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
@@ -84,18 +87,21 @@ def image_pairs(record, limit: int | None, seed: int) -> list[tuple[str, str]]:
     return pairs
 
 
-def check_teacher(teacher: str, mask_mode: MaskMode, slice_size: tuple[int, int] | None) -> None:
+def check_teacher(teacher: str, mask_mode: MaskMode, slice_size: tuple[int, int] | None,
+                  implant_op: ImplantOp = ImplantOp.ADD) -> None:
     """UsageError for an unknown teacher or implant-only settings given to another teacher."""
     if teacher not in TEACHERS:
         raise UsageError(f"teacher {teacher!r}: use one of {', '.join(TEACHERS)}")
-    if teacher != "implant" and (MaskMode(mask_mode) is not MaskMode.FOLLOW or slice_size is not None):
-        raise UsageError(f"--mask-mode and --slice-size belong to the implant teacher; the {teacher} teacher "
-                         "implants no features (leave them at their defaults)")
+    if teacher != "implant" and (MaskMode(mask_mode) is not MaskMode.FOLLOW or slice_size is not None
+                                 or ImplantOp(implant_op) is not ImplantOp.ADD):
+        raise UsageError(f"--mask-mode, --slice-size and --implant belong to the implant teacher; the {teacher} "
+                         "teacher implants no features (leave them at their defaults)")
 
 
 def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subject: str, teacher: str = "implant",
                  mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None, batch: int = 96,
-                 rgb: np.ndarray | None = None, segmentation: np.ndarray | None = None) -> Hallucinator | Paster:
+                 rgb: np.ndarray | None = None, segmentation: np.ndarray | None = None,
+                 implant_op: ImplantOp = ImplantOp.ADD) -> Hallucinator | Paster:
     """The posterior source of one (image, reference, subject): implant features or paste pixels.
 
     `rgb` (at input resolution) and `segmentation` may be passed in to share them across pairs.
@@ -111,20 +117,21 @@ def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subjec
         pixels = subject_pixels(segmentation, names.index(subject) + 1, subject_box, cfg)
         return Paster(model, rgb, pixels, subject_box, reference_box, batch=batch)
     x = encode(rgb, reference_box, subject_box, cfg)
-    return Hallucinator(model, x, subject_box, mask_mode, slice_size, batch=batch)
+    return Hallucinator(model, x, subject_box, mask_mode, slice_size, batch=batch, op=implant_op)
 
 
 def image_fields(model: RelNet, dataset: Dataset, record, pairs: list[tuple[str, str]], mask_mode: MaskMode,
-                 slice_size: tuple[int, int] | None, batch: int = 96, teacher: str = "implant") -> np.ndarray:
+                 slice_size: tuple[int, int] | None, batch: int = 96, teacher: str = "implant",
+                 implant_op: ImplantOp = ImplantOp.ADD) -> np.ndarray:
     """(P, 6, Hf, Wf) float32 fields of the given pairs of one image, from the implant or paste teacher."""
-    check_teacher(teacher, mask_mode, slice_size)
+    check_teacher(teacher, mask_mode, slice_size, implant_op)
     cfg = model.config
     rgb = resize_rgb(dataset.rgb(record.image_id), cfg)
     segmentation = dataset.segmentation(record.image_id) if teacher == "paste" else None
     out = []
     for reference, subject in pairs:
         out.append(pair_teacher(model, dataset, record, reference, subject, teacher, mask_mode, slice_size, batch,
-                                rgb=rgb, segmentation=segmentation).field().numpy())
+                                rgb=rgb, segmentation=segmentation, implant_op=implant_op).field().numpy())
     hf, wf = cfg.feature_size
     return np.stack(out) if out else np.zeros((0, 6, hf, wf), np.float32)
 
@@ -134,7 +141,7 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
     torch.set_num_threads(max(1, request.threads))
     if request.dtype not in ("float16", "float32"):
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
-    check_teacher(request.teacher, request.mask_mode, request.slice_size)
+    check_teacher(request.teacher, request.mask_mode, request.slice_size, request.implant_op)
     dataset = Dataset(request.data)
     if request.teacher in ORACLE_TEACHERS:
         if request.checkpoint is not None:
@@ -152,12 +159,13 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
 
         def fields_of(record, pairs):
             return image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
-                                request.teacher)
+                                request.teacher, request.implant_op)
     try:
         return _fill_cache(request, dataset, fields_of, {
             "format": CACHE_FORMAT, "checkpoint": checkpoint, "checkpoint_step": step, "relnet": relnet,
             "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
             "slice_size": list(request.slice_size) if request.slice_size else None,
+            "implant_op": ImplantOp(request.implant_op).value,
             "grid": list(grid), "dtype": request.dtype, "data": str(request.data),
             "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
         }, progress)
@@ -171,8 +179,8 @@ def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: di
     (out / "fields").mkdir(parents=True, exist_ok=True)
     old = _read_manifest(out)
     if old is not None:
-        keys = ("checkpoint", "checkpoint_step", "relnet", "teacher", "mask_mode", "slice_size", "dtype", "data",
-                "pairs_per_image", "seed")
+        keys = ("checkpoint", "checkpoint_step", "relnet", "teacher", "mask_mode", "slice_size", "implant_op", "dtype",
+                "data", "pairs_per_image", "seed")
         differ = [k for k in keys if old.get(k, _MANIFEST_DEFAULTS.get(k)) != manifest[k]]
         if differ:
             raise UsageError(f"{out} holds a teacher cache made with other settings ({', '.join(differ)}); "
@@ -223,6 +231,11 @@ class TeacherCache:
     def teacher(self) -> str:
         """"implant", "paste" or "oracle": which teacher computed the fields (older caches: implant)."""
         return self.manifest.get("teacher", _MANIFEST_DEFAULTS["teacher"])
+
+    @property
+    def implant_op(self) -> str:
+        """"add" or "replace": how an implant teacher combined the features (older caches: add)."""
+        return self.manifest.get("implant_op", _MANIFEST_DEFAULTS["implant_op"])
 
     def _image(self, image_id: str):
         if image_id not in self._loaded:
@@ -296,7 +309,7 @@ def benchmark_cache(request: CacheRequest, examples: int = 5, cells_per_example:
         teacher = pair_teacher(model, dataset, record, reference, subject, cache.teacher,
                                MaskMode(cache.manifest["mask_mode"]),
                                tuple(cache.manifest["slice_size"]) if cache.manifest["slice_size"] else None,
-                               batch=request.batch)
+                               batch=request.batch, implant_op=ImplantOp(cache.implant_op))
         live = teacher.posteriors(torch.from_numpy(cells)).numpy()
         live_s += time.perf_counter() - t0
         t0 = time.perf_counter()
