@@ -76,8 +76,21 @@ def test_replace_overwrites_the_covered_cells_with_the_slice(u, v):
     assert not torch.allclose(out, implant(m, s, torch.tensor([3, 2]), torch.tensor([[u, v]]))[0])
 
 
+def test_max_keeps_the_stronger_feature_on_the_footprint():
+    """MAX: on the footprint each value is max(scene, slice); off it nothing moves; a zero slice is a no-op."""
+    m = torch.rand(4, 6, 8)
+    s = torch.rand(4, 3, 2)
+    out = implant(m, s, torch.tensor([3, 2]), torch.tensor([[3, 2]]), ImplantOp.MAX)[0]
+    footprint = torch.zeros(6, 8, dtype=torch.bool)
+    footprint[1:4, 2:4] = True
+    assert torch.equal(out[:, ~footprint], m[:, ~footprint])
+    assert torch.equal(out[:, footprint], torch.maximum(m[:, 1:4, 2:4], s).reshape(4, -1))
+    assert torch.equal(out, implant_one(m, s, 3, 2, ImplantOp.MAX))
+    assert torch.equal(implant(m, torch.zeros(4, 3, 2), torch.tensor([3, 2]), torch.tensor([[3, 2]]), ImplantOp.MAX)[0], m)
+
+
 def test_batched_replace_with_padded_slices_equals_looped():
-    """Zero padding beyond a slice's true size must not erase scene cells when replacing."""
+    """Zero padding beyond a slice's true size must not erase scene cells when replacing (or taking the max)."""
     torch.manual_seed(4)
     maps = torch.randn(4, 4, 6, 8)
     sizes = torch.tensor([[1, 1], [3, 2], [2, 4], [3, 3]])
@@ -85,11 +98,12 @@ def test_batched_replace_with_padded_slices_equals_looped():
     for i, (h, w) in enumerate(sizes.tolist()):
         slices[i, :, :h, :w] = torch.randn(4, h, w)
     cells = torch.tensor([[0, 0], [7, 5], [4, 3], [2, 1]])
-    out = implant(maps, slices, sizes, cells, ImplantOp.REPLACE)
-    for i, (h, w) in enumerate(sizes.tolist()):
-        u, v = cells[i].tolist()
-        assert torch.equal(out[i], implant_one(maps[i], slices[i, :, :h, :w], u, v, ImplantOp.REPLACE))
-        assert int((out[i] != maps[i]).any(0).sum()) <= h * w
+    for op in (ImplantOp.REPLACE, ImplantOp.MAX):
+        out = implant(maps, slices, sizes, cells, op)
+        for i, (h, w) in enumerate(sizes.tolist()):
+            u, v = cells[i].tolist()
+            assert torch.equal(out[i], implant_one(maps[i], slices[i, :, :h, :w], u, v, op))
+            assert int((out[i] != maps[i]).any(0).sum()) <= h * w
 
 
 def test_implant_changes_only_expected_cells_before_layer3(model):

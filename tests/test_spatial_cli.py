@@ -126,15 +126,15 @@ def test_teacher_field_maps_are_the_smallest_subjects_field_upsampled(test_split
 def test_eval_spatial_scores_teacher_fields(test_split, tiny_relnet, capsys):
     code = main(["eval", "spatial", "--data", str(test_split), "--no-oracle", "--json", "--quiet", "--threads", "1",
                  "--teacher-field", f"implant:{tiny_relnet}", "--teacher-field", f"replace:{tiny_relnet}",
-                 "--teacher-field", f"paste:{tiny_relnet}"])
+                 "--teacher-field", f"max:{tiny_relnet}", "--teacher-field", f"paste:{tiny_relnet}"])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    names = [f"Teacher field: {kind}, {tiny_relnet.parent.name} step 7" for kind in ("implant", "replace", "paste")]
+    names = [f"Teacher field: {kind}, {tiny_relnet.parent.name} step 7" for kind in ("implant", "replace", "max", "paste")]
     assert set(names) <= set(report["results"])
     means = [report["results"][n]["mean"] for n in names]
     assert all(m["mode_px"] > 0 for m in means)
-    assert means[0] != means[1]  # replacing the covered cells is not summing into them
-    assert [m["implant_op"] for m in report["models"][1:]] == ["add", "replace", "add"]
+    assert means[0] != means[1] and means[0] != means[2]  # replacing or taking the max is not summing
+    assert [m["implant_op"] for m in report["models"][1:]] == ["add", "replace", "max", "add"]
 
 
 def test_eval_spatial_refuses_a_bad_teacher_field(test_split, tiny_relnet, capsys):

@@ -101,8 +101,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
     c.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
-                   help="add the subject's slice to the scene's features (the paper, default) or replace the cells it "
-                   "covers (an ablation: what pasted pixels do to the image); implant only")
+                   help="add the subject's slice to the scene's features (the paper, default), replace the cells it "
+                   "covers (what pasted pixels do to the image) or take the maximum (ablations); implant only")
     c.add_argument("--pairs-per-image", type=int, help="cache at most N (reference, subject) pairs per image")
     c.add_argument("--max-images", type=int, help="only the first N images")
     c.add_argument("--dtype", choices=("float16", "float32"), default="float16", help="stored precision")
@@ -130,7 +130,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="what the subject mask shows while hallucinating (default follow; implant only)")
     h.add_argument("--slice-size", type=_slice_size, help="resample the subject slice to HxW cells")
     h.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
-                   help="add the slice to the scene's features (the paper, default) or replace the cells it covers")
+                   help="add the slice to the scene's features (the paper, default), replace the cells it covers or "
+                   "take the maximum")
     h.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     h.add_argument("--json", action="store_true", help="print a JSON summary")
     h.set_defaults(handler=_hallucinate)

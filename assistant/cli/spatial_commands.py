@@ -28,8 +28,9 @@ def _labelled(text: str) -> tuple[str, Path]:
     return label, Path(path)
 
 
-TEACHER_FIELD_KINDS = ("implant", "replace", "paste")
-"""`eval spatial --teacher-field` kinds: the paper's summing implant, the replacing one, the paste baseline."""
+TEACHER_FIELD_KINDS = ("implant", "replace", "max", "paste")
+"""`eval spatial --teacher-field` kinds: the paper's summing implant, the replacing and the maximum one
+(`hallucination.ImplantOp`), the paste baseline."""
 
 
 def _teacher_field(text: str) -> tuple[str, Path]:
@@ -83,7 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--no-oracle", action="store_true",
                    help="leave out the oracle region and the annotators sprayed again (the ceilings)")
     e.add_argument("--teacher-field", type=_teacher_field, action="append", metavar="KIND:PATH",
-                   help="also score a RelNet teacher's own field (KIND: implant, replace or paste; PATH: a RelNet "
+                   help="also score a RelNet teacher's own field (KIND: implant, replace, max or paste; PATH: a RelNet "
                    "checkpoint), as Spatial-RelNet would be taught; repeatable. About 2 s per reference and image: "
                    "use --limit")
     e.add_argument("--limit", type=int, help="only the first N ground-truth images")
@@ -161,7 +162,7 @@ def _eval(args: argparse.Namespace) -> int:
     for kind, path in args.teacher_field or []:
         relnet, meta = load_relnet(path)
         teacher, op = ("paste", ImplantOp.ADD) if kind == "paste" else \
-            ("implant", ImplantOp.REPLACE if kind == "replace" else ImplantOp.ADD)
+            ("implant", ImplantOp.ADD if kind == "implant" else ImplantOp(kind))
         label = f"Teacher field: {kind}, {path.parent.name or path.name} step {meta.get('step')}"
         sources.append(TeacherFieldMaps(label, relnet, dataset, teacher, op))
         loaded.append({"label": label, "path": str(path), "step": meta.get("step"), "teacher": teacher,

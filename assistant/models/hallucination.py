@@ -33,11 +33,14 @@ subject's true box, so it is a strong cue (the masks-only model reaches most of 
 - NONE: the subject mask channel is zero when computing M_o (RelNet never saw that in training).
 The subject's own pixels stay where they are in the image in every mode (we implant, never erase).
 
-Operation. `ImplantOp.ADD` (default) is the paper's summation M_o + M_s. `ImplantOp.REPLACE` is an
-ablation beyond the paper: the cells the slice covers take the slice's values instead,
-phi = M_o * (1 - C) + M_s with C the slice's footprint, as pasted pixels hide what was under
-them. Where the subject lands on the reference (in front of it, seen from an oblique camera), a
-sum holds both objects' features at once, twice as strong as any cell RelNet was trained on.
+Operation. `ImplantOp.ADD` (default) is the paper's summation M_o + M_s. Two ablations beyond the
+paper change what happens where the slice lands on something (the reference, for "in front" from
+an oblique camera, "on top" and "inside"), since a sum there is up to twice as strong as any cell
+RelNet was trained on:
+- `REPLACE`: the covered cells take the slice's values, phi = M_o * (1 - C) + M_s with C the
+  slice's footprint, as pasted pixels hide what was under them (the reference's too);
+- `MAX`: the elementwise maximum, phi = max(M_o, M_s) on the footprint: both objects' features
+  stay, each at its own strength (layer2's output follows a ReLU, so both are >= 0).
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ class ImplantOp(str, Enum):
 
     ADD = "add"
     REPLACE = "replace"
+    MAX = "max"
 
 
 def feature_cells(box: Box, feature_hw: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -88,7 +92,7 @@ def cut_slice(features: torch.Tensor, box: Box, slice_size: tuple[int, int] | No
 
 def implant(features: torch.Tensor, slices: torch.Tensor, sizes: torch.Tensor, cells: torch.Tensor,
             op: ImplantOp = ImplantOp.ADD) -> torch.Tensor:
-    """Batched phi(M_o, s, u, v) = M_o + M_s(u, v), or with `op=REPLACE` M_o * (1 - C) + M_s(u, v).
+    """Batched phi(M_o, s, u, v) = M_o + M_s(u, v), or the REPLACE / MAX ablation (module docstring).
 
     features: (N, C, Hf, Wf) scene maps M_o (or (C, Hf, Wf), shared by all N implants)
     slices:   (N, C, hmax, wmax) slices, each in the top-left corner of its zero-padded block
@@ -119,7 +123,8 @@ def implant(features: torch.Tensor, slices: torch.Tensor, sizes: torch.Tensor, c
     if ImplantOp(op) is ImplantOp.ADD:
         return features + m_s
     covered = (dj < hmax)[:, :, None] & (dk < wmax)[:, None, :]  # (N, Hf, Wf): the slice's footprint C
-    return torch.where(covered[:, None], m_s, features)
+    inside = m_s if ImplantOp(op) is ImplantOp.REPLACE else torch.maximum(features, m_s)
+    return torch.where(covered[:, None], inside, features)
 
 
 def implant_one(features: torch.Tensor, s: torch.Tensor, u: int, v: int, op: ImplantOp = ImplantOp.ADD) -> torch.Tensor:
@@ -133,8 +138,10 @@ def implant_one(features: torch.Tensor, s: torch.Tensor, u: int, v: int, op: Imp
             if 0 <= top + j < hf and 0 <= left + k < wf:
                 if ImplantOp(op) is ImplantOp.ADD:
                     out[..., top + j, left + k] += s[..., j, k]
-                else:
+                elif ImplantOp(op) is ImplantOp.REPLACE:
                     out[..., top + j, left + k] = s[..., j, k]
+                else:
+                    out[..., top + j, left + k] = torch.maximum(out[..., top + j, left + k], s[..., j, k])
     return out
 
 
