@@ -146,9 +146,9 @@ def _eval(args: argparse.Namespace) -> int:
     from assistant.dataset.format import Dataset
     from assistant.evaluation.spatial_eval import (ModelMaps, OracleGridMaps, OracleRegionMaps, ResprayMaps,
                                                    TeacherFieldMaps, UniformMaps, evaluate_spatial)
+    from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
     from assistant.models.checkpoint import load_relnet
     from assistant.models.hallucination import ImplantOp
-    from assistant.evaluation.spatial_metrics import comparison_markdown, table_markdown
     from assistant.models.spatial_weights import load_spatial_relnet
 
     torch.set_num_threads(max(1, args.threads))

@@ -11,10 +11,10 @@ paste baseline are all such checkpoints), the uniform map (a floor), the oracle 
 (`OracleRegionMaps`: the scores the annotators sprayed into), that region on the teacher's grid
 (`OracleGridMaps`: a perfect teacher's field as training reads it), and the same annotators spraying once
 more with other dice (`ResprayMaps`: the ground truth's own test-retest agreement, the ceiling a
-map that knew the annotators' habits could hope for). `TeacherFieldMaps` scores a RelNet teacher's own
-field, before any Spatial-RelNet learns from it: what a teacher is worth, measured in minutes. Every method sees the same random draws per
-case (the generator is seeded by (seed, image, reference, relation)), so differences are the maps',
-not the dice's.
+map that knew the annotators' habits could hope for). `TeacherFieldMaps` scores a RelNet teacher's
+own field before any Spatial-RelNet learns from it: what a teacher is worth, in minutes. Every
+method sees the same random draws per case (the generator is seeded by (seed, image, reference,
+relation)), so differences are the maps', not the dice's.
 """
 
 from __future__ import annotations
