@@ -170,6 +170,15 @@ def test_paste_teacher_cache(tmp_path, tiny_set, checkpoint, model):
         build_teacher_cache(replace(request, out=tmp_path / "x", teacher="glue"), progress=False)
 
 
+def drop_manifest_key(folder: Path, key: str):
+    """Rewrite a cache manifest as a version from before `key` existed; returns the value it had."""
+    path = folder / "manifest.json"
+    manifest = json.loads(path.read_text())
+    value = manifest.pop(key)
+    path.write_text(json.dumps(manifest))
+    return value
+
+
 def test_a_manifest_without_teacher_means_implant(tmp_path, tiny_set, checkpoint):
     """Caches written before the teacher setting resume as implant caches and refuse paste."""
     from assistant.training.teacher_cache import CacheRequest, TeacherCache, build_teacher_cache
@@ -177,10 +186,7 @@ def test_a_manifest_without_teacher_means_implant(tmp_path, tiny_set, checkpoint
     request = CacheRequest(data=tiny_set, checkpoint=checkpoint, out=tmp_path / "old", pairs_per_image=1,
                            max_images=1, threads=1)
     build_teacher_cache(request, progress=False)
-    path = tmp_path / "old" / "manifest.json"
-    manifest = json.loads(path.read_text())
-    assert manifest.pop("teacher") == "implant"
-    path.write_text(json.dumps(manifest))
+    assert drop_manifest_key(tmp_path / "old", "teacher") == "implant"
     assert TeacherCache(tmp_path / "old").teacher == "implant"
     assert build_teacher_cache(request, progress=False)["images_resumed"] == 1
     with pytest.raises(UsageError, match="teacher"):
@@ -223,9 +229,6 @@ def test_replace_implant_cache_records_its_operation(tmp_path, tiny_set, checkpo
     # a manifest from before the setting resumes as a summing cache
     summed = replace(request, out=tmp_path / "old", implant_op=ImplantOp.ADD)
     build_teacher_cache(summed, progress=False)
-    path = tmp_path / "old" / "manifest.json"
-    manifest = json.loads(path.read_text())
-    assert manifest.pop("implant_op") == "add"
-    path.write_text(json.dumps(manifest))
+    assert drop_manifest_key(tmp_path / "old", "implant_op") == "add"
     assert TeacherCache(tmp_path / "old").implant_op == "add"
     assert build_teacher_cache(summed, progress=False)["images_resumed"] == 2
