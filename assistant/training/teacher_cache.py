@@ -21,7 +21,8 @@ Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's
 "paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
 subject mask always follows, and it has no slice). A manifest without the key predates the
 choice and means "implant"; one without "implant_op" means "add" (the paper's summation; "replace"
-is the ablation of `hallucination.ImplantOp`). "oracle" is no RelNet at all but a diagnostic: the relation oracle's
+and "max" are the ablations of `hallucination.ImplantOp`). "oracle" is no RelNet at all but a
+diagnostic: the relation oracle's
 clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give;
 "oracle_anywhere" the same at every pixel, not only on the seen free surface. They need no
 checkpoint, and their manifest's checkpoint and relnet are null.
@@ -234,7 +235,7 @@ class TeacherCache:
 
     @property
     def implant_op(self) -> str:
-        """"add" or "replace": how an implant teacher combined the features (older caches: add)."""
+        """"add", "replace" or "max": how an implant teacher combined the features (older caches: add)."""
         return self.manifest.get("implant_op", _MANIFEST_DEFAULTS["implant_op"])
 
     def _image(self, image_id: str):
