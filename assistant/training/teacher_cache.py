@@ -22,8 +22,8 @@ Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's
 subject mask always follows, and it has no slice). A manifest without the key predates the
 choice and means "implant"; one without "implant_op" means "add" (the paper's summation; "replace"
 and "max" are the ablations of `hallucination.ImplantOp`). "oracle" is no RelNet at all but a
-diagnostic: the relation oracle's
-clarity on the same grid (`oracle_fields.py`), the field a perfect graded RelNet would give;
+diagnostic: the relation oracle's clarity on the same grid (`oracle_fields.py`), the field a
+perfect graded RelNet would give;
 "oracle_anywhere" the same at every pixel, not only on the seen free surface. They need no
 checkpoint, and their manifest's checkpoint and relnet are null.
 
