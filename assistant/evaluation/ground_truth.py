@@ -25,6 +25,7 @@ import numpy as np
 from assistant.perception.projection import depth_image_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
+from assistant.scene.depth_sensor import valid_depth
 from assistant.scene.geometry import ObjectGeometry
 from assistant.scene.relations import OracleConfig, ViewerFrame, clarity, placement_scores
 
@@ -64,6 +65,7 @@ def placement_region(
     """Oracle scores (6, H, W) for setting a small subject down on each visible free-surface pixel."""
     points = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
     free = (observation.segmentation == table_body) | (observation.segmentation == reference_body)
+    free &= valid_depth(observation.depth)  # pixels without depth (a noisy sensor's holes) score 0
     scores = np.zeros((len(Relation),) + observation.depth.shape, np.float32)
     if free.any():
         scores[:, free] = placement_scores(points[free], reference, viewer, config=config)

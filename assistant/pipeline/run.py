@@ -34,7 +34,7 @@ from assistant.motion.robot import Robot
 from assistant.perception.boxes import Box, boxes_from_segmentation
 from assistant.pipeline.images import TrialImages, write_trial_images
 from assistant.pipeline.trial import StageTiming, Trial
-from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps
+from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps, UniformHeatmaps
 from assistant.placement.sampler import (
     NoPlacementError,
     PlacementCandidate,
@@ -45,6 +45,7 @@ from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.relations import ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec, parse_scene
+from assistant.scene.sensing import SensorSettings, sense, specular_bodies
 from assistant.scene.world import World
 from assistant.study.rating import rate_placement
 
@@ -59,7 +60,7 @@ class NothingReachableError(NoPlacementError):
     """Candidates exist, but the arm can reach none of them."""
 
 
-HEATMAP_CHOICES = ("auto", "model", "oracle")
+HEATMAP_CHOICES = ("auto", "model", "oracle", "uniform")
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,8 @@ class RunRequest:
     object (`check_home`: nothing moved, so they do not count as attempts)."""
     sampler: SamplerSettings = SamplerSettings()
     """How candidates are drawn from the map (`assistant.placement.sampler`)."""
+    sensor: SensorSettings = SensorSettings()
+    """The sensor model the assistant perceives through (`assistant.scene.sensing`), seeded by `seed`."""
 
 
 def default_scene() -> SceneSpec:
@@ -128,13 +131,15 @@ def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple
     """The heatmap provider for --heatmaps, with notes for the user.
 
     "model" is Spatial-RelNet (the shipped weights, or `weights`); "oracle" the relation oracle's
-    dense map (knows the 3-D scene: an upper bound); "auto" is the model when its weights load,
-    else the oracle, and says so.
+    dense map (knows the 3-D scene: an upper bound); "uniform" a flat map (what the sampler does
+    without a map); "auto" is the model when its weights load, else the oracle, and says so.
     """
     if kind not in HEATMAP_CHOICES:
         raise UsageError(f"--heatmaps {kind!r}: choose one of {', '.join(HEATMAP_CHOICES)}")
     if kind == "oracle":
         return OracleHeatmaps(world), []
+    if kind == "uniform":
+        return UniformHeatmaps(), []
     from assistant.placement.spatial_heatmaps import SpatialRelNetHeatmaps
 
     try:
@@ -182,7 +187,8 @@ def run_instruction(request: RunRequest) -> Trial:
         robot = robot_holding(world, profile, subject)
         stage("scene")
 
-        observation = world.render(request.scene.viewpoint)
+        truth = world.render(request.scene.viewpoint)  # the rater's; the assistant perceives `observation`
+        observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
         reference_box = seen_box(world, observation, instruction.reference, subject)
         stage("perception")
 
@@ -234,7 +240,7 @@ def run_instruction(request: RunRequest) -> Trial:
             stage("reach")  # the exact check of the candidates up to the next feasible one
         assert outcome is not None and chosen is not None
 
-        viewer = ViewerFrame.from_camera_pose(observation.world_T_camera)
+        viewer = ViewerFrame.from_camera_pose(truth.world_T_camera)
         verdict = judge(world.geometry(subject), world.geometry(instruction.reference), viewer)
         _, rotation = world.pose(subject)
         rating = rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
@@ -248,7 +254,7 @@ def run_instruction(request: RunRequest) -> Trial:
             instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
             pixel=chosen.pixel, target=chosen.point, attempts=tries, stages=tuple(stages),
             rating=rating, status=status, transcript=request.transcript,
-            final_position=outcome.final_position, notes=tuple(notes),
+            final_position=outcome.final_position, notes=tuple(notes), sensor=request.sensor.to_json(),
         )
         if request.out is not None:
             after = world.render(request.scene.viewpoint)

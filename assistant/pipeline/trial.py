@@ -47,6 +47,8 @@ class Trial:
     transcript: str | None = None
     final_position: tuple[float, float, float] | None = None
     notes: tuple[str, ...] = field(default_factory=tuple)
+    sensor: dict[str, str] | None = None
+    """The sensor model perceived through (`SensorSettings.to_json`); None: not recorded."""
 
     def with_rating(self, rating: Rating) -> "Trial":
         """The same trial judged by another rater (e.g. the person at the keyboard)."""
@@ -85,4 +87,5 @@ class Trial:
             "stages": [s.to_json() for s in self.stages],
             "seconds": round(self.seconds, 3),
             "notes": list(self.notes),
+            "sensor": self.sensor,
         }

@@ -1,7 +1,8 @@
 """Heatmap providers: where placing the subject would form each relation, per pixel.
 
-Two providers stand behind one interface: the oracle's dense map (an upper bound, and the
-placement source until Spatial-RelNet weights exist) and, later, Spatial-RelNet itself.
+Providers stand behind one interface: the oracle's dense map (an upper bound), Spatial-RelNet
+(`spatial_heatmaps`), and a flat map (`UniformHeatmaps`): the same sampler and masks with no
+knowledge of the relation, to measure what a map adds.
 """
 
 from __future__ import annotations
@@ -56,3 +57,17 @@ class OracleHeatmaps:
         scores = placement_region(observation, self.world.geometry(reference), self.world.objects[reference].body,
                                   self.world.table, viewer)
         return Heatmaps(clarity(scores), self.name)
+
+
+class UniformHeatmaps:
+    """A flat map: 1 at every pixel of every relation.
+
+    Sampling from it leaves only what the sampler adds on its own: the placement mask (free
+    surface, footprint, reach), the nearness weight and the reach of the words (`SamplerSettings`).
+    """
+
+    name = "uniform"
+
+    def predict(self, observation: Observation, reference: str, reference_box: Box) -> Heatmaps:
+        height, width = observation.rgb.shape[:2]
+        return Heatmaps(np.ones((len(Relation), height, width), np.float32), self.name)

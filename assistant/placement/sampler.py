@@ -21,6 +21,7 @@ from assistant.errors import AssistantError
 from assistant.perception.projection import depth_image_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
+from assistant.scene.depth_sensor import valid_depth
 from assistant.scene.geometry import signed_distance_to_polygon
 from assistant.scene.relations import OracleConfig
 from assistant.scene.world import World
@@ -131,6 +132,7 @@ def sample_candidates(
     `best_first=False` keeps the draw order (the comparison of `assistant eval sampling`).
     """
     allowed = mask.allowed if within is None else mask.allowed & within
+    allowed = allowed & np.isfinite(points).all(axis=-1)  # a pixel without depth cannot be lifted to a target
     weight = np.where(allowed, np.clip(heatmap, 0.0, None), 0.0) ** sharpness
     if near is not None:
         distance = np.hypot(points[..., 0] - near[0], points[..., 1] - near[1])
@@ -185,7 +187,7 @@ def draw_placements(world: World, observation: Observation, heatmap: np.ndarray,
     mask, points = placement_mask(world, observation, reference, relation, radius, reachable=reachable, held=held)
     near = within = None
     if settings.near_scale is not None:
-        seen = points[observation.segmentation == world.objects[reference].body]
+        seen = points[(observation.segmentation == world.objects[reference].body) & valid_depth(observation.depth)]
         footprint = SeenFootprint.of(seen)
         near = footprint.center if footprint is not None else None
         if relation not in (Relation.INSIDE, Relation.ON_TOP):

@@ -117,11 +117,13 @@ class Observation:
     rgb: np.ndarray
     """uint8 (H, W, 3)."""
     depth: np.ndarray
-    """float32 (H, W), metres along the optical axis."""
+    """float32 (H, W), metres along the optical axis; NaN where the sensor gives no depth (a rendered
+    frame has none; `assistant.scene.sensing` makes them: test with `depth_sensor.valid_depth`)."""
     segmentation: np.ndarray
     """int32 (H, W): PyBullet body id per pixel, -1 for background."""
     intrinsics: Intrinsics
     world_T_camera: np.ndarray
+    """The camera pose: the true one in a render, the believed one after `sensing.sense`."""
     viewpoint: Viewpoint
 
 

@@ -91,6 +91,9 @@ _BRIGHT = _palette("#d62828", "#1d70c8", "#2a9d4a", "#f4c20d", "#ef7d21", "#8a3f
 _PASTEL = _palette("#f2a6a6", "#a6c8f2", "#b8e6b0", "#f5e29a", "#e0c0f0", "#f0f0f0")
 _CERAMIC = _palette("#f4f4f0", "#e8d9c0", "#3a5a8c", "#9c2f2f", "#2f6f5a")
 _METAL = _palette("#b8bcc2", "#8d939a", "#c9a227", "#a83232")
+SPECULAR_FINISHES: tuple[RGBA, ...] = _METAL[:3]
+"""The bare-metal finishes (steel, dark steel, brass): shiny, so a structured-light depth sensor loses
+part of them (`assistant.scene.sensing.specular_bodies`); the red is painted."""
 
 CATALOG: dict[str, ObjectType] = {
     t.name: t
