@@ -3,6 +3,8 @@
     assistant run --text "place the mug to the right of the box"
     assistant run --wav recordings/pos_006.wav --seed 4 --out runs/one --json
     assistant run --mic --scene my_scene.json --robot ur5 --rate
+    assistant run --text "place the mug to the right of the box" --depth-noise kinect --camera-calibration-error typical
+    assistant eval placement --robot ur5 --heatmaps uniform --depth-noise kinect --json
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
+from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, UsageError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
@@ -38,6 +41,10 @@ from assistant.speech.audio import read_wav
 from assistant.speech.engines import ENGINES, describe_recognizer, make_recognizer
 from assistant.speech.understanding import understand
 from assistant.study.rating import ask_human_rating
+
+
+HEATMAP_HELP = ("placement maps: Spatial-RelNet (model), the relation oracle, uniform (a flat map through the same "
+                "sampler and masks), or auto (model when its weights exist)")
 
 
 class PlacementFailed(AssistantError):
@@ -62,12 +69,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
     scene.add_argument("--seed", type=int, help="a generated scene")
     run.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES), help=f"robot profile (default {DEFAULT_ROBOT})")
-    run.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES,
-                     help="placement maps: Spatial-RelNet (model), the relation oracle, or auto (model when its "
-                     "weights exist)")
+    run.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
     run.add_argument("--spatial-weights", type=Path, metavar="FILE",
                      help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
-    run.add_argument("--sample-seed", type=int, default=0, help="seed of the placement draw (default 0)")
+    run.add_argument("--sample-seed", type=int, default=0,
+                     help="seed of the placement draw and the sensor noise (default 0)")
+    add_sensor_arguments(run)
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
@@ -83,11 +90,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
     placements = evaluate.add_parser("placement", help="end-to-end place success per relation over seeded scenes")
     placements.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
-    placements.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    placements.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
     placements.add_argument("--spatial-weights", type=Path, metavar="FILE",
                             help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     placements.add_argument("--first-seed", type=int, default=0)
+    add_sensor_arguments(placements)
     placements.add_argument("--json", action="store_true")
     placements.set_defaults(handler=_eval_placement)
 
@@ -153,10 +161,11 @@ def _run(args: argparse.Namespace) -> int:
         spec, label = scene_from_seed(args.seed), f"seed {args.seed}"
     else:
         spec, label = default_scene(), "default"
+    sensor = sensor_from_args(args)
     instruction, transcript = _instruction(args, spec)
     trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
                                        spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
-                                       gui=args.gui))
+                                       gui=args.gui, sensor=sensor))
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
     for note in trial.notes:
@@ -176,11 +185,13 @@ def _eval_placement(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
     report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
-                                 spatial_weights=args.spatial_weights).to_json()
+                                 spatial_weights=args.spatial_weights, sensor=sensor_from_args(args)).to_json()
     if args.json:
         print_json(report)
         return 0
-    print(f"{report['robot']} with {report['heatmaps']} heatmaps: success {report['success']:.2f}, "
+    sensor = report["sensor"]
+    print(f"{report['robot']} with {report['heatmaps']} heatmaps (depth noise {sensor['depth_noise']}, calibration "
+          f"error {sensor['camera_calibration_error']}): success {report['success']:.2f}, "
           f"likert {report['likert']:.1f} over {report['trials']} tasks (median {report['median_seconds']:.1f} s)")
     print("| relation | trials | success | likert |\n|---|---|---|---|")
     for relation, row in report["per_relation"].items():

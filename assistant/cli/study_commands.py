@@ -2,6 +2,7 @@
 
     assistant study make --participants 11 --trials 20 --seed 2020 --out studies/paper.json
     assistant study replay studies/paper.json --out runs/paper --speech audio --heatmaps oracle
+    assistant study replay studies/paper.json --out runs/paper_kinect --depth-noise kinect
     assistant study report runs/paper              # table, failure breakdown, runs/paper/figure.png
     assistant study report runs/paper --json
 """
@@ -11,9 +12,11 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from assistant.cli.output import print_json
+from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
 from assistant.language.grammar import load_vocabulary
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
@@ -36,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     make.add_argument("--seed", type=int, default=0)
     make.add_argument("--gripper-width", type=float, default=0.08, help="metres (default 0.08)")
     make.add_argument("--out", type=Path, required=True, help="study file to write (JSON)")
+    add_sensor_arguments(make)  # written into the study file's `sensor`
     make.set_defaults(handler=_make)
 
     replay = commands.add_parser("replay", help="run every trial of a study file through the pipeline (resumable)")
@@ -44,7 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--speech", choices=SPEECH_MODES, default="text",
                         help="text: parse the phrasing; audio: synthesize it with espeak-ng and recognize it")
     replay.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
-    replay.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    replay.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES,
+                        help="placement maps: model, oracle, uniform (a flat map) or auto (default auto)")
+    add_sensor_arguments(replay, default_help="the study file's sensor, else none")
     replay.add_argument("--repeats", type=int, default=2, help="times a participant repeats a not-understood instruction")
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
@@ -62,8 +68,13 @@ def _make(args: argparse.Namespace) -> int:
     command = "assistant study make " + shlex.join(
         ["--participants", str(args.participants), "--trials", str(args.trials), "--seed", str(args.seed),
          "--out", str(args.out)])
+    sensor = sensor_from_args(args)
+    if not sensor.is_perfect:
+        command += " " + shlex.join(["--depth-noise", sensor.depth_noise,
+                                     "--camera-calibration-error", sensor.calibration.to_text()])
     study = make_study(MakeSettings(args.participants, args.trials, args.seed, args.gripper_width), load_vocabulary(),
                        command=command)
+    study = replace(study, sensor=sensor)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(study.to_text())
     counts: dict[str, int] = {}
@@ -79,7 +90,8 @@ def _replay(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
     model = find_acoustic_model(args.acoustic_model)  # $ASSISTANT_ACOUSTIC_MODEL too: recorded either way
     model = None if model is None else str(model.resolve())
-    settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats, model)
+    settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats, model,
+                              sensor=sensor_from_args(args, default=study.sensor))
     result = replay_study(study, args.out, settings, vocabulary,
                           recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary, acoustic_model=model),
                           progress=not args.json)

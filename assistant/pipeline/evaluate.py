@@ -22,6 +22,7 @@ from assistant.pipeline.run import RunRequest, run_instruction
 from assistant.relation import Relation
 from assistant.scene.generator import GeneratorConfig, SceneGenerator
 from assistant.scene.scene_file import SceneSpec
+from assistant.scene.sensing import SensorSettings
 
 
 def placement_task(seed: int, gripper_width: float = 0.08) -> tuple[Instruction, SceneSpec]:
@@ -61,6 +62,7 @@ class PlacementReport:
     robot: str
     heatmaps: str
     results: tuple[PlacementResult, ...]
+    sensor: SensorSettings = SensorSettings()
 
     def per_relation(self) -> dict[str, dict[str, float]]:
         grouped: dict[Relation, list[PlacementResult]] = defaultdict(list)
@@ -79,7 +81,7 @@ class PlacementReport:
         n = len(self.results)
         seconds = sorted(r.seconds for r in self.results)
         return {
-            "robot": self.robot, "heatmaps": self.heatmaps, "trials": n,
+            "robot": self.robot, "heatmaps": self.heatmaps, "sensor": self.sensor.to_json(), "trials": n,
             "success": sum(r.success for r in self.results) / n if n else float("nan"),
             "likert": float(np.mean([r.likert for r in self.results if r.likert is not None] or [np.nan])),
             "median_seconds": float(np.median(seconds)) if seconds else float("nan"),
@@ -91,19 +93,22 @@ class PlacementReport:
 
 
 def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int = 0, progress: bool = True,
-                        spatial_weights: Path | None = None) -> PlacementReport:
-    """Run `count` tasks (seeds first_seed...) through the whole pipeline and collect the outcomes."""
+                        spatial_weights: Path | None = None, sensor: SensorSettings = SensorSettings()) -> PlacementReport:
+    """Run `count` tasks (seeds first_seed...) through the whole pipeline and collect the outcomes.
+
+    Task `seed` seeds its placement draw and its sensor noise, so two sensor models meet the same scenes.
+    """
     results = []
     for seed in tqdm(range(first_seed, first_seed + count), desc=f"{robot} places", unit="task", disable=not progress):
         instruction, spec = placement_task(seed)
         started = time.perf_counter()
         try:
             trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps,
-                                               spatial_weights=spatial_weights, seed=seed))
+                                               spatial_weights=spatial_weights, seed=seed, sensor=sensor))
         except AssistantError as error:
             results.append(PlacementResult(seed, instruction.relation, False, None,
                                            f"{type(error).__name__}: {error}", time.perf_counter() - started))
             continue
         results.append(PlacementResult(seed, instruction.relation, trial.success, trial.rating.likert if trial.rating else None,
                                        trial.status, time.perf_counter() - started))
-    return PlacementReport(robot, heatmaps, tuple(results))
+    return PlacementReport(robot, heatmaps, tuple(results), sensor)

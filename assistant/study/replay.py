@@ -4,8 +4,9 @@
 
 Output folder:
 
-* `replay.json`: what is being replayed (study fingerprint, speech mode, robot, heatmaps); a
-  rerun with other settings on the same folder is refused instead of mixing two replays;
+* `replay.json`: what is being replayed (study fingerprint, speech mode, robot, heatmaps, and
+  the sensor model unless it is perfect); a rerun with other settings on the same folder is
+  refused instead of mixing two replays;
 * `study.json`: a copy of the study file;
 * `trials.jsonl`: the trial log (`assistant.study.log`), one record per finished trial;
 * `audio/`: with `--speech audio`, the synthesized WAVs (`P01_03_try0.wav`, ...).
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -51,6 +52,7 @@ from assistant.pipeline.run import (
     run_instruction,
 )
 from assistant.placement.sampler import NoPlacementError
+from assistant.scene.sensing import SensorSettings
 from assistant.speech.audio import read_wav
 from assistant.speech.errors import NoSpeechError, RejectedSpeechError
 from assistant.speech.recognizer import Recognizer
@@ -75,11 +77,15 @@ class ReplaySettings:
     """How often a participant repeats an instruction the assistant did not understand."""
     acoustic_model: str | None = None
     """An adapted PocketSphinx model (`assistant train asr`) for --speech audio; None: the wheel's."""
+    sensor: SensorSettings | None = None
+    """The sensor model every trial is perceived through; None: the study file's `sensor`."""
 
     def to_json(self) -> dict:
         settings = {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
         if self.acoustic_model is not None:  # absent otherwise, so earlier replays still resume
             settings["acoustic_model"] = self.acoustic_model
+        if self.sensor is not None and not self.sensor.is_perfect:  # likewise
+            settings["sensor"] = self.sensor.to_json()
         return settings
 
 
@@ -99,6 +105,8 @@ def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: 
         raise UsageError(f"--speech {settings.speech!r}: choose one of {', '.join(SPEECH_MODES)}")
     if not 0 <= settings.repeats <= len(REPEAT_SPEED_STEPS) - 1:
         raise UsageError(f"repeats must be 0..{len(REPEAT_SPEED_STEPS) - 1}")
+    if settings.sensor is None:
+        settings = replace(settings, sensor=study.sensor)
     out.mkdir(parents=True, exist_ok=True)
     _check_or_write_manifest(out, study, settings)
     recognizer = None
@@ -174,7 +182,7 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
     try:
         result = run_instruction(RunRequest(instruction, trial.scene, f"{participant.id} trial {trial.index}",
                                             robot=settings.robot, heatmaps=settings.heatmaps, seed=trial.seed,
-                                            transcript=transcript))
+                                            transcript=transcript, sensor=settings.sensor or SensorSettings()))
     except SceneMismatchError as error:
         return failed("scene", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except NoPlacementError as error:
@@ -184,12 +192,12 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
     stages = tuple(s.to_json() for s in result.stages)
     rating = result.rating
     return TrialRecord(
-        **base, heatmaps=result.heatmaps, heatmap_model=None if result.heatmaps == "oracle" else result.heatmaps,
+        **base, heatmaps=result.heatmaps, heatmap_model=None if result.heatmaps in ("oracle", "uniform") else result.heatmaps,
         success=result.success, likert=rating.likert if rating else None, rater=rating.rater if rating else "none",
         failure_stage=None if result.success else failure_stage_of(stages), seconds=time.perf_counter() - started,
         transcript=transcript, parsed=parsed, speech_tries=tries, pixel=result.pixel, target=result.target,
         stages=stages, message="; ".join(result.notes),
-        extra={"attempts": result.attempts, "score": rating.score if rating else None,
+        extra={"attempts": result.attempts, "score": rating.score if rating else None, "sensor": result.sensor,
                "final_position": list(result.final_position) if result.final_position else None},
     )
 

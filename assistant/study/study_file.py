@@ -6,6 +6,7 @@ Format "assistant-study/1":
 {
   "format": "assistant-study/1",
   "made_by": {"command": "assistant study make ...", "seed": 7, "gripper_width": 0.08},
+  "sensor": {"depth_noise": "kinect", "camera_calibration_error": "typical"},
   "participants": [
     {"id": "P01", "voice": {"name": "en-us+m3", "speed": 155, "pitch": 50},
      "trials": [
@@ -19,6 +20,9 @@ Format "assistant-study/1":
 
 * `voice` (optional): espeak-ng voice, speed (words per minute) and pitch (0..99) used when a
   replay synthesizes the participant's phrasing (`--speech audio`).
+* `sensor` (optional; absent in older files: a perfect sensor): the sensor model the assistant
+  perceives every trial through, spelled as `--depth-noise` and `--camera-calibration-error`
+  (`assistant.scene.sensing.SensorSettings`); each trial's `seed` seeds its noise.
 * each trial's `scene` is a scene file (see `assistant.scene.scene_file`) whose `held` is the
   subject; `seed` seeds the placement draw; `text` is how the participant phrased it.
 """
@@ -34,6 +38,7 @@ from typing import Any
 from assistant.errors import UsageError
 from assistant.relation import Relation
 from assistant.scene.scene_file import SceneSpec, parse_scene
+from assistant.scene.sensing import SensorSettings
 
 STUDY_FORMAT = "assistant-study/1"
 
@@ -85,9 +90,10 @@ class Participant:
 class Study:
     participants: tuple[Participant, ...]
     made_by: dict[str, Any]
+    sensor: SensorSettings = SensorSettings()
 
     def to_json(self) -> dict[str, Any]:
-        return {"format": STUDY_FORMAT, "made_by": self.made_by,
+        return {"format": STUDY_FORMAT, "made_by": self.made_by, "sensor": self.sensor.to_json(),
                 "participants": [p.to_json() for p in self.participants]}
 
     def to_text(self) -> str:
@@ -133,7 +139,11 @@ def parse_study(data: Any, where: str = "study file") -> Study:
         participants.append(Participant(pid, tuple(trials), voice))
     if not participants:
         raise StudyFileError(f"{where}: no participants")
-    return Study(tuple(participants), dict(data.get("made_by") or {}))
+    try:
+        sensor = SensorSettings.from_json(data.get("sensor"), where=f"{where}: sensor")
+    except UsageError as error:
+        raise StudyFileError(str(error)) from None
+    return Study(tuple(participants), dict(data.get("made_by") or {}), sensor)
 
 
 def load_study(path: Path) -> Study:

@@ -1,0 +1,32 @@
+"""The sensor options, one spelling and one meaning in every command that perceives a scene.
+
+    --depth-noise none|kinect                       the depth the assistant perceives (default none)
+    --camera-calibration-error none|typical|MM,DEG  the error of the camera pose it believes (default none)
+
+See `assistant.scene.sensing` and docs/depth_sensor.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from assistant.scene.camera_calibration import CalibrationError
+from assistant.scene.sensing import DEPTH_NOISE_CHOICES, SensorSettings
+
+
+def add_sensor_arguments(parser: argparse.ArgumentParser, default_help: str = "none") -> None:
+    """Add --depth-noise and --camera-calibration-error; `default_help` says what leaving them out means."""
+    parser.add_argument("--depth-noise", choices=DEPTH_NOISE_CHOICES, default=None,
+                        help="depth the assistant perceives: none (the perfect render) or kinect (Kinect v1 noise, "
+                        f"quantisation and missing pixels; docs/depth_sensor.md) (default {default_help})")
+    parser.add_argument("--camera-calibration-error", metavar="none|typical|MM,DEG", default=None,
+                        help="error of the camera pose the assistant believes: none, typical (4 mm, 0.3 degrees) or "
+                        f"MM,DEG, in random directions seeded like the run (default {default_help})")
+
+
+def sensor_from_args(args: argparse.Namespace, default: SensorSettings = SensorSettings()) -> SensorSettings:
+    """The SensorSettings the options ask for; an option left out keeps `default`'s part."""
+    noise = args.depth_noise if args.depth_noise is not None else default.depth_noise
+    calibration = (CalibrationError.parse(args.camera_calibration_error) if args.camera_calibration_error is not None
+                   else default.calibration)
+    return SensorSettings(noise, calibration)
