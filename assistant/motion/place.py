@@ -45,6 +45,7 @@ from assistant.motion.planning import (
     segment_is_free,
     world_obstacles,
 )
+from assistant.motion.planning_scene import PlanningScene
 from assistant.motion.robot import Robot
 from assistant.scene.bullet import p
 from assistant.scene.world import World
@@ -274,9 +275,21 @@ def way_home_after(robot: Robot, poses: PlacePoses, target_xyz: np.ndarray, sett
                                  resolution=settings.resolution)
 
 
+def collision_robot(robot: Robot, planning: PlanningScene | None) -> Robot:
+    """The robot whose links collision checks move: the planning scene's copy, synced to `robot`, or `robot`."""
+    if planning is None:
+        return robot
+    planning.sync(robot.configuration())
+    return planning.robot
+
+
 def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
-          settings: PlaceSettings = PlaceSettings()) -> PlaceOutcome:
-    """Place the held `object_name` with its bottom centre on `target_xyz`; see the module docstring."""
+          settings: PlaceSettings = PlaceSettings(), planning: PlanningScene | None = None) -> PlaceOutcome:
+    """Place the held `object_name` with its bottom centre on `target_xyz`; see the module docstring.
+
+    Collisions are checked in `planning` (the perceived planning scene) when given, else against
+    the physics world's exact bodies (the oracle's knowledge); the arm moves in `world` either way.
+    """
     if robot.world is not world:
         raise SimulationError("the robot stands in another world")
     if robot.held is None or robot.held.name != object_name:
@@ -285,6 +298,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
     target = tuple(float(v) for v in target_xyz)
     stages: list[StageOutcome] = []
     kin = robot.kinematics
+    checker = collision_robot(robot, planning)
 
     def done(yaw: float = math.nan) -> PlaceOutcome:
         return PlaceOutcome(object_name, target, tuple(stages), yaw=yaw)
@@ -294,18 +308,18 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
 
     # 1. IK
     started = time.perf_counter()
-    obstacles = world_obstacles(robot)
-    with robot.saved_state():
-        poses, status, message = place_poses(robot, np.array(target), yaw_hint, settings, obstacles)
+    obstacles = world_obstacles(checker)
+    with checker.saved_state():
+        poses, status, message = place_poses(checker, np.array(target), yaw_hint, settings, obstacles)
     stages.append(StageOutcome("ik", status, time.perf_counter() - started, message))
     if poses is None:
         return done()
 
     # 2. approach: plan (in another IK branch when there is no path to the first) and execute
     started = time.perf_counter()
-    with robot.saved_state():
+    with checker.saved_state():
         start = robot.configuration()
-        collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+        collision = get_collision_fn(checker, obstacles, margin=settings.margin, held_margin=settings.held_margin)
 
         def plan_to(goal: np.ndarray):
             return plan_joint_motion(start, goal, lower=kin.lower, upper=kin.upper, collision_fn=collision,
@@ -314,8 +328,8 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
 
         plan, branches = plan_to(poses.approach), 1
         if plan.status is MotionStatus.NO_PATH and settings.ik_branches > 1:
-            robot.set_configuration(start)  # the planner's collision checks moved it
-            others = other_branches(robot, poses, yaw_hint, settings, obstacles)
+            checker.set_configuration(start)  # the planner's collision checks moved it
+            others = other_branches(checker, poses, yaw_hint, settings, obstacles)
             extend = get_extend_fn(settings.resolution)
             others.sort(key=lambda other: not segment_is_free(start, other.approach, extend, collision))  # straight first
             for other in others[:settings.ik_branches - 1]:
@@ -330,7 +344,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
         return done(poses.yaw)
     if settings.check_home:
         started = time.perf_counter()
-        back = way_home_after(robot, poses, np.array(target), settings)
+        back = way_home_after(checker, poses, np.array(target), settings)
         message = "" if back.ok else f"no way home past the placed {object_name}: {back.message}"
         stages.append(StageOutcome("check_home", back.status, time.perf_counter() - started, message))
         if not back.ok:
@@ -352,6 +366,8 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
     started = time.perf_counter()
     released_body = robot.held.body
     robot.release()
+    if planning is not None:  # the planning scene's copy stays where it was let go: an obstacle from now on
+        planning.release(robot.configuration())
     # An object as wide as the open hand still touches the fingers; friction would carry it
     # back up with them. The fingers let go of it (no contacts) until the retreat is over.
     _gripper_contacts(robot, released_body, enabled=False)
@@ -369,8 +385,9 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
 
     # 6. home
     started = time.perf_counter()
-    with robot.saved_state():
-        collision = get_collision_fn(robot, world_obstacles(robot), margin=settings.margin)
+    checker = collision_robot(robot, planning)
+    with checker.saved_state():
+        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin)
         plan = plan_joint_motion(robot.configuration(), kin.home, lower=kin.lower, upper=kin.upper,
                                  collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
                                  resolution=settings.resolution)

@@ -146,7 +146,7 @@ def self_collision_pairs(robot: Robot, margin: float = 0.0) -> list[tuple[int, i
 def world_obstacles(robot: Robot, exclude: Sequence[str] = ()) -> list[int]:
     """Bodies the arm must not touch: the floor, the table and every object except the held one."""
     held = robot.held.name if robot.held is not None else None
-    bodies = [robot.world.floor, robot.world.table]
+    bodies = [body for body in (robot.world.floor, robot.world.table) if body >= 0]
     bodies += [h.body for name, h in robot.world.objects.items() if name != held and name not in exclude]
     return bodies
 

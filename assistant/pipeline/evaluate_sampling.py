@@ -27,6 +27,7 @@ from assistant.pipeline.run import (
     robot_holding,
     seen_box,
 )
+from assistant.pipeline.scene_knowledge import scene_model
 from assistant.placement.sampler import SamplerSettings, draw_placements, held_radius
 from assistant.relation import Relation
 from assistant.scene.relations import ViewerFrame, placement_scores
@@ -73,7 +74,7 @@ class SamplingReport:
 
 def evaluate_sampling(heatmaps: str, count: int, first_seed: int = 0, settings: SamplerSettings | None = None,
                       robot: str = "panda", spatial_weights: Path | None = None,
-                      progress: bool = True) -> SamplingReport:
+                      progress: bool = True, scene_knowledge: str = "perceived") -> SamplingReport:
     """Draw candidates for tasks first_seed..first_seed+count-1 and rate them where they lie."""
     settings = settings or SamplerSettings()
     profile = get_profile(robot)
@@ -86,19 +87,21 @@ def evaluate_sampling(heatmaps: str, count: int, first_seed: int = 0, settings: 
             arm = robot_holding(world, profile, subject)
             observation = world.render(spec.viewpoint)
             box = seen_box(world, observation, instruction.reference, subject)
+            scene = scene_model(world, observation, scene_knowledge, own_segments=(arm.body,))
             provider, _ = make_provider(heatmaps, world, spatial_weights)
             heatmap = provider.predict(observation, instruction.reference, box).of(instruction.relation)
             try:
-                candidates, _ = draw_placements(world, observation, heatmap, instruction.reference,
-                                                instruction.relation, subject, load_reach_map(arm.kinematics),
-                                                np.random.default_rng(seed), settings)
+                candidates, _ = draw_placements(scene, heatmap, instruction.reference, instruction.relation,
+                                                held_radius(world.objects[subject].extents), subject,
+                                                load_reach_map(arm.kinematics), np.random.default_rng(seed),
+                                                settings)
             except AssistantError:
                 results.append(SamplingResult(seed, instruction.relation, None, None, False))
                 continue
             points = np.array([c.point for c in candidates[:FALLBACKS]])
             scores = placement_scores(points, world.geometry(instruction.reference),
                                       ViewerFrame.from_camera_pose(observation.world_T_camera),
-                                      subject_radius=held_radius(world, subject),
+                                      subject_radius=held_radius(world.objects[subject].extents),
                                       subject_height=float(world.objects[subject].extents[2]))
             asked = scores[instruction.relation.channel]
             likerts = [likert_from_score(float(s), bool(s > 0.5)) for s in asked]

@@ -26,13 +26,16 @@ import numpy as np
 from assistant.errors import UsageError
 from assistant.language.context import SceneContext
 from assistant.language.instruction import Instruction
-from assistant.motion.place import PlaceSettings, place, place_poses
+from assistant.motion.place import PlaceSettings, collision_robot, place, place_poses
+from assistant.motion.planning_scene import HeldShape, PlanningScene
 from assistant.motion.planning import MotionStatus, world_obstacles
 from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
 from assistant.perception.boxes import Box, boxes_from_segmentation
+from assistant.perception.scene_model import CannotSeeError, PerceivedScene
 from assistant.pipeline.images import TrialImages, write_trial_images
+from assistant.pipeline.scene_knowledge import scene_model
 from assistant.pipeline.trial import StageTiming, Trial
 from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps, UniformHeatmaps
 from assistant.placement.sampler import (
@@ -40,6 +43,7 @@ from assistant.placement.sampler import (
     PlacementCandidate,
     SamplerSettings,
     draw_placements,
+    held_radius,
 )
 from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
@@ -86,6 +90,9 @@ class RunRequest:
     """How candidates are drawn from the map (`assistant.placement.sampler`)."""
     sensor: SensorSettings = SensorSettings()
     """The sensor model the assistant perceives through (`assistant.scene.sensing`), seeded by `seed`."""
+    scene_knowledge: str = "perceived"
+    """Where the decisions' scene model comes from: the camera ("perceived") or the simulator's exact
+    geometry ("oracle", an upper bound); see `assistant.pipeline.scene_knowledge`."""
 
 
 def default_scene() -> SceneSpec:
@@ -160,12 +167,23 @@ def robot_holding(world: World, profile: RobotProfile, subject: str) -> Robot:
 
 
 def seen_box(world: World, observation: Observation, reference: str, held: str) -> Box:
-    """The reference's box in the image, from segmentation; a SceneMismatchError when it is hidden."""
+    """The reference's box in the image, from segmentation; a CannotSeeError (exit 8) when it is hidden."""
     bodies = {name: handle.body for name, handle in world.objects.items() if name != held}
     visible = boxes_from_segmentation(observation.segmentation, bodies)
     if reference not in visible:
-        raise SceneMismatchError(f"the {reference} is hidden from the camera; move it or the camera")
+        raise CannotSeeError(reference)
     return visible[reference][0]
+
+
+def planning_scene_for(robot: Robot, scene: PerceivedScene, held: str) -> PlanningScene:
+    """The perceived planning scene: the robot's copy holding an exact copy of `held`, the rest from `scene`."""
+    planning = PlanningScene(robot.profile, HeldShape(held, robot.world.objects[held].otype))
+    try:
+        planning.update(scene, exclude=(held,))
+    except BaseException:
+        planning.close()
+        raise
+    return planning
 
 
 def run_instruction(request: RunRequest) -> Trial:
@@ -183,31 +201,41 @@ def run_instruction(request: RunRequest) -> Trial:
     subject = held_object_for(instruction, request.scene)
     profile = get_profile(request.robot)
     world = request.scene.build(gui=request.gui)
+    planning: PlanningScene | None = None
+    notes: list[str] = []
     try:
         robot = robot_holding(world, profile, subject)
         stage("scene")
 
         truth = world.render(request.scene.viewpoint)  # the rater's; the assistant perceives `observation`
         observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
+        scene = scene_model(world, observation, request.scene_knowledge, own_segments=(robot.body,))
+        scene.require(instruction.reference)  # "I cannot see the box from here" (exit 8), before the arm moves
         reference_box = seen_box(world, observation, instruction.reference, subject)
         stage("perception")
+        if request.scene_knowledge == "oracle":
+            notes.append("scene knowledge: oracle (the simulator's exact geometry, an upper bound)")
 
-        provider, notes = make_provider(request.heatmaps, world, request.spatial_weights)
+        provider, provider_notes = make_provider(request.heatmaps, world, request.spatial_weights)
+        notes.extend(provider_notes)
         heatmaps = provider.predict(observation, instruction.reference, reference_box)
         stage("heatmaps")
 
         reach = load_reach_map(robot.kinematics)
         rng = np.random.default_rng(request.seed)
         try:
-            candidates, mask = draw_placements(world, observation, heatmaps.of(instruction.relation),
-                                               instruction.reference, instruction.relation, subject, reach, rng,
-                                               request.sampler)
+            candidates, mask = draw_placements(scene, heatmaps.of(instruction.relation), instruction.reference,
+                                               instruction.relation, held_radius(world.objects[subject].extents),
+                                               subject, reach, rng, request.sampler)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
         stage("sampling")
 
         settings = PlaceSettings()
-        feasible = _feasible(robot, candidates, settings)
+        if request.scene_knowledge == "perceived":
+            planning = planning_scene_for(robot, scene, subject)
+            stage("planning_scene")
+        feasible = _feasible(robot, candidates, settings, planning)
         first = next(feasible, None)
         if first is None:
             stage("reach", MotionStatus.OUT_OF_REACH.value, "no drawn candidate is reachable without collision")
@@ -222,7 +250,7 @@ def run_instruction(request: RunRequest) -> Trial:
         while candidate is not None:
             tries += 1
             chosen = candidate
-            outcome = place(world, robot, subject, candidate.point, settings=settings)
+            outcome = place(world, robot, subject, candidate.point, settings=settings, planning=planning)
             for s in outcome.stages:
                 stages.append(StageTiming(s.stage, s.status.value, s.seconds, s.message))
             clock = time.perf_counter()
@@ -255,6 +283,7 @@ def run_instruction(request: RunRequest) -> Trial:
             pixel=chosen.pixel, target=chosen.point, attempts=tries, stages=tuple(stages),
             rating=rating, status=status, transcript=request.transcript,
             final_position=outcome.final_position, notes=tuple(notes), sensor=request.sensor.to_json(),
+            scene_knowledge=request.scene_knowledge,
         )
         if request.out is not None:
             after = world.render(request.scene.viewpoint)
@@ -263,6 +292,8 @@ def run_instruction(request: RunRequest) -> Trial:
                                                         after.rgb), trial)
         return trial
     finally:
+        if planning is not None:
+            planning.close()
         world.close()
 
 
@@ -270,12 +301,17 @@ def _phrase(instruction: Instruction) -> str:
     return f"{instruction.relation.phrase} the {instruction.reference}"
 
 
-def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings) -> Iterator[PlacementCandidate]:
-    """The candidates, in draw order, with collision-free place and approach poses (checked as asked for)."""
-    obstacles = world_obstacles(robot)
+def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings,
+              planning: PlanningScene | None = None) -> Iterator[PlacementCandidate]:
+    """The candidates, in draw order, with collision-free place and approach poses (checked as asked for).
+
+    Collisions are checked in `planning` when given (perceived knowledge), else in the physics world.
+    """
+    checker = collision_robot(robot, planning)
+    obstacles = world_obstacles(checker)
     for candidate in candidates:
-        with robot.saved_state():
-            poses, _, _ = place_poses(robot, np.asarray(candidate.point), None, settings, obstacles)
+        with checker.saved_state():
+            poses, _, _ = place_poses(checker, np.asarray(candidate.point), None, settings, obstacles)
         if poses is not None:
             yield candidate
 

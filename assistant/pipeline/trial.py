@@ -49,6 +49,8 @@ class Trial:
     notes: tuple[str, ...] = field(default_factory=tuple)
     sensor: dict[str, str] | None = None
     """The sensor model perceived through (`SensorSettings.to_json`); None: not recorded."""
+    scene_knowledge: str | None = None
+    """"perceived" (decided from the camera) or "oracle" (the simulator's exact geometry: an upper bound)."""
 
     def with_rating(self, rating: Rating) -> "Trial":
         """The same trial judged by another rater (e.g. the person at the keyboard)."""
@@ -88,4 +90,5 @@ class Trial:
             "seconds": round(self.seconds, 3),
             "notes": list(self.notes),
             "sensor": self.sensor,
+            "scene_knowledge": self.scene_knowledge,
         }

@@ -18,13 +18,11 @@ import cv2
 import numpy as np
 
 from assistant.errors import AssistantError
-from assistant.perception.projection import depth_image_to_world
+from assistant.perception.polygons import points_in_polygon_by
+from assistant.perception.scene_model import PerceivedScene
 from assistant.relation import Relation
-from assistant.scene.camera import Observation
-from assistant.scene.depth_sensor import valid_depth
 from assistant.scene.geometry import signed_distance_to_polygon
 from assistant.scene.relations import OracleConfig
-from assistant.scene.world import World
 
 NEAR_SCALE = 0.05
 """Metres: the nearness weight's scale (see `sample_candidates`); chosen on held-out tasks."""
@@ -62,8 +60,7 @@ class PlacementCandidate:
 
 
 def placement_mask(
-    world: World,
-    observation: Observation,
+    scene: PerceivedScene,
     reference: str,
     relation: Relation,
     held_radius: float,
@@ -71,30 +68,47 @@ def placement_mask(
     clearance: float = 0.01,
     held: str | None = None,
 ) -> tuple[PlacementMask, np.ndarray]:
-    """The placement mask and the world point (H, W, 3) under every pixel (`held` is no obstacle)."""
-    points = depth_image_to_world(observation.depth, observation.intrinsics, observation.world_T_camera)
-    seg = observation.segmentation
-    reference_body = world.objects[reference].body
+    """The placement mask and the world point (H, W, 3) under every pixel (`held` is no obstacle).
+
+    Everything comes from the `PerceivedScene` (the camera's model, or the oracle's exact
+    geometry when asked for as an upper bound): the free table surface; for on top the
+    reference's seen top and for inside the interior seen through its opening (the held
+    object's centre at least 0.6 of its radius inside their outline: the paper's robot failed on
+    the borders of small references); the clearance from every other object's conservative
+    footprint.
+    """
+    points = scene.points
+    shape = points.shape[:2]
+    target = scene.require(reference)
     stacked = relation in (Relation.ON_TOP, Relation.INSIDE)
-    surface = (seg == reference_body) if stacked else (seg == world.table)
+    surface = np.zeros(shape[0] * shape[1], bool)
+    outline = None
+    if relation is Relation.INSIDE and target.interior is not None:
+        surface[target.interior.pixels] = True
+        outline = target.interior.opening
+    elif stacked:
+        surface[target.top_pixels] = True
+        outline = target.top
+    else:
+        surface[:] = scene.table_pixels.reshape(-1)
+    surface &= np.isfinite(points.reshape(-1, 3)).all(axis=1)
 
     flat = points.reshape(-1, 3)[:, :2]
-    clear = np.ones(seg.size, bool)
-    candidates = surface.reshape(-1)
-    for name in world.objects:
-        if name == held:
-            continue
-        geometry = world.geometry(name)
-        distance = signed_distance_to_polygon(flat[candidates], geometry.footprint())
-        if name == reference and stacked:
-            outline = geometry.interior.footprint() if relation is Relation.INSIDE and geometry.interior else geometry.footprint()
-            inside_by = -signed_distance_to_polygon(flat[candidates], outline)
-            clear[np.flatnonzero(candidates)] &= inside_by >= held_radius * 0.6
-        else:
-            clear[np.flatnonzero(candidates)] &= distance >= held_radius + clearance
-    clear = clear.reshape(seg.shape)
+    clear = np.ones(surface.size, bool)
+    candidates = np.flatnonzero(surface)
+    if outline is not None:
+        clear[candidates] &= points_in_polygon_by(flat[candidates], outline) >= held_radius * 0.6
+    keep_off = held_radius + clearance
+    for obstacle in scene.obstacles(exclude=[name for name in (held, reference if stacked else None) if name]):
+        low, high = obstacle.footprint.min(axis=0) - keep_off, obstacle.footprint.max(axis=0) + keep_off
+        xy = flat[candidates]
+        near = np.flatnonzero(((xy >= low) & (xy <= high)).all(axis=1))
+        if len(near):
+            distance = signed_distance_to_polygon(xy[near], obstacle.footprint)
+            clear[candidates[near]] &= distance >= keep_off
+    surface, clear = surface.reshape(shape), clear.reshape(shape)
 
-    reach = np.ones(seg.shape, bool)
+    reach = np.ones(shape, bool)
     if reachable is not None:
         possible = surface & clear
         reach[:] = False
@@ -169,25 +183,24 @@ class SamplerSettings:
     best_first: bool = True
 
 
-def held_radius(world: World, held: str) -> float:
-    """Half the held object's larger horizontal extent: the clearance its footprint needs."""
-    extents = world.objects[held].extents
+def held_radius(extents: tuple[float, float, float]) -> float:
+    """Half the held object's larger horizontal extent (the robot knows what it holds): the clearance it needs."""
     return 0.5 * max(extents[0], extents[1])
 
 
-def draw_placements(world: World, observation: Observation, heatmap: np.ndarray, reference: str, relation: Relation,
+def draw_placements(scene: PerceivedScene, heatmap: np.ndarray, reference: str, relation: Relation, radius: float,
                     held: str, reachable: Reachability | None, rng: np.random.Generator,
                     settings: SamplerSettings = SamplerSettings()) -> tuple[list[PlacementCandidate], PlacementMask]:
-    """Candidates for placing the held object in `relation` to `reference`, and the mask they came from.
+    """Candidates for placing the held object (`radius`: `held_radius`) in `relation` to `reference`, and their mask.
 
-    The reference's position comes from the camera (depth + segmentation: `SeenFootprint`), not
-    from the scene, as it would on a real robot.
+    The reference's position, and so the reach of the words, comes from the scene model's points
+    of it (`SeenFootprint`: what the camera saw, not the conservative footprint), as it would on
+    a real robot.
     """
-    radius = held_radius(world, held)
-    mask, points = placement_mask(world, observation, reference, relation, radius, reachable=reachable, held=held)
+    mask, points = placement_mask(scene, reference, relation, radius, reachable=reachable, held=held)
     near = within = None
     if settings.near_scale is not None:
-        seen = points[(observation.segmentation == world.objects[reference].body) & valid_depth(observation.depth)]
+        seen = scene.require(reference).points
         footprint = SeenFootprint.of(seen)
         near = footprint.center if footprint is not None else None
         if relation not in (Relation.INSIDE, Relation.ON_TOP):

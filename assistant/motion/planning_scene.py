@@ -1,0 +1,226 @@
+"""The planning scene: a collision world built from the perceived scene, as MoveIt builds one from an octomap.
+
+    planning = PlanningScene(profile, held=HeldShape("mug", otype))   # its own PyBullet DIRECT client
+    planning.update(perceived_scene, exclude=("mug",))                  # obstacles from the frame
+    place(world, robot, "mug", target, planning=planning)               # checks collisions in it
+
+The physics world stays the truth that executes and is rated; the planner never looks at its
+bodies. The planning scene holds three kinds of geometry:
+
+- **the robot's own links, exact**: the same URDF, loaded into the planning client (`robot`, a
+  `Robot` standing in a `CollisionWorld`), set to the real arm's joint angles before each check;
+- **the held object, exact**: the robot knows what it was handed (its catalog type and size); it
+  hangs from the tool exactly as in the physics world (`Robot.hold` computes the same grasp);
+- **everything else, perceived**: the table as a slab under the seen part of the fitted plane;
+  each object as a convex prism, its conservative footprint extruded from the plane to its
+  height; containers as a floor slab up to the lowest interior point seen and one wall box per
+  edge of the opening, from the opening outwards to the footprint and up to the rim, so the
+  hand can reach in. The floor is the plane the robot stands on (its own mount, z = 0).
+
+Prisms, not voxels: one convex body per object keeps a collision check as cheap as the exact
+world's (one `getClosestPoints` per obstacle and link), and a prism of the conservative
+footprint covers what a voxel grid of the seen points would leave open behind the object.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from assistant.errors import SimulationError
+from assistant.motion.profiles import RobotProfile
+from assistant.motion.robot import Robot
+from assistant.perception.polygons import simplify_convex
+from assistant.perception.scene_model import PerceivedObject, PerceivedScene
+from assistant.scene.assets import body_extents, build_body
+from assistant.scene.bullet import p
+from assistant.scene.catalog import ObjectType
+from assistant.scene.world import ObjectHandle
+
+TABLE_THICKNESS = 0.04
+"""Metres of slab under the perceived table plane (the arm never goes below the top anyway)."""
+SIMPLIFY = 0.002
+"""Metres: outlines are simplified (inside the original hull) before they become shapes."""
+
+
+@dataclass(frozen=True)
+class HeldShape:
+    """The object in the gripper as the robot knows it: its name and (scaled) catalog type."""
+
+    name: str
+    otype: ObjectType
+
+
+@dataclass(frozen=True)
+class PlanningSceneReport:
+    """What one `update` built, and how long it took."""
+
+    obstacles: int
+    seconds: float
+
+
+class CollisionWorld:
+    """A PyBullet DIRECT client with what a `Robot` needs of a world: `client`, `objects`, `floor`, `table`.
+
+    `objects` holds the held object's exact copy and the perceived obstacles (as `ObjectHandle`s,
+    so `world_obstacles` lists them like the physics world's bodies).
+    """
+
+    def __init__(self) -> None:
+        self.client = p.connect(p.DIRECT)
+        if self.client < 0:
+            raise SimulationError("could not start a PyBullet client for the planning scene")
+        self.objects: dict[str, ObjectHandle] = {}
+        floor_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.client)
+        self.floor = p.createMultiBody(0, floor_shape, -1, [0, 0, 0], physicsClientId=self.client)
+        self.table = -1
+
+    def close(self) -> None:
+        if self.client >= 0:
+            p.disconnect(physicsClientId=self.client)
+            self.client = -1
+
+
+def _prism_vertices(outline: np.ndarray, bottom: float, top: float) -> list[list[float]]:
+    return [[float(x), float(y), float(z)] for z in (bottom, top) for x, y in outline]
+
+
+def _convex_body(client: int, outline: np.ndarray, bottom: float, top: float) -> int:
+    shape = p.createCollisionShape(p.GEOM_MESH, vertices=_prism_vertices(outline, bottom, top), physicsClientId=client)
+    return p.createMultiBody(0, shape, -1, [0, 0, 0], physicsClientId=client)
+
+
+def container_boxes(outer: np.ndarray, opening: np.ndarray, bottom: float, floor: float,
+                    rim: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Boxes (centre (3,), half extents (3,), yaw) that cover a container: its floor and its walls.
+
+    The floor is the outer outline's bounding rectangle up to `floor`. Each edge of the opening
+    gets a wall box from the edge outwards to the outer outline's support in that direction,
+    lengthened at both ends by the largest wall thickness, up to `rim`: together they cover
+    everything of the outer outline that lies outside the opening (a point outside the opening
+    lies beyond one of the edge lines, within the outline's support and within the thickness of
+    that edge's ends).
+    """
+    boxes = []
+    mid_floor = 0.5 * (bottom + floor)
+    centre, (w, h), angle = _min_area_rect(outer)
+    yaw = math.radians(angle)
+    boxes.append((np.array([centre[0], centre[1], mid_floor]), np.array([w / 2, h / 2, max(floor - bottom, 1e-3) / 2]),
+                  yaw))
+    edges = np.roll(opening, -1, axis=0) - opening
+    lengths = np.linalg.norm(edges, axis=1)
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1) / np.maximum(lengths, 1e-12)[:, None]  # outwards (CCW)
+    thickness = np.maximum((outer @ normals.T).max(axis=0) - (opening * normals).sum(axis=1), 0.0)
+    extra = float(thickness.max()) if len(thickness) else 0.0
+    mid_wall = 0.5 * (bottom + rim)
+    for a, edge, length, normal, t in zip(opening, edges, lengths, normals, thickness):
+        if length < 1e-6 or t <= 1e-4:
+            continue
+        middle = a + edge / 2 + normal * t / 2
+        boxes.append((np.array([middle[0], middle[1], mid_wall]),
+                      np.array([length / 2 + extra, t / 2, (rim - bottom) / 2]),
+                      math.atan2(edge[1], edge[0])))
+    return boxes
+
+
+def _min_area_rect(outline: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
+    import cv2
+
+    origin = outline.mean(axis=0)
+    (cx, cy), size, angle = cv2.minAreaRect((outline - origin).astype(np.float32))
+    return (float(cx + origin[0]), float(cy + origin[1])), (float(size[0]), float(size[1])), float(angle)
+
+
+def _compound_body(client: int, boxes: list[tuple[np.ndarray, np.ndarray, float]]) -> int:
+    shape = p.createCollisionShapeArray(
+        [p.GEOM_BOX] * len(boxes),
+        halfExtents=[b[1].tolist() for b in boxes],
+        collisionFramePositions=[b[0].tolist() for b in boxes],
+        collisionFrameOrientations=[p.getQuaternionFromEuler((0.0, 0.0, b[2])) for b in boxes],
+        physicsClientId=client,
+    )
+    return p.createMultiBody(0, shape, -1, [0, 0, 0], physicsClientId=client)
+
+
+def obstacle_body(client: int, scene: PerceivedScene, obstacle: PerceivedObject) -> int:
+    """One perceived object as a static collision body in `client` (see the module docstring)."""
+    outline = simplify_convex(obstacle.footprint, SIMPLIFY)
+    bottom = float(np.min(scene.plane.z_at(outline)))
+    top = bottom + max(obstacle.height, 0.005)
+    interior = obstacle.interior
+    if interior is not None and len(interior.opening) >= 3 and len(interior.pixels):
+        opening = simplify_convex(interior.opening, SIMPLIFY)
+        floor = min(max(interior.floor_z, bottom + 0.002), top)
+        return _compound_body(client, container_boxes(outline, opening, bottom, floor, top))
+    return _convex_body(client, outline, bottom, top)
+
+
+class PlanningScene:
+    """The robot's collision world (see the module docstring); call `close` when done (or use `with`)."""
+
+    def __init__(self, profile: RobotProfile, held: HeldShape | None = None) -> None:
+        self.world = CollisionWorld()
+        try:
+            self.robot = Robot(self.world, profile)  # type: ignore[arg-type]  # a CollisionWorld is world enough
+            if held is not None:
+                self._add_held(held)
+        except BaseException:
+            self.world.close()
+            raise
+        self._obstacles: list[int] = []
+
+    @property
+    def client(self) -> int:
+        return self.world.client
+
+    def _add_held(self, held: HeldShape) -> None:
+        tcp = self.robot.world_T_tcp()[:3, 3]
+        extents = body_extents(held.otype)
+        body = build_body(held.otype, (float(tcp[0]), float(tcp[1]), float(tcp[2]) - 0.2), (0, 0, 0, 1), self.client)
+        self.world.objects[held.name] = ObjectHandle(held.name, body, held.otype, held.otype.colors[0],
+                                                     tuple(float(e) for e in extents))
+        self.robot.hold(held.name)
+
+    def update(self, scene: PerceivedScene, exclude: tuple[str, ...] = ()) -> PlanningSceneReport:
+        """Replace the perceived obstacles with those of `scene` (objects in `exclude` are left out)."""
+        started = time.perf_counter()
+        for body in self._obstacles:
+            p.removeBody(body, physicsClientId=self.client)
+        held = self.robot.held.name if self.robot.held is not None else None
+        for name in [n for n in self.world.objects if n != held]:
+            del self.world.objects[name]
+        self._obstacles = []
+        if len(scene.table_outline) >= 3:
+            outline = simplify_convex(scene.table_outline, SIMPLIFY)
+            top = scene.plane.z_at(outline)
+            self.world.table = _convex_body(self.client, outline, float(top.min()) - TABLE_THICKNESS, float(top.max()))
+            self._obstacles.append(self.world.table)
+        for obstacle in scene.obstacles(exclude=exclude):
+            body = obstacle_body(self.client, scene, obstacle)
+            self._obstacles.append(body)
+            size = obstacle.footprint.max(axis=0) - obstacle.footprint.min(axis=0)
+            self.world.objects[obstacle.name] = ObjectHandle(obstacle.name, body, ObjectType(obstacle.name, "box", (
+                float(size[0]), float(size[1]), float(obstacle.height))), (0.5, 0.5, 0.5, 1.0),
+                (float(size[0]), float(size[1]), float(obstacle.height)))
+        return PlanningSceneReport(len(self._obstacles), time.perf_counter() - started)
+
+    def sync(self, q: np.ndarray) -> None:
+        """Put the planning robot (and the held copy) at the real arm's joint angles."""
+        self.robot.set_configuration(q)
+
+    def release(self, q: np.ndarray) -> None:
+        """The real arm let go at `q`: the held copy stays where it was let go, an obstacle from now on."""
+        self.sync(q)
+        self.robot.release()
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> "PlanningScene":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
