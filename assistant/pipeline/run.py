@@ -48,10 +48,10 @@ from assistant.placement.sampler import (
 from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.relations import ViewerFrame, judge
-from assistant.scene.scene_file import SceneSpec, parse_scene
+from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings, sense, specular_bodies
 from assistant.scene.world import World
-from assistant.study.rating import rate_placement
+from assistant.study.rating import find_disturbances, rate_placement, with_disturbances
 
 
 class SceneMismatchError(UsageError):
@@ -65,6 +65,8 @@ class NothingReachableError(NoPlacementError):
 
 
 HEATMAP_CHOICES = ("auto", "model", "oracle", "uniform")
+DISTURBED = "disturbed"
+"""Trial status (and the "disturbance" stage's) when the place knocked another object about."""
 
 
 @dataclass(frozen=True)
@@ -198,12 +200,14 @@ def run_instruction(request: RunRequest) -> Trial:
         stages.append(StageTiming(name, status, now - clock, message))
         clock = now
 
+    check_robot_clearance(request.scene, request.scene_label)
     subject = held_object_for(instruction, request.scene)
     profile = get_profile(request.robot)
     world = request.scene.build(gui=request.gui)
     planning: PlanningScene | None = None
     notes: list[str] = []
     try:
+        before = {name: world.pose(name) for name in world.objects}  # settled, before the robot is set up
         robot = robot_holding(world, profile, subject)
         stage("scene")
 
@@ -273,11 +277,17 @@ def run_instruction(request: RunRequest) -> Trial:
         _, rotation = world.pose(subject)
         rating = rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
         stage("rating")
+        disturbed = find_disturbances(before, {name: world.pose(name) for name in before},
+                                      {name: world.geometry(name).z_min for name in before},
+                                      frozenset(n for n in before if CATALOG[n].shape == "sphere"))
+        rating = with_disturbances(rating, disturbed)
+        if disturbed:
+            stage("disturbance", DISTURBED, "; ".join(d.describe() for d in disturbed))
 
         if not outcome.success:
             rating, status = _failed_rating(rating), outcome.status.value
         else:
-            status = "ok" if rating.success else "wrong_relation"
+            status = DISTURBED if disturbed else "ok" if rating.success else "wrong_relation"
         trial = Trial(
             instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
             pixel=chosen.pixel, target=chosen.point, attempts=tries, stages=tuple(stages),
