@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from assistant.perception.boxes import boxes_from_segmentation
+from assistant.pipeline.scene_knowledge import scene_model
 from assistant.placement.heatmaps import OracleHeatmaps
 from assistant.placement.sampler import NoPlacementError, placement_mask, sample_candidates
 from assistant.relation import Relation
@@ -29,13 +30,30 @@ def scene():
     world.close()
 
 
+@pytest.fixture(scope="module")
+def perceived(scene):
+    """The scene as the camera's model holds it (the default knowledge of the sampler)."""
+    world, observation, _ = scene
+    return scene_model(world, observation, "perceived")
+
+
+@pytest.fixture(scope="module")
+def knowledge(scene, perceived):
+    """`knowledge(kind)`: the perceived model, or the oracle's exact geometry in the same type."""
+    world, observation, _ = scene
+    models = {"perceived": perceived, "oracle": scene_model(world, observation, "oracle")}
+    return models.__getitem__
+
+
+@pytest.mark.parametrize("kind", ["perceived", "oracle"])
 @pytest.mark.parametrize("relation", list(Relation))
-def test_candidates_form_the_relation_and_are_free(scene, relation):
-    """Every drawn candidate, with a small object set down there, forms the relation and touches nothing else."""
+def test_candidates_form_the_relation_and_are_free(scene, knowledge, relation, kind):
+    """Every drawn candidate, with a small object set down there, forms the relation and touches nothing else,
+    with the perceived scene model as with the exact geometry."""
     world, observation, boxes = scene
     reference = "bowl" if relation is Relation.INSIDE else "book"
     heatmaps = OracleHeatmaps(world).predict(observation, reference, boxes[reference][0])
-    mask, points = placement_mask(world, observation, reference, relation, held_radius=0.025)
+    mask, points = placement_mask(knowledge(kind), reference, relation, held_radius=0.025)
     candidates = sample_candidates(heatmaps.of(relation), mask, points, np.random.default_rng(0), count=8)
     assert len(candidates) == 8
     assert len({c.pixel for c in candidates}) == 8
@@ -49,42 +67,42 @@ def test_candidates_form_the_relation_and_are_free(scene, relation):
                 assert polygon_gap(subject.footprint(), world.geometry(other).footprint()) > 0.0
 
 
-def test_inside_a_non_container_is_refused_with_the_reason(scene):
+def test_inside_a_non_container_is_refused_with_the_reason(scene, perceived):
     """Asking for "inside the book" raises NoPlacementError that says the map is empty."""
     world, observation, boxes = scene
     heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
-    mask, points = placement_mask(world, observation, "book", Relation.INSIDE, held_radius=0.025)
+    mask, points = placement_mask(perceived, "book", Relation.INSIDE, held_radius=0.025)
     with pytest.raises(NoPlacementError, match="no support anywhere"):
         sample_candidates(heatmaps.of(Relation.INSIDE), mask, points, np.random.default_rng(0))
 
 
-def test_reachability_limits_the_candidates(scene):
+def test_reachability_limits_the_candidates(scene, perceived):
     """With a reach limit in x, no candidate lies beyond it; with no reach at all, the error says so."""
     world, observation, boxes = scene
     heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
-    mask, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025,
+    mask, points = placement_mask(perceived, "book", Relation.LEFT, held_radius=0.025,
                                   reachable=lambda p: p[:, 0] < 0.5)
     for candidate in sample_candidates(heatmaps.of(Relation.LEFT), mask, points, np.random.default_rng(1)):
         assert candidate.point[0] < 0.5
-    nothing, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025,
+    nothing, points = placement_mask(perceived, "book", Relation.LEFT, held_radius=0.025,
                                      reachable=lambda p: np.zeros(len(p), bool))
     with pytest.raises(NoPlacementError, match="out of the arm's reach"):
         sample_candidates(heatmaps.of(Relation.LEFT), nothing, points, np.random.default_rng(1))
 
 
-def test_too_large_an_object_does_not_fit_on_a_small_top(scene):
+def test_too_large_an_object_does_not_fit_on_a_small_top(scene, perceived):
     """A held object wider than the can's top cannot go on top of the can."""
     world, observation, boxes = scene
     heatmaps = OracleHeatmaps(world).predict(observation, "can", boxes["can"][0])
-    mask, points = placement_mask(world, observation, "can", Relation.ON_TOP, held_radius=0.08)
+    mask, points = placement_mask(perceived, "can", Relation.ON_TOP, held_radius=0.08)
     with pytest.raises(NoPlacementError, match="does not fit"):
         sample_candidates(heatmaps.of(Relation.ON_TOP), mask, points, np.random.default_rng(0))
 
 
-def test_the_nearness_prior_keeps_candidates_beside_the_reference(scene):
+def test_the_nearness_prior_keeps_candidates_beside_the_reference(scene, perceived):
     """With a flat "left" map, candidates drawn with `near` lie closer to the reference than without."""
     world, observation, boxes = scene
-    mask, points = placement_mask(world, observation, "book", Relation.LEFT, held_radius=0.025)
+    mask, points = placement_mask(perceived, "book", Relation.LEFT, held_radius=0.025)
     flat = np.where(mask.allowed, 1.0, 0.0)
     centre = tuple(world.geometry("book").box.center[:2])
 
@@ -108,11 +126,11 @@ def test_beside_reference_keeps_points_within_the_gap_of_the_seen_footprint():
     assert beside_reference(points, square[:2], 0.35, 0.05).all()  # too little seen: no limit
 
 
-def test_candidates_come_back_most_likely_first(scene):
+def test_candidates_come_back_most_likely_first(scene, perceived):
     """The arm tries the clearest drawn spot first: probabilities never increase along the list."""
     world, observation, boxes = scene
     heatmaps = OracleHeatmaps(world).predict(observation, "book", boxes["book"][0])
-    mask, points = placement_mask(world, observation, "book", Relation.RIGHT, held_radius=0.025)
+    mask, points = placement_mask(perceived, "book", Relation.RIGHT, held_radius=0.025)
     found = sample_candidates(heatmaps.of(Relation.RIGHT), mask, points, np.random.default_rng(5), count=20)
     probabilities = [c.probability for c in found]
     assert len(found) == 20 and probabilities == sorted(probabilities, reverse=True)

@@ -27,6 +27,7 @@ from assistant.motion.benchmark import bench_plan
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
 from assistant.pipeline.evaluate import evaluate_placements, placement_task
 from assistant.pipeline.evaluate_sampling import evaluate_sampling
+from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.pipeline.run import (
     HEATMAP_CHOICES,
     RunRequest,
@@ -75,6 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--sample-seed", type=int, default=0,
                      help="seed of the placement draw and the sensor noise (default 0)")
     add_sensor_arguments(run)
+    add_scene_knowledge_argument(run)
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
@@ -96,6 +98,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     placements.add_argument("--first-seed", type=int, default=0)
     add_sensor_arguments(placements)
+    add_scene_knowledge_argument(placements)
     placements.add_argument("--json", action="store_true")
     placements.set_defaults(handler=_eval_placement)
 
@@ -117,6 +120,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           help=f"metres of the nearness weight (default {defaults.near_scale})")
     sampling.add_argument("--no-nearness", action="store_true", help="the map alone: no nearness weight, no 35 cm limit")
     sampling.add_argument("--draw-order", action="store_true", help="hand candidates on in draw order, not best first")
+    add_scene_knowledge_argument(sampling)
     sampling.add_argument("--json", action="store_true")
     sampling.set_defaults(handler=_eval_sampling)
 
@@ -128,6 +132,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--json", action="store_true")
     plan.set_defaults(handler=_bench_plan)
+
+
+def add_scene_knowledge_argument(parser: argparse.ArgumentParser) -> None:
+    """`--scene-knowledge`: what the decisions know of the scene (one meaning on every command)."""
+    parser.add_argument("--scene-knowledge", default="perceived", choices=SCENE_KNOWLEDGE_CHOICES,
+                        help="perceived (default): decide from the camera's scene model and plan in a collision "
+                        "world built from it; oracle: the simulator's exact geometry, an upper bound only")
 
 
 def _instruction(args: argparse.Namespace, spec: SceneSpec):
@@ -165,7 +176,7 @@ def _run(args: argparse.Namespace) -> int:
     instruction, transcript = _instruction(args, spec)
     trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
                                        spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
-                                       gui=args.gui, sensor=sensor))
+                                       gui=args.gui, sensor=sensor, scene_knowledge=args.scene_knowledge))
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
     for note in trial.notes:
@@ -185,13 +196,15 @@ def _eval_placement(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
     report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
-                                 spatial_weights=args.spatial_weights, sensor=sensor_from_args(args)).to_json()
+                                 spatial_weights=args.spatial_weights, sensor=sensor_from_args(args),
+                                 scene_knowledge=args.scene_knowledge).to_json()
     if args.json:
         print_json(report)
         return 0
     sensor = report["sensor"]
-    print(f"{report['robot']} with {report['heatmaps']} heatmaps (depth noise {sensor['depth_noise']}, calibration "
-          f"error {sensor['camera_calibration_error']}): success {report['success']:.2f}, "
+    print(f"{report['robot']} with {report['heatmaps']} heatmaps, {report['scene_knowledge']} scene knowledge "
+          f"(depth noise {sensor['depth_noise']}, calibration error {sensor['camera_calibration_error']}): "
+          f"success {report['success']:.2f}, "
           f"likert {report['likert']:.1f} over {report['trials']} tasks (median {report['median_seconds']:.1f} s)")
     print("| relation | trials | success | likert |\n|---|---|---|---|")
     for relation, row in report["per_relation"].items():
@@ -209,7 +222,8 @@ def _eval_sampling(args: argparse.Namespace) -> int:
     settings = replace(SamplerSettings(), sharpness=args.sharpness, best_first=not args.draw_order,
                        near_scale=None if args.no_nearness else args.near_scale)
     report = evaluate_sampling(args.heatmaps, args.scenes, args.first_seed, settings, robot=args.robot,
-                               spatial_weights=args.spatial_weights, progress=not args.json).to_json()
+                               spatial_weights=args.spatial_weights, progress=not args.json,
+                               scene_knowledge=args.scene_knowledge).to_json()
     if args.json:
         print_json(report)
         return 0

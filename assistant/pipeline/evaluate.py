@@ -63,6 +63,8 @@ class PlacementReport:
     heatmaps: str
     results: tuple[PlacementResult, ...]
     sensor: SensorSettings = SensorSettings()
+    scene_knowledge: str = "perceived"
+    """"perceived" or "oracle" (the simulator's exact geometry: an upper bound)."""
 
     def per_relation(self) -> dict[str, dict[str, float]]:
         grouped: dict[Relation, list[PlacementResult]] = defaultdict(list)
@@ -81,7 +83,8 @@ class PlacementReport:
         n = len(self.results)
         seconds = sorted(r.seconds for r in self.results)
         return {
-            "robot": self.robot, "heatmaps": self.heatmaps, "sensor": self.sensor.to_json(), "trials": n,
+            "robot": self.robot, "heatmaps": self.heatmaps, "sensor": self.sensor.to_json(),
+            "scene_knowledge": self.scene_knowledge, "trials": n,
             "success": sum(r.success for r in self.results) / n if n else float("nan"),
             "likert": float(np.mean([r.likert for r in self.results if r.likert is not None] or [np.nan])),
             "median_seconds": float(np.median(seconds)) if seconds else float("nan"),
@@ -93,7 +96,8 @@ class PlacementReport:
 
 
 def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int = 0, progress: bool = True,
-                        spatial_weights: Path | None = None, sensor: SensorSettings = SensorSettings()) -> PlacementReport:
+                        spatial_weights: Path | None = None, sensor: SensorSettings = SensorSettings(),
+                        scene_knowledge: str = "perceived") -> PlacementReport:
     """Run `count` tasks (seeds first_seed...) through the whole pipeline and collect the outcomes.
 
     Task `seed` seeds its placement draw and its sensor noise, so two sensor models meet the same scenes.
@@ -104,11 +108,12 @@ def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int =
         started = time.perf_counter()
         try:
             trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps,
-                                               spatial_weights=spatial_weights, seed=seed, sensor=sensor))
+                                               spatial_weights=spatial_weights, seed=seed, sensor=sensor,
+                                               scene_knowledge=scene_knowledge))
         except AssistantError as error:
             results.append(PlacementResult(seed, instruction.relation, False, None,
                                            f"{type(error).__name__}: {error}", time.perf_counter() - started))
             continue
         results.append(PlacementResult(seed, instruction.relation, trial.success, trial.rating.likert if trial.rating else None,
                                        trial.status, time.perf_counter() - started))
-    return PlacementReport(robot, heatmaps, tuple(results), sensor)
+    return PlacementReport(robot, heatmaps, tuple(results), sensor, scene_knowledge)
