@@ -11,7 +11,8 @@ from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings, Viewpoint, named_viewpoints
 from assistant.scene.catalog import CATALOG
 from assistant.scene.relations import ViewerFrame, judge
-from assistant.scene.scene_file import SCENE_FORMAT, PlacedObject, SceneSpec, load_scene, parse_scene, save_scene
+from assistant.scene.scene_file import (SCENE_FORMAT, PlacedObject, SceneSpec, check_robot_clearance, load_scene,
+                                        parse_scene, save_scene)
 from assistant.scene.surfaces import Lighting
 from assistant.scene.world import TABLE_HEIGHT
 
@@ -326,3 +327,38 @@ def test_a_scaled_object_is_built_at_its_instance_size():
         bowl = world.objects["bowl"].otype
         assert bowl.wall == CATALOG["bowl"].wall  # walls keep their thickness
         assert bowl.interior_size[2] == pytest.approx(0.8 * CATALOG["bowl"].size[2] - CATALOG["bowl"].wall)
+
+
+@pytest.mark.parametrize("position, name", [([-0.06, 0.0], "book"), ([0.5, 0.70], "book"), ([0.5, -0.72], "bowl"),
+                                            ([0.97, 0.0], "cube")])
+def test_an_object_hanging_over_the_table_edge_is_refused(position, name):
+    """An object whose centre is on the table but whose footprint hangs over its edge names the object and the range."""
+    error = error_of(with_object(name=name, position=position, yaw=0.0))
+    assert isinstance(error, SceneFileError)
+    message = str(error)
+    assert "objects[0].position" in message and f"the {name} hang over the table edge" in message
+    assert "keep its centre within x" in message
+
+
+def test_an_object_in_the_robots_place_is_refused_where_a_robot_works():
+    """The box at x 0.95 stands where the arm stands: a scene a robot works in is refused, naming it and the fix.
+
+    A camera-only use of the same file (a dataset scene) may keep it: no arm knocks it over there.
+    """
+    spec = parse_scene({"objects": [{"name": "box", "position": [0.80, 0.0]}, {"name": "bowl", "position": [0.45, -0.15]}],
+                        "held": "mug"})
+    with pytest.raises(SceneFileError) as info:
+        check_robot_clearance(spec, "s.json")
+    message = str(info.value)
+    assert message.startswith("s.json: objects[0].position [0.8, 0]") and "the box into the robot's place" in message
+    assert "move it to x <= 0.77" in message
+    check_robot_clearance(parse_scene({"objects": [{"name": "box", "position": [0.75, 0.0]}]}))
+
+
+def test_the_robots_place_depends_on_the_objects_height():
+    """A flat book may stand closer to the robot than a tall bottle, whose top would meet the UR5's folded elbow."""
+    check_robot_clearance(parse_scene({"objects": [{"name": "book", "position": [0.74, 0.0]}]}))
+    with pytest.raises(SceneFileError, match="the bottle into the robot's place"):
+        check_robot_clearance(parse_scene({"objects": [{"name": "bottle", "position": [0.77, 0.0]}]}))
+    with pytest.raises(SceneFileError, match="the book into the robot's place"):  # stacked high, its top is tall
+        check_robot_clearance(parse_scene({"objects": [{"name": "book", "position": [0.74, 0.0], "z": 0.90}]}))

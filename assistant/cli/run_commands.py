@@ -188,7 +188,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.out is not None:
         print(f"assistant: wrote {args.out}/before.png, heatmap.png, after.png, trial.json", file=sys.stderr)
     if not trial.success:
-        raise PlacementFailed(f"the placement failed ({trial.status}; likert {trial.to_json()['likert']})")
+        disturbed = "".join(f"; {d.describe()}" for d in trial.rating.disturbed) if trial.rating else ""
+        raise PlacementFailed(f"the placement failed ({trial.status}; likert {trial.to_json()['likert']}{disturbed})")
     return 0
 
 

@@ -18,7 +18,10 @@ Format (version "assistant-scene/1"):
 
 * `objects`: catalog names (`assistant scene objects` lists them), each at most once. `position`
   is (x, y) in metres on the table (the camera looks along +x from near x = 0; the workspace
-  is x 0.30..0.70, y -0.28..0.28). Objects are set down in file order on whatever is below them,
+  is x 0.30..0.70, y -0.28..0.28). Each object's footprint must lie 1 cm inside the table top
+  (or the file is refused); where a robot works (run, study), also in front of the robot's strip at
+  the far edge (`assistant.scene.world.ROBOT_ZONE`: x < 0.86 for objects up to 15 cm tall).
+  Objects are set down in file order on whatever is below them,
   so the duck above lands on the book. Optional: `yaw` (radians), `color` (RGB or RGBA in 0..1),
   `z` (height of the object's bottom, metres, to override the automatic stacking), `scale`
   ([sx, sy, sz] factors in 0.1..10 on the catalog size, each side then 0.5..45 cm; the dataset
@@ -45,11 +48,14 @@ from assistant.errors import SceneFileError, UnknownObjectError
 from assistant.scene.camera import CameraSettings, Viewpoint, named_viewpoints
 from assistant.scene.catalog import CATALOG, RGBA
 from assistant.scene.surfaces import TABLECLOTHS, Lighting
-from assistant.scene.world import DEFAULT_FLOOR, TABLE_HEIGHT, TABLE_TOP_CENTER, TABLE_TOP_SIZE, World
+from assistant.scene.world import (DEFAULT_FLOOR, TABLE_EDGE_MARGIN, TABLE_HEIGHT, TABLE_TOP_CENTER,
+                                   TABLE_TOP_SIZE, World, robot_zone_x)
 
 SCENE_FORMAT = "assistant-scene/1"
 MIN_SCALE, MAX_SCALE = 0.1, 10.0
 """Allowed per-axis size factors of an object instance (the dataset's random shapes reach 0.12 and 8)."""
+ROUND_SHAPES = frozenset({"cylinder", "sphere", "round_container", "bottle"})
+"""Shapes whose footprint is a disc: their yaw does not change how far they reach."""
 MIN_EXTENT, MAX_EXTENT = 0.005, 0.45
 """Allowed extent (metres) of a scaled object along each axis: from a thin slab to the workspace's width."""
 
@@ -254,7 +260,50 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
             raise SceneFileError(f"{where}.scale {list(scale)} makes the {name} "
                                  f"{' x '.join(f'{e * 100:.1f}' for e in extent)} cm; each side must lie in "
                                  f"{MIN_EXTENT * 100:g}..{MAX_EXTENT * 100:g} cm")
-    return PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale)
+    placed = PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale)
+    _check_footprint(placed, where)
+    return placed
+
+
+def footprint_half_extents(obj: PlacedObject) -> tuple[float, float, float]:
+    """Half the x and y extent of the object's footprint at its yaw (a disc for round shapes), and its height."""
+    otype = CATALOG[obj.name]
+    sx, sy, sz = (f * e for f, e in zip(obj.scale or (1.0, 1.0, 1.0), otype.size))
+    if otype.shape in ROUND_SHAPES:
+        return max(sx, sy) / 2, max(sx, sy) / 2, sz
+    c, s = abs(math.cos(obj.yaw)), abs(math.sin(obj.yaw))
+    return (c * sx + s * sy) / 2, (s * sx + c * sy) / 2, sz
+
+
+def check_robot_clearance(spec: SceneSpec, where: str = "scene") -> None:
+    """Refuse a scene with an object in the robot's strip at the far edge (`ROBOT_ZONE`), naming it.
+
+    For scenes a robot works in (run, study replay, evaluation): the arm would knock such an
+    object over while it is set up or moves, and the trial would be judged on a scene nobody
+    asked for. Camera-only scenes (datasets) may use the whole table.
+    """
+    for i, obj in enumerate(spec.objects):
+        hx, _, height = footprint_half_extents(obj)
+        zone = robot_zone_x(height if obj.z is None else obj.z - TABLE_HEIGHT + height)
+        x, y = obj.position
+        if x + hx > zone:
+            raise SceneFileError(f"{where}: objects[{i}].position [{x:g}, {y:g}] puts the {obj.name} into the robot's "
+                                 f"place at the far edge of the table (x >= {zone:.2f} for its height), where the arm "
+                                 f"would knock it over; move it to x <= {zone - hx:.2f}")
+
+
+def _check_footprint(obj: PlacedObject, where: str) -> None:
+    """Refuse an object whose footprint hangs over the table edge: physics would push it off before any instruction."""
+    hx, hy, height = footprint_half_extents(obj)
+    name = obj.name
+    x, y = obj.position
+    (x_lo, x_hi), (y_lo, y_hi) = _table_bounds()
+    m = TABLE_EDGE_MARGIN
+    if x - hx < x_lo + m or x + hx > x_hi - m or y - hy < y_lo + m or y + hy > y_hi - m:
+        raise SceneFileError(f"{where}.position [{x:g}, {y:g}] lets the {name} hang over the table edge; keep its "
+                             f"centre within x {x_lo + m + hx:.2f}..{x_hi - m - hx:.2f}, "
+                             f"y {y_lo + m + hy:.2f}..{y_hi - m - hy:.2f} (and x <= "
+                             f"{robot_zone_x(height) - hx:.2f} where a robot works: it stands at the far edge)")
 
 
 def _parse_color(raw: Any, where: str) -> RGBA:

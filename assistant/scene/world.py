@@ -35,7 +35,20 @@ TABLE_TOP_CENTER = (0.45, 0.0)
 TABLE_TOP_SIZE = (1.1, 1.5)
 WORKSPACE = ((0.30, 0.70), (-0.28, 0.28))
 """x and y ranges where scenes put objects: on the table, in view of every named viewpoint."""
+ROBOT_ZONE = ((0.10, 0.86), (0.15, 0.83), (0.25, 0.75), (0.35, 0.68), (math.inf, 0.63))
+"""The robot's strip at the far edge of the table top, as (object height up to, first x the robot
+holds): every profile's base stands at x >= 0.87 on the top, and the UR5's folded elbow at home
+comes down to x 0.76 at 25 cm above it and 0.64 at 45 cm. An object reaching into the strip is
+knocked over when the arm is set up or moves, so the scenes a robot works in keep every
+footprint in front of it (`assistant.scene.scene_file.check_robot_clearance`)."""
+TABLE_EDGE_MARGIN = 0.01
+"""How far (metres) a scene object's footprint keeps inside the table top's edges."""
 DEFAULT_FLOOR = (0.55, 0.52, 0.48, 1.0)
+
+
+def robot_zone_x(height: float) -> float:
+    """The first x of the robot's strip (`ROBOT_ZONE`) for an object `height` metres tall."""
+    return next(x for top, x in ROBOT_ZONE if height <= top)
 
 
 @dataclass(frozen=True)

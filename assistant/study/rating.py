@@ -10,13 +10,22 @@ A success maps s in (0.5, 1] onto 6..10 (a clear, central placement earns 10; a 
 mostly-in-front one earns 6); a failure maps the near-miss score s in [0, 0.5] onto 1..5 (a
 diagonal that just misses "left" still earns 5, an object on the wrong side 1). A knocked-over
 or fallen object scores 1.
+
+Disturbance: a participant would not call a place a success that knocked something else about.
+Every other object is compared before and after (`find_disturbances`): moved more than
+`MOVE_TOLERANCE` (3 cm, beyond the nudge of setting an object down on or in it), tipped (its up
+axis turned more than 30 degrees; balls roll, so not for spheres) or fallen off the table. Any
+of these makes the place a failure; a tipped or fallen object scores 1, a moved one at most 5.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import TextIO
+
+import numpy as np
 
 from assistant.relation import Relation
 from assistant.scene.relations import RelationJudgement
@@ -34,10 +43,69 @@ class Rating:
     upright: bool
     on_table: bool
     rater: str = "simulated"
+    disturbed: tuple["Disturbance", ...] = ()
+    """Other objects the place knocked about (empty: none)."""
 
     def to_json(self) -> dict:
-        return {"success": self.success, "likert": self.likert, "score": round(self.score, 4),
+        data = {"success": self.success, "likert": self.likert, "score": round(self.score, 4),
                 "upright": self.upright, "on_table": self.on_table, "rater": self.rater}
+        if self.disturbed:
+            data["disturbed"] = [d.to_json() for d in self.disturbed]
+        return data
+
+
+MOVE_TOLERANCE = 0.03
+"""How far (metres) another object may move before the place counts as having disturbed it."""
+TIP_ANGLE = math.radians(30)
+"""How far another object's up axis may turn before it counts as tipped over."""
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Another object a place knocked about: how far it moved, and whether it tipped over or fell off the table."""
+
+    name: str
+    moved: float
+    tipped: bool
+    fell: bool
+
+    def describe(self) -> str:
+        what = "fell off the table" if self.fell else "was tipped over" if self.tipped else "was pushed"
+        return f"the {self.name} {what} ({self.moved * 100:.0f} cm)"
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "moved": round(self.moved, 4), "tipped": self.tipped, "fell": self.fell}
+
+
+Pose = tuple[np.ndarray, np.ndarray]
+"""An object's position (3,) and rotation world_R_object (3, 3), as `World.pose` gives them."""
+
+
+def find_disturbances(before: Mapping[str, Pose], after: Mapping[str, Pose], bottoms: Mapping[str, float],
+                      round_objects: frozenset[str] = frozenset()) -> tuple[Disturbance, ...]:
+    """The objects of `before` that `after` finds moved beyond `MOVE_TOLERANCE`, tipped or fallen.
+
+    `bottoms` holds each object's lowest point after; below the table top by 5 cm it has fallen.
+    Objects in `round_objects` (balls) roll, so their turn is not counted as tipping.
+    """
+    found = []
+    for name, (position, rotation) in before.items():
+        new_position, new_rotation = after[name]
+        moved = float(np.linalg.norm(np.asarray(new_position) - np.asarray(position)))
+        turn = float(np.clip(np.dot(np.asarray(rotation)[:, 2], np.asarray(new_rotation)[:, 2]), -1.0, 1.0))
+        tipped = name not in round_objects and math.acos(turn) > TIP_ANGLE
+        fell = bottoms[name] < TABLE_HEIGHT - 0.05
+        if moved > MOVE_TOLERANCE or tipped or fell:
+            found.append(Disturbance(name, moved, tipped, fell))
+    return tuple(found)
+
+
+def with_disturbances(rating: Rating, disturbed: tuple[Disturbance, ...]) -> Rating:
+    """The rating once other objects were found knocked about: a failure, 1 if any tipped or fell, else at most 5."""
+    if not disturbed:
+        return rating
+    worst = 1 if any(d.tipped or d.fell for d in disturbed) else min(rating.likert, 5)
+    return replace(rating, success=False, likert=min(rating.likert, worst), disturbed=tuple(disturbed))
 
 
 def rate_placement(judgement: RelationJudgement, relation: Relation, up_z: float, bottom_z: float) -> Rating:

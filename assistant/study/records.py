@@ -14,7 +14,9 @@ per-stage outcomes and timings), and how it was judged (success, Likert 1-10, ra
 * no_reachable_place: no pixel of the map is free, on the table and reachable;
 * planning: IK or the motion planner failed (ik, plan_approach, check_home, plan_home);
 * execution: the arm did not carry the plan out (approach, descend, release, retreat, home, settle);
-* wrong_relation: the arm finished but the rater says the asked relation does not hold.
+* wrong_relation: the arm finished but the rater says the asked relation does not hold;
+* disturbed: the place pushed, tipped or threw off the table another object (the "disturbance"
+  stage names them).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ from assistant.errors import UsageError
 from assistant.relation import Relation
 
 RECORD_FORMAT = "assistant-study-trial/1"
-FAILURE_STAGES = ("speech", "parsing", "scene", "no_reachable_place", "planning", "execution", "wrong_relation")
+FAILURE_STAGES = ("speech", "parsing", "scene", "no_reachable_place", "planning", "execution", "wrong_relation",
+                  "disturbed")
 PLANNING_STAGES = frozenset({"ik", "plan_approach", "check_home", "plan_home"})
 REACH_STAGES = frozenset({"reach", "sampling"})
 
@@ -139,11 +142,12 @@ def failure_stage_of(stages: list[dict[str, Any]] | tuple[dict[str, Any], ...]) 
     """The failure category of a finished (unsuccessful) pipeline run, from its stage outcomes.
 
     The last stage that did not succeed decides (earlier candidates may have failed and a later
-    one been tried); if every stage succeeded, the rater judged the relation wrong.
+    one been tried); if every stage of the arm succeeded, another object was knocked about (a
+    "disturbance" stage) or the rater judged the relation wrong.
     """
-    failed = [s["stage"] for s in stages if s.get("status", "ok") != "ok"]
+    failed = [s["stage"] for s in stages if s.get("status", "ok") != "ok" and s["stage"] != "disturbance"]
     if not failed:
-        return "wrong_relation"
+        return "disturbed" if any(s["stage"] == "disturbance" for s in stages) else "wrong_relation"
     last = failed[-1]
     if last in REACH_STAGES:
         return "no_reachable_place"

@@ -37,7 +37,7 @@ from typing import Any
 
 from assistant.errors import UsageError
 from assistant.relation import Relation
-from assistant.scene.scene_file import SceneSpec, parse_scene
+from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings
 
 STUDY_FORMAT = "assistant-study/1"
@@ -130,8 +130,10 @@ def parse_study(data: Any, where: str = "study file") -> Study:
                     relation = Relation.parse(t["relation"])
                 except ValueError as error:
                     raise StudyFileError(f"{there}: {error}") from None
+                scene = parse_scene(t["scene"], where=f"{there}.scene")
+                check_robot_clearance(scene, where=f"{there}.scene")  # a robot works in every study scene
                 trials.append(StudyTrial(int(t["index"]), int(t.get("seed", 0)), relation, str(t["subject"]),
-                                         str(t["reference"]), str(t["text"]), parse_scene(t["scene"], where=there)))
+                                         str(t["reference"]), str(t["text"]), scene))
             if len({t.index for t in trials}) != len(trials):
                 raise StudyFileError(f"{here}: trial indices repeat")
         except (KeyError, TypeError) as error:
