@@ -16,12 +16,12 @@ import sys
 from collections.abc import Sequence
 
 from assistant import __version__
-from assistant.cli import (dataset_commands, model_commands, reproduce_commands, run_commands, scene_commands,
-                          spatial_commands, speech_commands, study_commands)
+from assistant.cli import (dataset_commands, model_commands, perception_commands, reproduce_commands, run_commands,
+                          scene_commands, spatial_commands, speech_commands, study_commands)
 from assistant.errors import AssistantError
 
 COMMAND_MODULES = (run_commands, scene_commands, dataset_commands, model_commands, spatial_commands, speech_commands,
-                   study_commands, reproduce_commands)
+                   study_commands, reproduce_commands, perception_commands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,7 +17,7 @@ def polygon_area(polygon: np.ndarray) -> float:
     if len(polygon) < 3:
         return 0.0
     x, y = polygon[:, 0], polygon[:, 1]
-    return float(0.5 * (x * np.roll(y, -1) - np.roll(x, -1) * y).sum())
+    return float(0.5 * (np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1]) + x[-1] * y[0] - x[0] * y[-1]))
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
@@ -25,8 +25,8 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, float).reshape(-1, 2)
     if len(points) < 3:
         return points.copy()
-    # OpenCV works in float32: shift to the points' mean so that millimetres keep their digits
-    origin = points.mean(axis=0)
+    # OpenCV works in float32: shift to one of the points so that millimetres keep their digits
+    origin = points[0].copy()
     hull = cv2.convexHull((points - origin).astype(np.float32)).reshape(-1, 2).astype(float) + origin
     if polygon_area(hull) < 0:
         hull = hull[::-1]
@@ -84,7 +84,7 @@ def simplify_convex(polygon: np.ndarray, tolerance: float) -> np.ndarray:
     """Fewer vertices (Douglas-Peucker, `tolerance` metres), still convex and inside the original."""
     if len(polygon) <= 4:
         return polygon.copy()
-    origin = polygon.mean(axis=0)
+    origin = polygon[0].copy()
     approx = cv2.approxPolyDP((polygon - origin).astype(np.float32).reshape(-1, 1, 2), tolerance, True)
     result = convex_hull(approx.reshape(-1, 2).astype(float) + origin)
     return result if len(result) >= 3 else polygon.copy()

@@ -69,7 +69,9 @@ class PerceptionSettings:
 
     ransac_iterations: int = 64
     ransac_sample: int = 3000
-    """Points scored per plane hypothesis (a random subset: the plane is found, then refined on all)."""
+    """Points scored per plane hypothesis (a random subset: the plane is found on it)."""
+    refine_sample: int = 12000
+    """Points the found plane is refined on by least squares (a random subset: averaging more adds nothing)."""
     ransac_threshold: float = 0.006
     """Inlier distance of the plane fit (a Kinect-like sensor's noise at 1 m is ~3 mm)."""
     max_tilt_degrees: float = 20.0
@@ -103,7 +105,7 @@ class TablePlane:
     normal: np.ndarray
     offset: float
     inliers: int
-    """Depth points within the RANSAC threshold of the refined plane."""
+    """Refinement points within the RANSAC threshold of the plane (out of `refine_sample`)."""
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed height of world points (..., 3) above the plane."""
@@ -218,16 +220,19 @@ def fit_table_plane(points: np.ndarray, settings: PerceptionSettings = Perceptio
     scores = (np.abs(sample @ normals.T - offsets[None]) < settings.ransac_threshold).sum(axis=0)
     best = int(np.argmax(scores))
     normal, offset = normals[best], offsets[best]
+    refine = points if len(points) <= settings.refine_sample else \
+        points[rng.choice(len(points), size=settings.refine_sample, replace=False)]
+    count = 0
     for _ in range(2):  # refine: least-squares plane of the inliers (their smallest principal axis)
-        inliers = points[np.abs(points @ normal - offset) < settings.ransac_threshold]
+        inliers = refine[np.abs(refine @ normal - offset) < settings.ransac_threshold]
         if len(inliers) < 3:
             break
+        count = len(inliers)
         centre = inliers.mean(axis=0)
         centred = inliers - centre
         _, vectors = np.linalg.eigh(centred.T @ centred)
         normal = vectors[:, 0] * np.sign(vectors[2, 0] + 1e-12)
         offset = float(normal @ centre)
-    count = int((np.abs(points @ normal - offset) < settings.ransac_threshold).sum())
     return TablePlane(np.asarray(normal, float), float(offset), count)
 
 
