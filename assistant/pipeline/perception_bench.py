@@ -40,12 +40,20 @@ RAY_STEP = 0.002
 """Metres between the vertical rays that trace a true footprint."""
 
 
-def true_outline(world: World, name: str, step: float = RAY_STEP) -> np.ndarray:
-    """The object's true footprint (K, 2), CCW: the hull of where vertical rays hit its collision shape.
+@dataclass(frozen=True)
+class TracedShape:
+    """An object's true shape seen from straight above: its footprint and its top."""
 
-    Exact for every shape (meshes, a tilted teddy, a mug's handle), unlike its bounding box; rays
-    report their first four hits, so an object under another is traced too.
-    """
+    outline: np.ndarray
+    """(K, 2) CCW hull of where vertical rays hit its collision shape."""
+    top_z: float
+    """World z of the highest hit."""
+
+
+def trace_from_above(world: World, name: str, step: float = RAY_STEP) -> TracedShape:
+    """Vertical rays over the object's bounding box: exact for every shape (meshes, a tilted teddy, a
+    mug's handle), unlike the box; rays report their first four hits, so an object under another is
+    traced too."""
     body = world.objects[name].body
     low, high = (np.asarray(v) for v in p.getAABB(body, physicsClientId=world.client))
     xs, ys = np.meshgrid(np.arange(low[0] - step, high[0] + step, step), np.arange(low[1] - step, high[1] + step, step))
@@ -58,10 +66,17 @@ def true_outline(world: World, name: str, step: float = RAY_STEP) -> np.ndarray:
         for number in range(4):
             for hit in p.rayTestBatch(batch_from, batch_to, reportHitNumber=number, physicsClientId=world.client):
                 if hit[0] == body:
-                    hits.append(hit[3][:2])
+                    hits.append(hit[3])
     if len(hits) < 3:
-        return world.geometry(name).footprint()
-    return convex_hull(np.array(hits))
+        geometry = world.geometry(name)
+        return TracedShape(geometry.footprint(), geometry.z_max)
+    hits = np.array(hits)
+    return TracedShape(convex_hull(hits[:, :2]), float(hits[:, 2].max()))
+
+
+def true_outline(world: World, name: str) -> np.ndarray:
+    """The object's true footprint (K, 2), CCW (`trace_from_above`)."""
+    return trace_from_above(world, name).outline
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,176 @@
+"""The perceived scene model: table plane, footprints against the truth, tops, interiors, unseen references."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from assistant.perception.scene_model import (
+    CannotSeeError,
+    PerceptionSettings,
+    fit_table_plane,
+    perceive,
+    shadow_points,
+)
+from assistant.pipeline.perception_bench import footprint_errors, trace_from_above, true_outline
+from assistant.pipeline.run import default_scene
+from assistant.pipeline.scene_knowledge import detector_labels
+from assistant.scene.geometry import signed_distance_to_polygon
+from assistant.scene.scene_file import parse_scene
+from assistant.scene.sensing import SensorSettings, sense, specular_bodies
+from assistant.scene.world import TABLE_HEIGHT
+
+FOOTPRINT_TOLERANCE = 0.005
+"""Metres the true footprint may reach outside the perceived (conservative) one: a pixel and a half
+at the table's distance (320 x 240 frame)."""
+AREA_LIMIT = 3.5
+"""The conservative footprint may be this many times the true area (small objects seen from low)."""
+
+
+def _frame(spec, **kw):
+    world = spec.build(**kw)
+    observation = world.render(spec.viewpoint)
+    return world, observation
+
+
+def test_a_tilted_plane_is_found_among_outliers():
+    """RANSAC finds a plane tilted by 4 degrees under 40 % scattered points, normal within 0.2 degrees."""
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-0.5, 0.5, size=(3000, 2))
+    tilt = math.radians(4.0)
+    z = 0.7 + xy[:, 0] * math.tan(tilt) + rng.normal(0, 0.001, len(xy))
+    plane_points = np.column_stack([xy, z])
+    outliers = rng.uniform([-0.5, -0.5, 0.7], [0.5, 0.5, 0.9], size=(2000, 3))
+    plane = fit_table_plane(np.concatenate([plane_points, outliers]))
+    assert plane.tilt_degrees == pytest.approx(4.0, abs=0.2)
+    assert float(plane.z_at(np.array([0.0, 0.0]))) == pytest.approx(0.7, abs=0.002)
+
+
+@pytest.mark.parametrize("noise", ["none", "kinect"])
+def test_the_table_plane_is_level_at_the_table_height(noise):
+    """The default scene's table: normal within 0.5 degree of up, height within 3 mm (with Kinect noise too)."""
+    spec = default_scene()
+    world, truth = _frame(spec)
+    try:
+        observation = sense(truth, SensorSettings(noise), 0, specular_bodies(world))
+        scene = perceive(observation, detector_labels(world, observation))
+    finally:
+        world.close()
+    assert scene.plane.tilt_degrees < 0.5
+    assert float(scene.plane.z_at(np.array([0.5, 0.0]))) == pytest.approx(TABLE_HEIGHT, abs=0.003)
+    assert scene.table_pixels.sum() > 0.3 * scene.table_pixels.size
+
+
+SINGLE_OBJECTS = ["box", "bowl", "ball", "bottle", "duck", "can", "basket", "mug", "teddy bear"]
+
+
+@pytest.mark.parametrize("viewpoint", ["oblique", "high"])
+@pytest.mark.parametrize("name", SINGLE_OBJECTS)
+def test_a_lone_object_is_perceived_within_tolerance(name, viewpoint):
+    """One object in the middle of the table: its true footprint lies within the tolerance of the perceived
+    one, which is not absurdly larger; its height is within 1 cm of its top's."""
+    spec = parse_scene({"objects": [{"name": name, "position": [0.5, 0.02], "yaw": 0.4}], "viewpoint": viewpoint})
+    world, observation = _frame(spec)
+    try:
+        scene = perceive(observation, detector_labels(world, observation))
+        (error,) = footprint_errors(world, scene)
+        top = trace_from_above(world, name).top_z
+    finally:
+        world.close()
+    assert error.max_outside <= FOOTPRINT_TOLERANCE, error
+    assert error.covered >= 0.98 and error.area_ratio <= AREA_LIMIT, error
+    assert scene.objects[name].height == pytest.approx(top - TABLE_HEIGHT, abs=0.01)
+
+
+def test_an_object_hidden_in_part_behind_another_is_still_covered():
+    """In the default scene the box hides part of the book: the seen points alone miss centimetres of it,
+    the conservative footprint (occlusion edges continued) covers it within the tolerance."""
+    world, observation = _frame(default_scene())
+    try:
+        scene = perceive(observation, detector_labels(world, observation))
+        errors = {e.name: e for e in footprint_errors(world, scene)}
+    finally:
+        world.close()
+    assert errors["book"].seen_max_outside > 0.02
+    for error in errors.values():
+        assert error.max_outside <= FOOTPRINT_TOLERANCE, error
+
+
+def test_a_container_interior_is_seen_through_its_opening():
+    """The bowl seen from the high viewpoint: its opening lies inside its true outline, its floor is found
+    within 1.5 cm, and every interior point used as a target lies inside the opening."""
+    spec = parse_scene({"objects": [{"name": "bowl", "position": [0.5, 0.0]}], "viewpoint": "high"})
+    world, observation = _frame(spec)
+    try:
+        scene = perceive(observation, detector_labels(world, observation))
+        outline = true_outline(world, "bowl")
+        floor = world.geometry("bowl").interior.z_min
+    finally:
+        world.close()
+    interior = scene.objects["bowl"].interior
+    assert interior is not None and len(interior.pixels) > 50
+    assert signed_distance_to_polygon(interior.opening, outline).max() <= 0.0
+    assert interior.floor_z == pytest.approx(floor, abs=0.015)
+    assert scene.objects["bowl"].top_z > interior.floor_z + 0.03
+
+
+def test_the_shadow_grows_with_height_and_stops_at_the_cap():
+    """A point on the table casts no shadow; one 5 cm up, seen from 60 cm up 1 m away, 9 cm: capped to 3 cm."""
+    camera = np.array([0.0, 0.0, 0.6])
+    xy = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    moved = shadow_points(xy, np.array([0.0, 0.05, 0.01]), camera, 0.6, cap=0.03)
+    assert moved[0] == pytest.approx([1.0, 0.0])
+    assert moved[1] == pytest.approx([1.03, 0.0])
+    assert moved[2] == pytest.approx([1.0 + 0.01 / 0.59, 0.0])
+
+
+HIDDEN_CUBE = {"objects": [{"name": "box", "position": [0.45, 0.0]}, {"name": "cube", "position": [0.58, 0.0]}],
+               "viewpoint": "oblique"}
+"""A cube right behind the box, as seen from the oblique viewpoint: the box hides it."""
+
+
+def test_an_unseen_object_is_named_in_the_error():
+    """The cube behind the box is not in the model; asking for it says "I cannot see the cube from here" (exit 8)."""
+    world, observation = _frame(parse_scene(HIDDEN_CUBE))
+    try:
+        scene = perceive(observation, detector_labels(world, observation))
+    finally:
+        world.close()
+    assert "cube" not in scene.objects and "box" in scene.objects
+    with pytest.raises(CannotSeeError, match="I cannot see the cube from here") as raised:
+        scene.require("cube")
+    assert raised.value.exit_code == 8
+
+
+def test_an_object_with_too_few_pixels_is_occluded_beyond_use():
+    """Below `min_pixels` visible pixels an object is not used, and the error says how little of it shows."""
+    world, observation = _frame(default_scene())
+    try:
+        labels = detector_labels(world, observation)
+        scene = perceive(observation, labels, settings=PerceptionSettings(min_pixels=600))
+    finally:
+        world.close()
+    assert "can" in scene.unusable and "can" not in scene.objects
+    with pytest.raises(CannotSeeError, match=r"I cannot see the can from here \(only \d+ pixels of it"):
+        scene.require("can")
+
+
+def test_depth_holes_are_left_out():
+    """Pixels without depth (NaN or 0) never become points, tops or table surface."""
+    world, observation = _frame(default_scene())
+    try:
+        depth = observation.depth.copy()
+        depth[::3, ::2] = np.nan
+        depth[1::5, 1::3] = 0.0
+        holes = replace(observation, depth=depth)
+        scene = perceive(holes, detector_labels(world, holes))
+    finally:
+        world.close()
+    missing = ~(np.isfinite(depth) & (depth > 0))
+    assert not scene.table_pixels[missing].any()
+    for obj in scene.objects.values():
+        assert np.isfinite(obj.points).all()
+        assert not missing.reshape(-1)[obj.top_pixels].any()
