@@ -41,3 +41,7 @@ class SimulationError(AssistantError):
     """The physics simulation could not build or settle a scene."""
 
     exit_code = 4
+
+
+class OutputError(UsageError):
+    """An output path that cannot be written: a file where a folder is wanted, /proc, a read-only folder."""

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from assistant.cli.output import print_json
 from assistant.dataset.generate import GenerationRequest, default_workers, generate_dataset
+from assistant.outputs import check_output_folder
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, "--out")
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
                                 width=args.width, height=args.height, workers=args.workers, size_jitter=args.size_jitter,
                                 random_shapes=args.random_shapes)

@@ -21,6 +21,7 @@ from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, UsageError
+from assistant.outputs import check_output_folder
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.motion.benchmark import bench_plan
@@ -164,6 +165,8 @@ def _instruction(args: argparse.Namespace, spec: SceneSpec):
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.out is not None:
+        check_output_folder(args.out, "--out")  # before the arm moves, so no result is lost to a bad path
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed must be zero or positive")
     if args.scene is not None:

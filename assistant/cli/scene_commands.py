@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
-
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
+from assistant.outputs import check_output_file, make_parent_folder, write_image
 from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
 from assistant.scene.inspect import all_relations, draw_boxes, labelled_view, scene_from_seed
 from assistant.scene.scene_file import SceneSpec, load_scene, save_scene
@@ -61,16 +60,17 @@ def _spec(args: argparse.Namespace) -> SceneSpec:
 
 
 def _show(args: argparse.Namespace) -> int:
-    if args.out.suffix.lower() != ".png":
-        raise UsageError(f"--out {args.out} must end in .png")
+    check_output_file(args.out, "--out", (".png",))
+    if args.save_scene:
+        check_output_file(args.save_scene, "--save-scene")
     spec = _spec(args)
     with spec.build() as world:
         view = labelled_view(world, spec)
     image = draw_boxes(view.observation.rgb, view.boxes)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(args.out), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
-        raise UsageError(f"could not write {args.out}")
+    make_parent_folder(args.out, "--out")
+    write_image(args.out, image)
     if args.save_scene:
+        make_parent_folder(args.save_scene, "--save-scene")
         save_scene(spec, args.save_scene)
     print(f"wrote {args.out} ({', '.join(sorted(view.boxes))})")
     return 0

@@ -143,6 +143,13 @@ def _train(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     import torch
 
+    from assistant.outputs import check_output_file
+
+    if args.markdown:
+        check_output_file(args.markdown, "--markdown")
+    if args.figure:
+        check_output_file(args.figure, "--figure")
+
     from assistant.dataset.format import Dataset
     from assistant.evaluation.spatial_eval import (ModelMaps, OracleGridMaps, OracleRegionMaps, ResprayMaps,
                                                    TeacherFieldMaps, UniformMaps, evaluate_spatial)
@@ -196,9 +203,8 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _write_figure(path: Path, dataset, source, rows: int, limit: int | None) -> None:
-    import cv2
-
     from assistant.evaluation.figures import FigureRow, figure_grid
+    from assistant.outputs import make_parent_folder, write_image
 
     ids = [r.image_id for r in dataset.records() if r.has_ground_truth][:limit]
     step = max(1, len(ids) // max(rows, 1))
@@ -209,8 +215,8 @@ def _write_figure(path: Path, dataset, source, rows: int, limit: int | None) -> 
         rgb = dataset.rgb(image_id)
         maps = source.maps(rgb, record, reference, dataset.ground_truth(image_id))
         figure_rows.append(FigureRow(rgb, record.object(reference).box, maps, f"{image_id}: {reference}"))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(figure_grid(figure_rows), cv2.COLOR_RGB2BGR))
+    make_parent_folder(path, "--figure")
+    write_image(path, figure_grid(figure_rows))
 
 
 def _bench(args: argparse.Namespace) -> int:

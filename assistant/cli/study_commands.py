@@ -18,6 +18,7 @@ from pathlib import Path
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
+from assistant.outputs import check_output_file, check_output_folder
 from assistant.language.grammar import load_vocabulary
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
 from assistant.pipeline.run import HEATMAP_CHOICES
@@ -65,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _make(args: argparse.Namespace) -> int:
+    check_output_file(args.out, "--out")
     command = "assistant study make " + shlex.join(
         ["--participants", str(args.participants), "--trials", str(args.trials), "--seed", str(args.seed),
          "--out", str(args.out)])
@@ -86,6 +88,7 @@ def _make(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, "--out")
     study = load_study(args.study)
     vocabulary = load_vocabulary()
     model = find_acoustic_model(args.acoustic_model)  # $ASSISTANT_ACOUSTIC_MODEL too: recorded either way
@@ -109,11 +112,12 @@ def _report(args: argparse.Namespace) -> int:
     log = args.folder / "trials.jsonl"
     if not log.exists():
         raise UsageError(f"no trial log {log}; run `assistant study replay FILE --out {args.folder}` first")
+    figure = check_output_file(args.figure or args.folder / "figure.png", "--figure", (".png", ".pdf", ".svg"))
     contents = read_log(log)
     if not contents.records:
         raise UsageError(f"{log} holds no finished trial yet")
     report = summarize(contents.records)
-    figure = write_figure(report, args.figure or args.folder / "figure.png")
+    figure = write_figure(report, figure)
     if args.json:
         print_json({**report.to_json(), "figure": str(figure), "torn_last_line": contents.torn})
     else:

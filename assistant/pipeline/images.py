@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from assistant.outputs import make_folder, write_image, write_text
 from assistant.pipeline.trial import Trial
 
 
@@ -40,8 +41,7 @@ def heatmap_overlay(rgb: np.ndarray, heatmap: np.ndarray, alpha: float = 0.55, p
 
 def write_trial_images(out: Path, images: TrialImages, trial: Trial, scale: int = 2) -> None:
     """Write before.png, heatmap.png (overlay, candidates, chosen pixel), after.png and trial.json into `out`."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_folder(Path(out), "--out")
 
     def big(image: np.ndarray) -> np.ndarray:
         return cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
@@ -57,5 +57,5 @@ def write_trial_images(out: Path, images: TrialImages, trial: Trial, scale: int 
     cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
     for name, image in (("before.png", big(images.before)), ("heatmap.png", overlay), ("after.png", big(images.after))):
-        cv2.imwrite(str(out / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    (out / "trial.json").write_text(json.dumps(trial.to_json(), indent=1) + "\n")
+        write_image(out / name, image)
+    write_text(out / "trial.json", json.dumps(trial.to_json(), indent=1) + "\n", "--out")

@@ -141,7 +141,12 @@ def scene_to_text(spec: SceneSpec) -> str:
 
 
 def save_scene(spec: SceneSpec, path: Path) -> None:
-    Path(path).write_text(scene_to_text(spec))
+    """Write `scene_to_text(spec)` to `path`; a path that cannot be written is a SceneFileError naming it."""
+    try:
+        Path(path).write_text(scene_to_text(spec))
+    except OSError as error:
+        raise SceneFileError(f"could not write the scene file {path} ({error.strerror}); choose a folder you can "
+                             "write to") from None
 
 
 def load_scene(path: Path) -> SceneSpec:
