@@ -1,0 +1,111 @@
+"""The perceived planning scene: obstacles built from the depth frame, in a collision world of their own."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assistant.motion.ik import solve_top_down
+from assistant.motion.place import place
+from assistant.motion.planning import (
+    MotionStatus,
+    get_collision_fn,
+    get_extend_fn,
+    path_is_free,
+    plan_joint_motion,
+    segment_is_free,
+    world_obstacles,
+)
+from assistant.motion.planning_scene import HeldShape, PlanningScene, container_boxes
+from assistant.motion.profiles import get_profile
+from assistant.pipeline.run import robot_holding
+from assistant.pipeline.scene_knowledge import scene_model
+from assistant.scene.scene_file import parse_scene
+from assistant.scene.world import TABLE_HEIGHT
+
+BOX_AT = (0.5, 0.0)
+
+
+@pytest.fixture
+def seen_then_removed():
+    """A box seen by the camera, then taken out of the physics world: it remains only in the planning scene.
+
+    Yields (world, robot, planning); the Panda holds a cube at home.
+    """
+    spec = parse_scene({"objects": [{"name": "box", "position": list(BOX_AT)}], "viewpoint": "oblique"})
+    world = spec.build()
+    robot = robot_holding(world, get_profile("panda"), "cube")
+    observation = world.render(spec.viewpoint)
+    scene = scene_model(world, observation, "perceived", own_segments=(robot.body,))
+    planning = PlanningScene(robot.profile, HeldShape("cube", world.objects["cube"].otype))
+    planning.update(scene, exclude=("cube",))
+    world.remove_object("box")
+    yield world, robot, planning
+    planning.close()
+    world.close()
+
+
+def _low_configurations(robot):
+    """Two top-down configurations 7 cm above the table on either side of the box (the held cube low)."""
+    kin = robot.kinematics
+    qa = solve_top_down(kin, np.array([BOX_AT[0], 0.17, TABLE_HEIGHT + 0.075]), [0.0], prefer=kin.home)[0].q
+    qb = solve_top_down(kin, np.array([BOX_AT[0], -0.17, TABLE_HEIGHT + 0.075]), [0.0], prefer=qa)[0].q
+    return qa, qb
+
+
+def test_perceived_planning_routes_around_an_object_seen_only_in_depth(seen_then_removed):
+    """The straight way across the box is free in the physics world (the box is gone) but not in the
+    planning scene built from depth; planning with the planning scene's validity function goes around."""
+    world, robot, planning = seen_then_removed
+    assert planning.client != world.client
+    qa, qb = _low_configurations(robot)
+    extend = get_extend_fn(0.02)
+    exact = get_collision_fn(robot, world_obstacles(robot))
+    perceived = get_collision_fn(planning.robot, world_obstacles(planning.robot))
+    with robot.saved_state():
+        assert segment_is_free(qa, qb, extend, exact), "the physics world no longer has the box"
+    with planning.robot.saved_state():
+        assert not segment_is_free(qa, qb, extend, perceived), "the planning scene still has it"
+        result = plan_joint_motion(qa, qb, lower=robot.kinematics.lower, upper=robot.kinematics.upper,
+                                   collision_fn=perceived, timeout=3.0)
+        if result.ok:  # routed around: not the straight segment, and free in the planning scene
+            assert len(result.path) > 2
+            assert path_is_free(result.path, get_extend_fn(0.01), perceived)
+        else:
+            assert result.status is MotionStatus.NO_PATH
+
+
+def test_a_place_into_an_object_seen_only_in_depth_is_refused_before_the_arm_moves(seen_then_removed):
+    """`place` with the planning scene refuses a target where only the planning scene has the box: its
+    validity checks are the planning scene's, and the arm has not moved."""
+    world, robot, planning = seen_then_removed
+    before = robot.configuration()
+    outcome = place(world, robot, "cube", (BOX_AT[0], BOX_AT[1], TABLE_HEIGHT), planning=planning)
+    assert outcome.stages[0].stage == "ik" and outcome.status is MotionStatus.IN_COLLISION
+    assert np.allclose(robot.configuration(), before, atol=1e-6)
+    assert robot.held is not None and robot.held.name == "cube"
+
+
+def test_container_walls_cover_everything_outside_the_opening():
+    """A round container's outline minus its opening lies inside the wall boxes; the opening stays free
+    above the floor (the hand can reach in)."""
+    angles = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    outer = 0.085 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    opening = 0.07 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    boxes = container_boxes(outer, opening, 0.0, 0.01, 0.07)
+    rng = np.random.default_rng(0)
+    samples = rng.uniform(-0.09, 0.09, size=(4000, 2))
+    radius = np.linalg.norm(samples, axis=1)
+
+    def covered(points: np.ndarray, z: float) -> np.ndarray:
+        inside = np.zeros(len(points), bool)
+        for centre, half, yaw in boxes:
+            c, s = np.cos(yaw), np.sin(yaw)
+            d = points - centre[:2]
+            local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
+            inside |= (np.abs(local) <= half[:2] + 1e-9).all(axis=1) & (abs(z - centre[2]) <= half[2])
+        return inside
+
+    wall = (radius > 0.0715) & (radius < 0.084)
+    assert covered(samples[wall], 0.05).all()
+    assert not covered(samples[radius < 0.06], 0.05).any()
