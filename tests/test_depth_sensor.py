@@ -122,14 +122,17 @@ def test_pixels_at_depth_edges_drop_out_at_the_edge_rate():
 
 
 def test_dark_and_specular_surfaces_lose_depth_at_their_rates():
-    """Very dark pixels (RGB) lose `dark_dropout` of their depth, shiny bodies `specular_dropout`; mid-grey keeps all."""
+    """Black pixels (RGB) lose `dark_dropout` of their depth, half as dark ones half as many, shiny bodies
+    `specular_dropout`; mid-grey keeps all."""
     rgb = np.full((240, 320, 3), GREY, np.uint8)
-    rgb[:, :100] = 10
+    rgb[:, :50] = 0
+    rgb[:, 50:100] = KINECT_V1.dark_luminance / 2
     truth = frame(plane(1.0), rgb)
     truth = replace(truth, segmentation=np.where(np.arange(320)[None, :] >= 220, 7, 3).repeat(240, axis=0).astype(np.int32))
     missing = np.mean([~valid_depth(sense(truth, SensorSettings("kinect"), seed, specular=frozenset({7})).depth)
                        for seed in range(4)], axis=0)
-    assert missing[:, :100].mean() == pytest.approx(KINECT_V1.dark_dropout, abs=0.03)
+    assert missing[:, :50].mean() == pytest.approx(KINECT_V1.dark_dropout, abs=0.03)
+    assert missing[:, 50:100].mean() == pytest.approx(KINECT_V1.dark_dropout / 2, abs=0.03)
     assert missing[:, 220:].mean() == pytest.approx(KINECT_V1.specular_dropout, abs=0.03)
     assert missing[:, 100:220].max() == 0.0
 

@@ -20,9 +20,11 @@ order the sensor's physics works:
 4. **Missing pixels** (no depth: NaN): out of the sensor's range (`min_range`, `max_range`; the
    renderer's far plane, where nothing was hit, is out of range); in a band of `edge_band_px`
    pixels on both sides of a depth discontinuity (the projector's shadow and the matcher's
-   failure at occluding borders), each with probability `edge_dropout`; on very dark surfaces
-   (luminance of the RGB below `dark_luminance`: they absorb the infrared pattern), each with
-   probability `dark_dropout`; on specular surfaces (bare metal, given by the caller as a
+   failure at occluding borders), each with probability `edge_dropout`; on dark surfaces (they
+   absorb the infrared pattern), with a probability that grows as the RGB's luminance L falls
+   below `dark_luminance`: dark_dropout x (1 - L / dark_luminance), so black loses
+   `dark_dropout` of its pixels and the return fades out gradually, as reflectance does; on
+   specular surfaces (bare metal, given by the caller as a
    mask, since the renderer's RGB does not show what is shiny), each with `specular_dropout`.
 
 The dropout probabilities and the edge band are this project's choices, set to look like a
@@ -86,8 +88,9 @@ class StructuredLightNoise:
     """Pixels on each side of a discontinuity that may lose their depth."""
     edge_dropout: float = 0.5
     dark_luminance: float = 30.0
-    """RGB luminance (0-255) below which a surface counts as dark."""
+    """RGB luminance (0-255) below which a surface starts to lose depth."""
     dark_dropout: float = 0.8
+    """Probability of losing a black (luminance 0) pixel; it falls linearly to 0 at `dark_luminance`."""
     specular_dropout: float = 0.3
 
     def axial_sigma(self, z: np.ndarray, theta: np.ndarray | float = 0.0) -> np.ndarray:
@@ -146,7 +149,7 @@ class StructuredLightNoise:
         draws = rng.random((height, width))
         missing |= edge_band(exact, self.edge_jump, self.edge_band_px) & (draws < self.edge_dropout)
         draws = rng.random((height, width))
-        missing |= (luminance(rgb) < self.dark_luminance) & (draws < self.dark_dropout)
+        missing |= draws < self.dark_dropout * np.clip(1.0 - luminance(rgb) / self.dark_luminance, 0.0, 1.0)
         draws = rng.random((height, width))
         if specular is not None:
             missing |= np.asarray(specular, bool) & (draws < self.specular_dropout)
