@@ -26,6 +26,7 @@ from assistant.dataset.format import (
 )
 from assistant.errors import DatasetError, UsageError
 from assistant.evaluation.ground_truth import annotate_image
+from assistant.locks import LOCK_NAME, folder_lock
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings
@@ -99,8 +100,13 @@ def generate_dataset(request: GenerationRequest, progress: bool = True) -> Gener
     out = Path(request.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
+    with folder_lock(out, "dataset generate"):  # a second generation into `out` is refused, not interleaved
+        return _generate_locked(request, out, progress)
+
+
+def _generate_locked(request: GenerationRequest, out: Path, progress: bool) -> GenerationReport:
     existing = read_manifest(out) if out.exists() else None
-    if existing is None and out.exists() and any(out.iterdir()):
+    if existing is None and out.exists() and any(p.name != LOCK_NAME for p in out.iterdir()):
         raise DatasetError(f"{out} is not empty and holds no dataset manifest; give an empty or new folder")
     if existing is not None:
         differing = existing.settings_match(request.manifest())

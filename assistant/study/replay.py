@@ -45,6 +45,7 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import Vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
+from assistant.locks import folder_lock
 from assistant.pipeline.run import (
     RunRequest,
     SceneMismatchError,
@@ -108,6 +109,12 @@ def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: 
     if settings.sensor is None:
         settings = replace(settings, sensor=study.sensor)
     out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "study replay"):  # a second replay into `out` is refused: it would log every trial twice
+        return _replay_locked(study, out, settings, vocabulary, recognizer_factory, progress)
+
+
+def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary: Vocabulary,
+                   recognizer_factory: Callable[[], Recognizer] | None, progress: bool) -> ReplayResult:
     _check_or_write_manifest(out, study, settings)
     recognizer = None
     if settings.speech == "audio":

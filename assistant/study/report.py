@@ -27,7 +27,7 @@ import numpy as np
 from scipy import stats
 
 from assistant.relation import Relation
-from assistant.study.records import FAILURE_STAGES, TrialRecord
+from assistant.study.records import FAILURE_STAGES, RecordError, TrialRecord
 
 PAPER_SUCCESS = {Relation.INSIDE: 0.84, Relation.LEFT: 0.87, Relation.RIGHT: 0.95, Relation.IN_FRONT: 0.84,
                  Relation.BEHIND: 0.80, Relation.ON_TOP: 0.79}
@@ -129,6 +129,17 @@ def likert_value(record: TrialRecord) -> int:
 
 
 def summarize(records: list[TrialRecord] | tuple[TrialRecord, ...]) -> StudyReport:
+    """The report of a log; a log holding a (participant, trial) twice is refused, naming the keys.
+
+    Counting a trial twice would inflate the number of trials and narrow every confidence interval
+    (two replays once wrote into one folder at the same time).
+    """
+    keys = Counter(r.key for r in records)
+    twice = sorted(key for key, count in keys.items() if count > 1)
+    if twice:
+        shown = ", ".join(f"{p} trial {t}" for p, t in twice[:5]) + (f" and {len(twice) - 5} more" if len(twice) > 5 else "")
+        raise RecordError(f"the log holds {len(twice)} trial(s) more than once ({shown}); keep one record per "
+                          "(participant, trial), e.g. replay again into a new folder")
     rows = []
     for relation in Relation:
         mine = [r for r in records if r.relation == relation.value]
