@@ -5,7 +5,7 @@ reachable when a quick top-down IK probe succeeds at its centre (the TCP where a
 object's bottom would touch that surface). It only prunes: drawn candidates are still checked
 exactly (IK with collisions) before the arm moves. Building it costs a few seconds per robot, so
 it is cached on disk ($ASSISTANT_CACHE, default ~/.cache/assistant), keyed by the robot profile's
-content and the map's settings.
+content and the map's settings; a damaged cache file is rebuilt (`load_reach_map`).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,7 +57,8 @@ class ReachMap:
         return result
 
 
-def _grid() -> tuple[np.ndarray, np.ndarray]:
+def reach_grid() -> tuple[np.ndarray, np.ndarray]:
+    """The x and y centres of the map's cells over the table top."""
     cx, cy = TABLE_TOP_CENTER
     sx, sy = TABLE_TOP_SIZE
     xs = np.arange(cx - sx / 2 + CELL / 2, cx + sx / 2, CELL)
@@ -65,7 +68,7 @@ def _grid() -> tuple[np.ndarray, np.ndarray]:
 
 def build_reach_map(kinematics: Kinematics) -> ReachMap:
     """Probe every cell, sweeping rows so each probe starts from its neighbour's solution (seconds)."""
-    xs, ys = _grid()
+    xs, ys = reach_grid()
     reachable = np.zeros((len(HEIGHTS), len(xs), len(ys)), bool)
     settings = IKSettings(random_seeds=0, max_iterations=60)
     yaws = (0.0, math.pi / 2)
@@ -84,20 +87,47 @@ def build_reach_map(kinematics: Kinematics) -> ReachMap:
     return ReachMap(reachable, float(xs[0]), float(ys[0]))
 
 
-def load_reach_map(kinematics: Kinematics) -> ReachMap:
-    """The cached map of this robot profile, built and stored on first use."""
+def load_reach_map(kinematics: Kinematics, notes: list[str] | None = None) -> ReachMap:
+    """The cached map of this robot profile, built and stored on first use.
+
+    A cache file that cannot be read or holds another grid (truncated, empty, another shape) is
+    rebuilt and replaced. A cache folder that cannot be written costs nothing but the time to
+    build the map again next run: the map is used from memory, and a note saying so is appended
+    to `notes` (the run's notes, which the user sees).
+    """
     settings = f"{MAP_VERSION} {CELL} {HEIGHTS} {TCP_ABOVE_SURFACE} {TABLE_HEIGHT}\n{kinematics.profile!r}"
     key = hashlib.sha256(settings.encode()).hexdigest()[:16]
     path = cache_dir() / f"{kinematics.profile.name}-{key}.npz"
-    if path.exists():
-        try:
-            with np.load(path) as data:
-                return ReachMap(data["reachable"], float(data["x0"]), float(data["y0"]))
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache file is rebuilt
+    cached = read_cached_reach_map(path)
+    if cached is not None:
+        return cached
     reach = build_reach_map(kinematics)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, reachable=reach.reachable, x0=reach.x0, y0=reach.y0)
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp.npz", dir=path.parent)
+        try:
+            with os.fdopen(handle, "wb") as file:
+                np.savez_compressed(file, reachable=reach.reachable, x0=reach.x0, y0=reach.y0)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as error:
+        if notes is not None:
+            notes.append(f"could not store the reach map in {path.parent} ({error.strerror}); it is used from "
+                         "memory and built again next time (set $ASSISTANT_CACHE to a writable folder)")
+    return reach
+
+
+def read_cached_reach_map(path: Path) -> ReachMap | None:
+    """The map stored at `path`, or None when it is missing, unreadable or of another grid (then rebuilt)."""
+    xs, ys = reach_grid()
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            reach = ReachMap(np.asarray(data["reachable"]), float(data["x0"]), float(data["y0"]))
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+        return None  # missing, empty, truncated, not an npz, or without our arrays
+    if (reach.reachable.shape != (len(HEIGHTS), len(xs), len(ys)) or reach.reachable.dtype != bool
+            or not math.isclose(reach.x0, xs[0], abs_tol=1e-9) or not math.isclose(reach.y0, ys[0], abs_tol=1e-9)):
+        return None
     return reach

@@ -225,7 +225,7 @@ def run_instruction(request: RunRequest) -> Trial:
         heatmaps = provider.predict(observation, instruction.reference, reference_box)
         stage("heatmaps")
 
-        reach = load_reach_map(robot.kinematics)
+        reach = load_reach_map(robot.kinematics, notes)
         rng = np.random.default_rng(request.seed)
         try:
             candidates, mask = draw_placements(scene, heatmaps.of(instruction.relation), instruction.reference,
