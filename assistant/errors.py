@@ -45,3 +45,9 @@ class SimulationError(AssistantError):
 
 class OutputError(UsageError):
     """An output path that cannot be written: a file where a folder is wanted, /proc, a read-only folder."""
+
+
+class DisplayUnavailableError(AssistantError):
+    """A window was asked for (`--gui`) but no display answers (exit 6, as for a missing device)."""
+
+    exit_code = 6

@@ -158,3 +158,21 @@ def test_eval_placement_and_bench_plan_report_json():
     numbers = json.loads(bench.stdout)
     assert numbers["trials"] == 2 and numbers["ik_solve_ms_median"] > 0
     assert numbers["end_to_end_text_to_release_s_median"] is None or numbers["end_to_end_text_to_release_s_median"] > 0
+
+
+@pytest.mark.parametrize("display", [":987", None])
+def test_gui_without_a_display_fails_in_seconds(display, monkeypatch, capsys):
+    """`run --gui` with DISPLAY naming no X server (or unset) exits 6 at once, instead of PyBullet waiting forever."""
+    import time
+
+    from assistant.cli import main
+
+    if display is None:
+        monkeypatch.delenv("DISPLAY", raising=False)
+    else:
+        monkeypatch.setenv("DISPLAY", display)
+    started = time.monotonic()
+    code = main(["run", "--text", "put the mug left of the bowl", "--heatmaps", "oracle", "--gui"])
+    assert code == 6 and time.monotonic() - started < 10
+    error = capsys.readouterr().err
+    assert "--gui" in error and "xvfb-run" in error and "Traceback" not in error

@@ -39,6 +39,7 @@ from assistant.pipeline.run import (
 from assistant.placement.sampler import SamplerSettings
 from assistant.scene.inspect import scene_from_seed
 from assistant.scene.scene_file import SceneSpec, load_scene
+from assistant.scene.world import check_display
 from assistant.speech.audio import read_wav
 from assistant.speech.engines import ENGINES, describe_recognizer, make_recognizer
 from assistant.speech.understanding import understand
@@ -167,6 +168,8 @@ def _instruction(args: argparse.Namespace, spec: SceneSpec):
 def _run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_folder(args.out, "--out")  # before the arm moves, so no result is lost to a bad path
+    if args.gui:
+        check_display()  # in seconds, before any work: PyBullet would wait forever for a missing display
     if args.seed is not None and args.seed < 0:
         raise UsageError("--seed must be zero or positive")
     if args.scene is not None:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -23,7 +25,7 @@ import cv2
 import numpy as np
 from assistant.scene.bullet import p
 
-from assistant.errors import SimulationError, UsageError
+from assistant.errors import DisplayUnavailableError, SimulationError
 from assistant.scene.assets import body_extents, build_body
 from assistant.scene.camera import CameraSettings, Observation, Viewpoint, render
 from assistant.scene.catalog import RGBA, ObjectType, get_object_type
@@ -49,6 +51,39 @@ DEFAULT_FLOOR = (0.55, 0.52, 0.48, 1.0)
 def robot_zone_x(height: float) -> float:
     """The first x of the robot's strip (`ROBOT_ZONE`) for an object `height` metres tall."""
     return next(x for top, x in ROBOT_ZONE if height <= top)
+
+
+DISPLAY_TIMEOUT = 5.0
+"""Seconds the display probe may take (a display on an unreachable host would otherwise hang the run)."""
+_OPEN_DISPLAY = ("import ctypes, ctypes.util, sys\n"
+                 "name = ctypes.util.find_library('X11')\n"
+                 "if name is None: sys.exit(3)\n"
+                 "x11 = ctypes.cdll.LoadLibrary(name)\n"
+                 "x11.XOpenDisplay.restype = ctypes.c_void_p\n"
+                 "x11.XOpenDisplay.argtypes = [ctypes.c_char_p]\n"
+                 "sys.exit(0 if x11.XOpenDisplay(None) else 1)\n")
+
+
+def check_display() -> None:
+    """Make sure an X display answers before PyBullet opens its window; a DisplayUnavailableError (exit 6) if not.
+
+    PyBullet's GUI waits forever for a display that is named but not there (DISPLAY=:99 with no
+    server), so the display is opened first in a child process, which is given `DISPLAY_TIMEOUT`.
+    """
+    display = os.environ.get("DISPLAY")
+    advice = "run without --gui (the images in --out show the result), or under xvfb-run"
+    if not display:
+        raise DisplayUnavailableError(f"--gui needs a display, and DISPLAY is not set; {advice}")
+    try:
+        probe = subprocess.run([sys.executable, "-c", _OPEN_DISPLAY], timeout=DISPLAY_TIMEOUT, capture_output=True)
+    except subprocess.TimeoutExpired:
+        raise DisplayUnavailableError(f"--gui: the display {display!r} did not answer within {DISPLAY_TIMEOUT:g} s; "
+                                      f"{advice}") from None
+    if probe.returncode == 3:
+        raise DisplayUnavailableError(f"--gui needs the X11 library (libX11), which is not installed; {advice}")
+    if probe.returncode != 0:
+        raise DisplayUnavailableError(f"--gui: no X server answers on DISPLAY={display!r}; start one, fix DISPLAY, "
+                                      f"or {advice}")
 
 
 @dataclass(frozen=True)
@@ -82,9 +117,8 @@ class World:
         gui: bool = False,
     ) -> None:
         """`gui=True` opens PyBullet's window (needs a display) and runs physics in real time."""
-        if gui and not os.environ.get("DISPLAY"):
-            raise UsageError("--gui needs a display, and DISPLAY is not set; run without --gui "
-                             "(the images in --out show the result) or under xvfb-run")
+        if gui:
+            check_display()
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         if self.client < 0:
             raise SimulationError("could not start a PyBullet physics server" + (" with a window" if gui else ""))
