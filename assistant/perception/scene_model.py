@@ -95,7 +95,8 @@ class PerceptionSettings:
     min_pixels: int = 30
     """An object with fewer visible pixels is "occluded beyond use"."""
     min_height: float = 0.004
-    """Object points below this height above the plane are not used for the object's height."""
+    """Object points below this height above the plane are left out: at an object's edge a pixel can
+    carry the table's depth behind it (a mixed pixel, a sensor's lateral noise)."""
 
 
 @dataclass(frozen=True)
@@ -298,6 +299,9 @@ def occlusion_edges(observation: Observation, valid: np.ndarray, occluders: np.n
 def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb: np.ndarray, plane: TablePlane,
             camera: np.ndarray, settings: PerceptionSettings, edges: tuple[np.ndarray, np.ndarray]) -> PerceivedObject:
     heights = plane.height(points)
+    raised = heights >= settings.min_height
+    if raised.sum() >= 3:  # points on (or under) the plane are the table seen through a mixed edge pixel
+        pixels, points, heights = pixels[raised], points[raised], heights[raised]
     projected = points - heights[:, None] * plane.normal[None]
     xy = projected[:, :2]
     seen = convex_hull(xy)
@@ -315,8 +319,7 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
         reach = np.minimum(settings.occluded_depth, edge_heights / np.maximum(drop, 1e-9))
         outline.append(edge_points[:, :2] + step / run[:, None] * reach[:, None])
     footprint = dilate_polygon(convex_hull(np.concatenate(outline)), settings.margin)
-    above = heights[heights >= settings.min_height]
-    height = float(np.percentile(above, 99.0)) if len(above) else float(max(heights.max(), 0.0))
+    height = float(max(np.percentile(heights, 99.0), 0.0))
     on_top = heights >= height - settings.top_band
     top = simplify_convex(convex_hull(xy[on_top]), 0.001)
     top_z = float(np.median(points[on_top, 2]))
