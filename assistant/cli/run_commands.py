@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import replace
@@ -21,7 +22,7 @@ from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, UsageError
-from assistant.outputs import check_output_folder
+from assistant.outputs import check_output_folder, write_text
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.motion.benchmark import bench_plan
@@ -185,6 +186,11 @@ def _run(args: argparse.Namespace) -> int:
                                        gui=args.gui, sensor=sensor, scene_knowledge=args.scene_knowledge))
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
+        if trial.rating is not None and trial.rating.rater == "simulated":
+            print("assistant: note: no rating was given (end of input); the record keeps the simulated rater's",
+                  file=sys.stderr)
+        if args.out is not None:  # trial.json was written before the person rated
+            write_text(args.out / "trial.json", json.dumps(trial.to_json(), indent=1) + "\n", "--out")
     for note in trial.notes:
         print(f"assistant: note: {note}", file=sys.stderr)
     if args.json:

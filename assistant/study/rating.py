@@ -129,8 +129,11 @@ def likert_from_score(score: float, holds: bool) -> int:
 def ask_human_rating(answers: TextIO, prompts: TextIO, suggested: Rating | None = None) -> Rating:
     """Ask the person for a Likert score (1-10) and success (y/n), as the study's participants gave.
 
-    Invalid answers are asked again; end of input keeps what was answered so far and takes the
-    simulated rater's suggestion for the rest, so a closed stdin never loses the trial.
+    Invalid answers are asked again. End of input keeps what was answered so far and takes the
+    simulated rater's suggestion for the rest, so a closed stdin never loses the trial; the rater
+    then says whose verdict the record holds: "human" only when the person gave both answers,
+    "human+simulated" when only one, and the suggestion's own rater ("simulated") when none (no
+    terminal, `</dev/null`, or nothing but invalid answers).
     """
     def ask(question: str, parse):
         while True:
@@ -153,5 +156,8 @@ def ask_human_rating(answers: TextIO, prompts: TextIO, suggested: Rating | None 
     base = suggested or Rating(success=False, likert=1, score=0.0, upright=True, on_table=True)
     score = ask("Your rating of this placement, 1 (bad) to 10 (perfect): ", likert)
     success = ask("Was it a success? [y/n]: ", yes_no)
+    if score is None and success is None:
+        return base
+    rater = "human" if score is not None and success is not None else "human+simulated"
     return replace(base, likert=score if score is not None else base.likert,
-                   success=success if success is not None else base.success, rater="human")
+                   success=success if success is not None else base.success, rater=rater)
