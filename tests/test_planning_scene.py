@@ -70,7 +70,7 @@ def test_perceived_planning_routes_around_an_object_seen_only_in_depth(seen_then
                                    collision_fn=perceived, timeout=3.0)
         if result.ok:  # routed around: not the straight segment, and free in the planning scene
             assert len(result.path) > 2
-            assert path_is_free(result.path, get_extend_fn(0.01), perceived)
+            assert path_is_free(result.path, extend, perceived)  # at the resolution the planner checks
         else:
             assert result.status is MotionStatus.NO_PATH
 
