@@ -19,6 +19,11 @@ the object). `place` then runs, each stage with a typed outcome and its time:
 6. `home`      OMPL plan back to the home configuration and execution;
 7. `settle`    physics runs until everything rests; the error is measured.
 
+Every collision check (IK poses, plans, the way home) runs in the `PlanningScene` when one is
+given (perceived knowledge: obstacles built from the camera's frame, the robot and the held
+object exact; `collision_robot`), else against the physics world's exact bodies (oracle
+knowledge). The arm always moves in the physics world, which stays the truth.
+
 `target_xyz` is where the bottom centre of the object should come to rest: (x, y) on the support
 surface and z the height of that surface (table top, a box's top, a container's floor).
 `yaw_hint` is the yaw the object should end with (radians, world z), or None for any.
