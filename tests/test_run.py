@@ -165,8 +165,9 @@ def test_gui_without_a_display_fails_in_seconds(display, monkeypatch, capsys):
     """`run --gui` with DISPLAY naming no X server (or unset) exits 6 at once, instead of PyBullet waiting forever."""
     import time
 
-    from assistant.cli import main
+    from assistant.cli import build_parser, main
 
+    build_parser()  # the first build imports every command's modules: not what is timed
     if display is None:
         monkeypatch.delenv("DISPLAY", raising=False)
     else:
@@ -176,3 +177,35 @@ def test_gui_without_a_display_fails_in_seconds(display, monkeypatch, capsys):
     assert code == 6 and time.monotonic() - started < 10
     error = capsys.readouterr().err
     assert "--gui" in error and "xvfb-run" in error and "Traceback" not in error
+
+
+@pytest.mark.parametrize("heatmaps", ["auto", "model"])
+def test_named_weights_that_do_not_load_stop_the_run(heatmaps, tmp_path, capsys):
+    """A damaged or mistyped --spatial-weights is exit 2 before any work, under auto too: never a run on the
+    oracle that looks like one on the model. The message is one short line naming the option."""
+    from assistant.cli import main
+
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(b"not a checkpoint")
+    for weights, words in ((damaged, "damaged.pt is not a readable checkpoint (UnpicklingError); give a file written"),
+                           (tmp_path, "is a folder; give the weights file in it"),
+                           (tmp_path / "typo.pt", "typo.pt does not exist")):
+        code = main(["run", "--text", "put the mug left of the bowl", "--heatmaps", heatmaps,
+                     "--spatial-weights", str(weights)])
+        err = capsys.readouterr().err
+        assert code == 2 and f"--spatial-weights{' ' if weights == tmp_path else ': '}" in err and words in err
+        assert "using the oracle" not in err and len(err) < 400
+
+
+def test_a_run_that_finds_no_place_still_writes_its_record(tmp_path, capsys):
+    """Exit 9 (no place inside the book) with --json and --out: the record is printed and kept in trial.json."""
+    from assistant.cli import main
+
+    code = main(["run", "--text", "place the duck inside the book", "--heatmaps", "oracle", "--json",
+                 "--out", str(tmp_path)])
+    captured = capsys.readouterr()
+    record = json.loads(captured.out)
+    assert code == 9 and "no place inside the book" in captured.err
+    assert (record["status"], record["success"], record["exit_code"], record["relation"]) == \
+        ("no_placement", False, 9, "inside")
+    assert json.loads((tmp_path / "trial.json").read_text()) == record

@@ -21,22 +21,24 @@ import numpy as np
 from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
-from assistant.errors import AssistantError, UsageError
-from assistant.outputs import check_output_folder, write_text
+from assistant.errors import AssistantError, OutputError, UsageError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.motion.benchmark import bench_plan
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
+from assistant.outputs import check_output_folder, make_folder, write_text
 from assistant.pipeline.evaluate import evaluate_placements, placement_task
 from assistant.pipeline.evaluate_sampling import evaluate_sampling
 from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.pipeline.run import (
     HEATMAP_CHOICES,
     RunRequest,
+    check_named_weights,
     default_scene,
     listening_context,
     run_instruction,
 )
+from assistant.pipeline.trial import TRIAL_FORMAT
 from assistant.placement.sampler import SamplerSettings
 from assistant.scene.inspect import scene_from_seed
 from assistant.scene.scene_file import SceneSpec, load_scene
@@ -180,10 +182,16 @@ def _run(args: argparse.Namespace) -> int:
     else:
         spec, label = default_scene(), "default"
     sensor = sensor_from_args(args)
+    check_named_weights(args.heatmaps, args.spatial_weights)
     instruction, transcript = _instruction(args, spec)
-    trial = run_instruction(RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
-                                       spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
-                                       gui=args.gui, sensor=sensor, scene_knowledge=args.scene_knowledge))
+    request = RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
+                         spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
+                         gui=args.gui, sensor=sensor, scene_knowledge=args.scene_knowledge)
+    try:
+        trial = run_instruction(request)
+    except AssistantError as error:
+        _record_failure(args, request, error)
+        raise
     if args.rate:
         trial = trial.with_rating(ask_human_rating(sys.stdin, sys.stderr, suggested=trial.rating))
         if trial.rating is not None and trial.rating.rater == "simulated":
@@ -205,9 +213,28 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _record_failure(args: argparse.Namespace, request: RunRequest, error: AssistantError) -> None:
+    """A run that stopped before a place (no reachable place, the scene does not fit...) still leaves its
+    record: printed with --json, trial.json in --out (the images need a place, so there are none)."""
+    if not args.json and args.out is None or isinstance(error, OutputError):
+        return
+    name = type(error).__name__.removesuffix("Error")
+    record = {"format": TRIAL_FORMAT, "text": request.instruction.text, "transcript": request.transcript,
+              "subject": request.instruction.subject, "reference": request.instruction.reference,
+              "relation": request.instruction.relation.value, "robot": request.robot, "heatmaps": request.heatmaps,
+              "scene": request.scene_label, "status": "".join(f"_{c.lower()}" if c.isupper() else c for c in name)[1:],
+              "success": False, "likert": None, "error": str(error), "exit_code": error.exit_code}
+    if args.out is not None:
+        make_folder(args.out, "--out")
+        write_text(args.out / "trial.json", json.dumps(record, indent=1) + "\n", "--out")
+    if args.json:
+        print_json(record)
+
+
 def _eval_placement(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
+    check_named_weights(args.heatmaps, args.spatial_weights)
     report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
                                  spatial_weights=args.spatial_weights, sensor=sensor_from_args(args),
                                  scene_knowledge=args.scene_knowledge).to_json()
@@ -230,6 +257,7 @@ def _eval_placement(args: argparse.Namespace) -> int:
 def _eval_sampling(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
+    check_named_weights(args.heatmaps, args.spatial_weights)
     if args.sharpness <= 0 or args.near_scale <= 0:
         raise UsageError("--sharpness and --near-scale must be positive")
     settings = replace(SamplerSettings(), sharpness=args.sharpness, best_first=not args.draw_order,

@@ -141,7 +141,9 @@ def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple
 
     "model" is Spatial-RelNet (the shipped weights, or `weights`); "oracle" the relation oracle's
     dense map (knows the 3-D scene: an upper bound); "uniform" a flat map (what the sampler does
-    without a map); "auto" is the model when its weights load, else the oracle, and says so.
+    without a map); "auto" is the model when its weights load, else the oracle, and says so. The
+    fallback is only for the shipped weights: weights the user named must load, or the run stops
+    (a mistyped path would otherwise be a run on the oracle that looks like one on the model).
     """
     if kind not in HEATMAP_CHOICES:
         raise UsageError(f"--heatmaps {kind!r}: choose one of {', '.join(HEATMAP_CHOICES)}")
@@ -154,9 +156,30 @@ def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple
     try:
         return SpatialRelNetHeatmaps(weights), []
     except UsageError as error:
-        if kind == "model":
+        if kind == "model" or weights is not None:
             raise
         return OracleHeatmaps(world), [f"Spatial-RelNet weights unusable ({error}): using the oracle's heatmaps"]
+
+
+def check_named_weights(kind: str, weights: Path | None) -> None:
+    """Load the Spatial-RelNet weights the user named (`--spatial-weights`) before any work; a UsageError if they
+    do not exist or do not load. Nothing to do for the shipped ones or for maps that use no weights (loads are
+    cached per path, so the run itself does not load them again)."""
+    if weights is None or kind not in ("auto", "model"):
+        return
+    from assistant.placement.spatial_heatmaps import SpatialRelNetHeatmaps
+
+    if Path(weights).is_dir():
+        raise UsageError(f"--spatial-weights {weights} is a folder; give the weights file in it (e.g. "
+                         f"{Path(weights) / 'last.pt'})")
+    try:
+        SpatialRelNetHeatmaps(weights)
+    except UsageError as error:  # torch's reasons run to pages: the first line says it
+        reason = str(error).strip().splitlines()[0]
+        if "is not a readable checkpoint (" in reason:  # keep torch's exception type, not its advice
+            reason = reason[:reason.index(":", reason.index("checkpoint ("))] + "); give a file written by " \
+                "`assistant export spatial` (or `assistant train spatial`)"
+        raise UsageError(f"--spatial-weights: {reason[:300]}{'...' if len(reason) > 300 else ''}") from None
 
 
 def robot_holding(world: World, profile: RobotProfile, subject: str) -> Robot:
