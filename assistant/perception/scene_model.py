@@ -63,6 +63,10 @@ class CannotSeeError(AssistantError):
         super().__init__(f"I cannot see the {name} from here{detail}; move it, or the camera, so that it is in view")
 
 
+SIMPLIFY_TOLERANCE = 0.001
+"""Metres a footprint's outline may move inwards when its vertices are thinned (then added back)."""
+
+
 @dataclass(frozen=True)
 class PerceptionSettings:
     """Thresholds of `perceive` (metres unless named otherwise); each says what it guards against."""
@@ -318,7 +322,10 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
         drop = np.maximum(edge_heights - plane.height(edge_ahead), 0.0) / run
         reach = np.minimum(settings.occluded_depth, edge_heights / np.maximum(drop, 1e-9))
         outline.append(edge_points[:, :2] + step / run[:, None] * reach[:, None])
-    footprint = dilate_polygon(convex_hull(np.concatenate(outline)), settings.margin)
+    # fewer vertices keep every later distance test cheap: simplified inside by at most 1 mm, then
+    # dilated by the margin plus that millimetre (a circumscribed octagon per vertex) it stays conservative
+    hull = simplify_convex(convex_hull(np.concatenate(outline)), SIMPLIFY_TOLERANCE)
+    footprint = dilate_polygon(hull, settings.margin + SIMPLIFY_TOLERANCE, segments=8)
     height = float(max(np.percentile(heights, 99.0), 0.0))
     on_top = heights >= height - settings.top_band
     top = simplify_convex(convex_hull(xy[on_top]), 0.001)
