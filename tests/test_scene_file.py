@@ -362,3 +362,41 @@ def test_the_robots_place_depends_on_the_objects_height():
         check_robot_clearance(parse_scene({"objects": [{"name": "bottle", "position": [0.77, 0.0]}]}))
     with pytest.raises(SceneFileError, match="the book into the robot's place"):  # stacked high, its top is tall
         check_robot_clearance(parse_scene({"objects": [{"name": "book", "position": [0.74, 0.0], "z": 0.90}]}))
+
+
+VIEW = {"target": [0.5, 0.0, 0.625], "distance": 1.0, "azimuth": 0.0, "elevation": 45.0}
+LIGHT = Lighting().to_json()
+
+
+@pytest.mark.parametrize("overrides, words", [
+    ({"viewpoint": {**VIEW, "fov": 0}}, "'viewpoint'.fov is 0; give a number in 10..120 degrees"),
+    ({"viewpoint": {**VIEW, "distance": -1.0}}, "'viewpoint'.distance is -1.0; give a number in 0.2..5"),
+    ({"viewpoint": {**VIEW, "distance": float("nan")}}, "'viewpoint'.distance must be a finite number"),
+    ({"viewpoint": {**VIEW, "elevation": 100}}, "'viewpoint'.elevation is 100"),
+    ({"viewpoint": {**VIEW, "target": [0.5, 0.0]}}, "'viewpoint'.target must be a list of three numbers"),
+    ({"lighting": {**LIGHT, "direction": [0, 0, 0]}}, "'lighting'.direction is [0, 0, 0]"),
+    ({"lighting": {**LIGHT, "ambient": -5}}, "'lighting'.ambient is -5; give a number in 0..2"),
+    ({"lighting": {**LIGHT, "diffuse": float("inf")}}, "'lighting'.diffuse must be a finite number"),
+    ({"lighting": {**LIGHT, "shadow": "yes"}}, "'lighting'.shadow must be true or false"),
+    ({"tablecloth": []}, "field 'tablecloth' is []"),
+])
+def test_every_numeric_field_is_checked_for_range_and_finiteness(overrides, words):
+    """A camera at fov 0 or a negative distance, an unlit or infinite light: refused naming the field and the range,
+    instead of a division by zero or a blank image later blamed on visibility."""
+    error = error_of(scene(**overrides))
+    assert isinstance(error, SceneFileError) and words in str(error)
+
+
+@pytest.mark.parametrize("fields, words", [({"yaw": 1e308}, "objects[0].yaw is 1e+308"),
+                                           ({"z": 1e9}, "more than 1 m above the table top")])
+def test_object_yaw_and_height_have_ranges(fields, words):
+    """A yaw or bottom height far outside any table scene names the field."""
+    assert words in str(error_of(with_object(**fields)))
+
+
+def test_json_nested_too_deeply_is_a_scene_file_error(tmp_path):
+    """100 000 nested brackets: a one-line message naming the file, not a RecursionError."""
+    path = tmp_path / "deep.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(SceneFileError, match="nested too deeply"):
+        load_scene(path)

@@ -54,6 +54,15 @@ from assistant.scene.world import (DEFAULT_FLOOR, TABLE_EDGE_MARGIN, TABLE_HEIGH
 SCENE_FORMAT = "assistant-scene/1"
 MIN_SCALE, MAX_SCALE = 0.1, 10.0
 """Allowed per-axis size factors of an object instance (the dataset's random shapes reach 0.12 and 8)."""
+VIEWPOINT_RANGES = {"distance": (0.2, 5.0, "metres from the target"), "azimuth": (-360.0, 360.0, "degrees"),
+                    "elevation": (5.0, 90.0, "degrees above the table"), "fov": (10.0, 120.0, "degrees")}
+"""What a custom viewpoint may ask for: a camera that looks down at the table from where it can see it."""
+LIGHT_RANGE = (0.0, 2.0)
+"""Range of the lighting's colour factors and its ambient, diffuse and specular coefficients."""
+MAX_YAW = 4 * math.pi
+"""Largest |yaw| (radians) an object may be given."""
+MAX_Z_ABOVE_TABLE = 1.0
+"""Highest bottom (metres above the table top) an object's `z` may give."""
 ROUND_SHAPES = frozenset({"cylinder", "sphere", "round_container", "bottle"})
 """Shapes whose footprint is a disc: their yaw does not change how far they reach."""
 MIN_EXTENT, MAX_EXTENT = 0.005, 0.45
@@ -162,6 +171,9 @@ def load_scene(path: Path) -> SceneSpec:
         data = json.loads(text)
     except json.JSONDecodeError as error:
         raise SceneFileError(f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})") from None
+    except RecursionError:
+        raise SceneFileError(f"{path}: the JSON is nested too deeply to be a scene file; see the format in "
+                             "`assistant scene show --help`") from None
     return parse_scene(data, where=str(path))
 
 
@@ -189,15 +201,11 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
                              "each object type may appear once so instructions can name it")
     viewpoint = _parse_viewpoint(data.get("viewpoint", "oblique"), where)
     tablecloth = data.get("tablecloth", "white")
-    if tablecloth not in TABLECLOTHS:
+    if not isinstance(tablecloth, str) or tablecloth not in TABLECLOTHS:
         raise SceneFileError(f"{where}: field 'tablecloth' is {tablecloth!r}; known: {', '.join(TABLECLOTHS)}")
     lighting = Lighting()
     if "lighting" in data:
-        try:
-            lighting = Lighting.from_json(data["lighting"])
-        except (KeyError, TypeError, ValueError) as error:
-            raise SceneFileError(f"{where}: field 'lighting' is malformed ({error}); it needs direction, color, "
-                                 "ambient, diffuse, specular, shadow") from None
+        lighting = _parse_lighting(data["lighting"], f"{where}: field 'lighting'")
     floor = DEFAULT_FLOOR
     if "floor" in data:
         floor = _parse_color(data["floor"], f"{where}: field 'floor'")
@@ -216,12 +224,37 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
                      floor=floor)
 
 
-def _number(value: Any, field_name: str) -> float:
+def _number(value: Any, field_name: str, low: float = -math.inf, high: float = math.inf, unit: str = "") -> float:
+    """A finite number in low..high, or a SceneFileError naming the field and the range."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SceneFileError(f"{field_name} must be a number, got {value!r}")
     if not math.isfinite(value):
         raise SceneFileError(f"{field_name} must be a finite number, got {value!r}")
+    if not low <= value <= high:
+        raise SceneFileError(f"{field_name} is {value!r}; give a number in {low:g}..{high:g}{' ' + unit if unit else ''}")
     return float(value)
+
+
+def _triple(value: Any, field_name: str, low: float = -math.inf, high: float = math.inf) -> tuple[float, float, float]:
+    if not isinstance(value, list) or len(value) != 3:
+        raise SceneFileError(f"{field_name} must be a list of three numbers, got {value!r}")
+    return tuple(_number(v, field_name, low, high) for v in value)
+
+
+def _parse_lighting(raw: Any, where: str) -> Lighting:
+    """The lighting object, every field present, finite and in range (see `LIGHT_RANGE`)."""
+    needed = ("direction", "color", "ambient", "diffuse", "specular", "shadow")
+    if not isinstance(raw, dict) or any(k not in raw for k in needed):
+        raise SceneFileError(f"{where} is malformed; it needs {', '.join(needed)}")
+    direction = _triple(raw["direction"], f"{where}.direction")
+    if math.hypot(*direction) < 1e-6:
+        raise SceneFileError(f"{where}.direction is [0, 0, 0]; give the direction the light comes from, e.g. [0, 0, 1]")
+    color = _triple(raw["color"], f"{where}.color", *LIGHT_RANGE)
+    ambient, diffuse, specular = (_number(raw[k], f"{where}.{k}", *LIGHT_RANGE) for k in ("ambient", "diffuse", "specular"))
+    if not isinstance(raw["shadow"], bool):
+        raise SceneFileError(f"{where}.shadow must be true or false")
+    return Lighting(direction=direction, color=color, ambient=ambient, diffuse=diffuse, specular=specular,
+                    shadow=raw["shadow"])
 
 
 def _parse_object(item: Any, where: str) -> PlacedObject:
@@ -244,13 +277,16 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
     if not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
         raise SceneFileError(f"{where}.position [{x}, {y}] is off the table (x {x_lo:.2f}..{x_hi:.2f}, "
                              f"y {y_lo:.2f}..{y_hi:.2f})")
-    yaw = _number(item.get("yaw", 0.0), f"{where}.yaw")
+    yaw = _number(item.get("yaw", 0.0), f"{where}.yaw", -MAX_YAW, MAX_YAW, "radians")
     color = _parse_color(item["color"], f"{where}.color") if "color" in item else None
     z = None
     if "z" in item:
         z = _number(item["z"], f"{where}.z")
         if z < TABLE_HEIGHT - 1e-6:
             raise SceneFileError(f"{where}.z is {z}, below the table top at {TABLE_HEIGHT}")
+        if z > TABLE_HEIGHT + MAX_Z_ABOVE_TABLE:
+            raise SceneFileError(f"{where}.z is {z}, more than {MAX_Z_ABOVE_TABLE:g} m above the table top at "
+                                 f"{TABLE_HEIGHT}; give the height of the object's bottom in metres")
     scale = None
     if "scale" in item:
         raw = item["scale"]
@@ -328,10 +364,16 @@ def _parse_viewpoint(raw: Any, where: str) -> Viewpoint:
         return named[raw]
     if isinstance(raw, dict):
         try:
-            return Viewpoint.from_json({"name": "custom", **raw})
+            viewpoint = Viewpoint.from_json({"name": "custom", **raw})
         except (KeyError, TypeError, ValueError) as error:
             raise SceneFileError(f"{where}: field 'viewpoint' is malformed ({error}); it needs target, distance, "
                                  "azimuth, elevation") from None
+        field_name = f"{where}: field 'viewpoint'"
+        _triple(raw["target"], f"{field_name}.target")
+        for key, (low, high, unit) in VIEWPOINT_RANGES.items():
+            if key in raw:
+                _number(raw[key], f"{field_name}.{key}", low, high, unit)
+        return viewpoint
     raise SceneFileError(f"{where}: field 'viewpoint' must be a name ({', '.join(named)}) or an object")
 
 
