@@ -96,3 +96,50 @@ def test_refusals_are_one_line(tiny, checkpoint, tmp_path, capsys, argv, code, m
     assert main(argv) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err
+
+
+def test_imagenet_backbone_trains_resumes_and_exports(tiny, tmp_path, capsys):
+    """`--backbone efficientnet_lite0` starts from ImageNet, resumes, and exports a float16 file that loads."""
+    import torch
+
+    from assistant.models.checkpoint import load_relnet
+    from assistant.models.efficientnet_lite import imagenet_state_dict
+
+    out = tmp_path / "lite"
+    common = ["train", "relnet", "--data", str(tiny), "--out", str(out), "--steps", "2", "--batch", "4",
+              "--size", "32x24", "--threads", "1", "--checkpoint-every", "1", "--quiet", "--backbone",
+              "efficientnet_lite0", "--optimizer", "adamw", "--pretrained-lr-scale", "0.1", "--weight-decay", "0.01"]
+    assert main(common + ["--stop-at", "1"]) == 0
+    model, meta = load_relnet(out / "last.pt")
+    stem = imagenet_state_dict()["_conv_stem.weight"]
+    moved = (model.backbone._conv_stem.weight - stem).abs().max()
+    assert 0 < moved < 0.05  # one small step away from the ImageNet filters, not a random start
+    assert main(common + ["--resume"]) == 0
+    assert main(common + ["--resume", "--optimizer", "sgd"]) == 2  # a resume with other settings is refused
+    capsys.readouterr()
+    exported = tmp_path / "relnet.pt"
+    assert main(["export", "relnet", "--checkpoint", str(out / "last.pt"), "--out", str(exported)]) == 0
+    model, meta = load_relnet(exported)
+    assert meta["step"] == 2 and model.config.backbone == "efficientnet_lite0"
+    assert all(v.dtype == torch.float32 for v in model.state_dict().values() if v.is_floating_point())
+
+
+def test_a_pickle_that_would_run_code_is_refused(tmp_path, capsys):
+    """Checkpoints load with `weights_only`: a foreign pickle is an error, never executed."""
+    import torch
+
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "assistant-relnet-checkpoint/1", "config": {}, "model": Exploit(tmp_path / "ran")}, path)
+    assert main(["export", "relnet", "--checkpoint", str(path), "--out", str(tmp_path / "x.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "not a readable checkpoint" in err and not (tmp_path / "ran").exists()
+
+
+class Exploit:
+    """An object whose unpickling would write a file (what a malicious checkpoint does)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __reduce__(self):
+        return (Path.touch, (self.path,))

@@ -19,6 +19,7 @@ from pathlib import Path
 from assistant.cli.groups import command_group
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
+from assistant.models.device import DEVICES
 
 
 def _labelled(text: str) -> tuple[str, Path]:
@@ -63,6 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--checkpoint-every", type=int, default=250, help="steps between checkpoints (default 250)")
     t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    t.add_argument("--device", choices=DEVICES, default="auto", help="auto (GPU when there is one), cpu or cuda")
     t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
     t.add_argument("--max-examples", type=int, help="train on the first N cached examples only")
     t.add_argument("--init", type=Path, help="start from the weights of this Spatial-RelNet (a training checkpoint or "
@@ -126,7 +128,7 @@ def _train(args: argparse.Namespace) -> int:
                                 steps=args.steps, batch=args.batch, lr=args.lr, samples_per_map=args.samples_per_map,
                                 sobel_weight=args.sobel_weight, uniform_mix=args.uniform_mix,
                                 checkpoint_every=args.checkpoint_every, seed=args.seed, threads=args.threads,
-                                augment=not args.no_augment, max_examples=args.max_examples,
+                                device=args.device, augment=not args.no_augment, max_examples=args.max_examples,
                                 init=str(args.init) if args.init else None)
     result = train_spatial(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
     report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),

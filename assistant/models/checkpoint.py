@@ -23,15 +23,18 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from assistant.errors import UsageError
-from assistant.models.relnet import RelNet, RelNetConfig
+from assistant.models.relnet import LiteRelNet, RelNet, RelNetConfig, build_relnet
 
 CHECKPOINT_FORMAT = "assistant-relnet-checkpoint/1"
 
 
 RELNET_RETRAIN = "assistant train relnet --data DIR --out DIR"
+SHIPPED_RELNET = Path(__file__).parent / "weights" / "relnet.pt"
+"""The RelNet shipped with the package (float16, weights only; card in `weights/RELNET_CARD.md`)."""
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any], fmt: str = CHECKPOINT_FORMAT) -> None:
@@ -41,6 +44,19 @@ def save_checkpoint(path: Path, payload: dict[str, Any], fmt: str = CHECKPOINT_F
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"format": fmt, **payload}, tmp)
     os.replace(tmp, path)
+
+
+NUMPY_RNG_GLOBALS = (np._core.multiarray._reconstruct, np.ndarray, np.dtype, type(np.dtype(np.uint32)))
+"""What a checkpoint may hold besides tensors and plain data: numpy's RNG state (`run_state.rng_state`)."""
+
+
+def safe_load(path: Path) -> Any:
+    """`torch.load` that never runs pickled code: tensors, plain containers and numpy RNG states only.
+
+    A foreign pickle (a whole pickled module, arbitrary objects) raises instead of executing.
+    """
+    with torch.serialization.safe_globals(list(NUMPY_RNG_GLOBALS)):
+        return torch.load(path, map_location="cpu", weights_only=True)
 
 
 def read_checkpoint(path: Path, fmt: str = CHECKPOINT_FORMAT, what: str = "RelNet",
@@ -53,7 +69,7 @@ def read_checkpoint(path: Path, fmt: str = CHECKPOINT_FORMAT, what: str = "RelNe
     if not path.is_file():
         raise UsageError(f"{what} checkpoint {path} does not exist; train one with: {retrain}")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
+        data = safe_load(path)
     except Exception as error:  # torch raises many types for a corrupt / foreign file
         raise UsageError(f"{path} is not a readable checkpoint ({type(error).__name__}: {error})") from None
     found = data.get("format") if isinstance(data, dict) else None
@@ -66,12 +82,12 @@ def read_checkpoint(path: Path, fmt: str = CHECKPOINT_FORMAT, what: str = "RelNe
     return data
 
 
-def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> RelNet:
+def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> RelNet | LiteRelNet:
     try:
         config = RelNetConfig.from_json(data["config"])
     except (TypeError, ValueError) as error:
         raise UsageError(f"{where}: bad RelNet config ({error})") from None
-    model = RelNet(config)
+    model = build_relnet(config)
     try:
         model.load_state_dict(data["model"])
     except RuntimeError as error:
@@ -80,12 +96,15 @@ def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> Re
     return model
 
 
-def load_relnet(path: Path) -> tuple[RelNet, dict[str, Any]]:
-    """Eval-mode RelNet and the checkpoint's metadata (everything but the state dicts)."""
+def load_relnet(path: Path | None = None) -> tuple[RelNet | LiteRelNet, dict[str, Any]]:
+    """Eval-mode float32 RelNet from `path` (default: the shipped weights) and its metadata."""
+    path = Path(path) if path is not None else SHIPPED_RELNET
     data = read_checkpoint(path)
+    data["model"] = {k: (v.float() if v.is_floating_point() else v) for k, v in data["model"].items()}
     model = model_from_checkpoint(data, where=str(path))
     model.eval()
     meta = {k: v for k, v in data.items() if k not in ("model", "optimizer", "scheduler", "rng")}
+    meta["path"] = str(path)
     return model, meta
 
 

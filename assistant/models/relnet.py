@@ -53,7 +53,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from assistant.models.variants import VARIANTS, VariantSpec  # noqa: F401  (re-exported)
+from assistant.models.variants import BACKBONES, VARIANTS, VariantSpec  # noqa: F401  (re-exported)
 from assistant.relation import Relation
 
 CHANNELS = ("red", "green", "blue", "reference_mask", "subject_mask")
@@ -79,8 +79,12 @@ class RelNetConfig:
     """A seventh output for pairs in no relation (see the module docstring)."""
     graded: bool = False
     """Six sigmoid outputs trained to the oracle's clarity of each relation (see the module docstring)."""
+    backbone: str = "resnet18"
+    """"resnet18" (randomly initialised, the "no ImageNet" ablation) or "efficientnet_lite0" (ImageNet)."""
 
     def __post_init__(self) -> None:
+        if self.backbone not in BACKBONES:
+            raise ValueError(f"unknown RelNet backbone {self.backbone!r}: known backbones are {', '.join(BACKBONES)}")
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown RelNet variant {self.variant!r}: known variants are {', '.join(VARIANTS)}")
         if self.width % FEATURE_STRIDE or self.height % FEATURE_STRIDE:
@@ -108,14 +112,17 @@ class RelNetConfig:
 
     @property
     def feature_channels(self) -> int:
-        return 2 * self.base_width
+        """Channels of the stride-8 map that hallucination implants into."""
+        lite = LITE_SPLIT_CHANNELS if self.backbone in ("efficientnet_lite0", "resnet18_lite0") else 0
+        return lite + (2 * self.base_width if self.backbone != "efficientnet_lite0" else 0)
 
     def to_json(self) -> dict:
         return asdict(self)
 
     @staticmethod
     def from_json(data: dict) -> "RelNetConfig":
-        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width", "none_class", "graded") if k in data})
+        return RelNetConfig(**{k: data[k] for k in ("variant", "width", "height", "base_width", "none_class", "graded", "backbone")
+                               if k in data})
 
 
 def _conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
@@ -213,3 +220,142 @@ def load_torchvision_init(model: RelNet, state: dict[str, torch.Tensor]) -> list
         own[name] = value.to(own[name].dtype)
     model.load_state_dict(own)
     return skipped
+
+
+LITE_SPLIT_BLOCK = 5
+"""Lite0's blocks [0, 5) run before the split: stem (stride 2) + stages 1-3, output 40 x H/8 x W/8."""
+LITE_SPLIT_CHANNELS = 40
+
+
+class LiteRelNet(nn.Module):
+    """RelNet over an ImageNet EfficientNet-Lite0, split at stride 8 like the ResNet's conv3_x.
+
+    Masks. The RGB goes through Lite0's pretrained stem filters; the two attention masks get a
+    stem convolution of their own (`mask_stem`, same shape and stride), *zero-initialised* and
+    summed with the RGB stem's output before its batch norm. At step 0 the network therefore is
+    Lite0 on the image, exactly as ImageNet trained it, and the mask pathway grows from there.
+    Initialising the mask filters as the mean RGB filter instead (as `load_torchvision_init` does
+    for the ResNet) makes every mask look like a grey image to filters tuned for photos; that
+    start trained to near chance here.
+
+    Split. `features` = stem + blocks[0:5] (stages 1-3): 40 channels at stride 8, where Lite0's
+    stage 3 ends, the same stride as the paper's conv3_x. `head` = blocks[5:] + head conv (1280)
+    + global average pool + dropout + a new fc (the 1000 ImageNet classes do not apply).
+    `head(features(x)) == forward(x)`, so hallucination, implanting and the teacher caches work
+    unchanged. Parameters are grouped by `parameter_groups` so a trainer can give the pretrained
+    ones a smaller learning rate than the new ones.
+    """
+
+    def __init__(self, config: RelNetConfig) -> None:
+        super().__init__()
+        from assistant.models.efficientnet_lite import STEM_CHANNELS, EfficientNetLite0, SameConv2d
+
+        self.config = config
+        self.backbone = EfficientNetLite0()
+        self.mask_stem = SameConv2d(len(CHANNELS) - 3, STEM_CHANNELS, 3, 2)
+        nn.init.zeros_(self.mask_stem.weight)
+        self.fc = nn.Linear(self.backbone._fc.in_features, config.num_classes)
+        del self.backbone._fc  # the ImageNet classifier is not part of RelNet
+
+    def load_imagenet(self) -> None:
+        """Copy the ImageNet weights into the backbone (strict: every key but the classifier)."""
+        from assistant.models.efficientnet_lite import imagenet_state_dict
+
+        state = {k: v for k, v in imagenet_state_dict().items() if not k.startswith("_fc.")}
+        self.backbone.load_state_dict(state, strict=True)
+
+    def parameter_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+        """(pretrained, new): the backbone's parameters, and the mask stem's and fc's."""
+        return list(self.backbone.parameters()), [*self.mask_stem.parameters(), *self.fc.parameters()]
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        b = self.backbone
+        stem = torch.nn.functional.relu6(b._bn0(b._conv_stem(x[:, :3]) + self.mask_stem(x[:, 3:])))
+        return b.run_blocks(stem, 0, LITE_SPLIT_BLOCK)
+
+    def head(self, features: torch.Tensor) -> torch.Tensor:
+        b = self.backbone
+        x = b.run_blocks(features, LITE_SPLIT_BLOCK)
+        x = torch.nn.functional.relu6(b._bn1(b._conv_head(x)))
+        return self.fc(b._dropout(torch.flatten(torch.nn.functional.adaptive_avg_pool2d(x, 1), 1)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+    relation_posteriors = RelNet.relation_posteriors
+
+
+
+
+class DualRelNet(nn.Module):
+    """The ResNet-18 RelNet with an ImageNet stream beside it, fused at the implant map (stride 8).
+
+    Two streams, concatenated where hallucination cuts in:
+    - the ResNet-18 stem + layer1 + layer2 over all five channels (random initialisation), which
+      learns the geometry of the two attention masks, as the plain RelNet does;
+    - EfficientNet-Lite0's stem + stages 1-3 over the RGB only, from ImageNet: 40 channels at
+      stride 8 that say what the pixels look like (edges, rims, flat tops, textures) in features
+      learned from photos rather than from twenty rendered object types.
+    `features` returns both, (128 + 40) channels at stride 8, so an implanted subject slice
+    carries its ImageNet features along with its ResNet ones. `head` is the ResNet's layer3
+    (its first block's 1x1 projection takes the 168 channels) + layer4 + pool + fc, from scratch.
+    The masks do not enter the ImageNet stream: through pretrained filters they train to chance
+    (`LiteRelNet`), while the ResNet stream reads them from the first layer.
+    """
+
+    def __init__(self, config: RelNetConfig) -> None:
+        super().__init__()
+        from assistant.models.efficientnet_lite import EfficientNetLite0
+
+        self.config = config
+        self.resnet = RelNet(config)
+        w = config.base_width
+        self.resnet.layer3 = _layer(2 * w + LITE_SPLIT_CHANNELS, 4 * w, 2, 2)
+        for m in self.resnet.layer3.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+        lite = EfficientNetLite0()
+        self.imagenet_stem = nn.ModuleDict({"_conv_stem": lite._conv_stem, "_bn0": lite._bn0})
+        self.imagenet_blocks = nn.ModuleList(lite._blocks[:LITE_SPLIT_BLOCK])
+
+    def load_imagenet(self) -> None:
+        """Copy the ImageNet weights of Lite0's stem and stages 1-3 (strict over those keys)."""
+        from assistant.models.efficientnet_lite import imagenet_state_dict
+
+        state = imagenet_state_dict()
+        stem = {k: v for k, v in state.items() if k.startswith(("_conv_stem.", "_bn0."))}
+        self.imagenet_stem.load_state_dict(stem, strict=True)
+        blocks = {k[len("_blocks."):]: v for k, v in state.items()
+                  if k.startswith("_blocks.") and int(k.split(".")[1]) < LITE_SPLIT_BLOCK}
+        self.imagenet_blocks.load_state_dict(blocks, strict=True)
+
+    def parameter_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+        """(pretrained, new): the ImageNet stream, and the ResNet stream with the head."""
+        pretrained = [*self.imagenet_stem.parameters(), *self.imagenet_blocks.parameters()]
+        return pretrained, list(self.resnet.parameters())
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        stem = self.imagenet_stem
+        y = torch.nn.functional.relu6(stem["_bn0"](stem["_conv_stem"](x[:, :3])))
+        for block in self.imagenet_blocks:
+            y = block(y)
+        return torch.cat([self.resnet.features(x), y], dim=1)
+
+    def head(self, features: torch.Tensor) -> torch.Tensor:
+        return self.resnet.head(features)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+    relation_posteriors = RelNet.relation_posteriors
+
+
+PRETRAINED_RELNETS = (LiteRelNet, DualRelNet)
+"""RelNets with an ImageNet part (`load_imagenet`, `parameter_groups`)."""
+
+
+def build_relnet(config: RelNetConfig | None = None) -> RelNet | LiteRelNet | DualRelNet:
+    """The RelNet of `config.backbone`, randomly initialised (checkpoints and inits load on top)."""
+    config = config or RelNetConfig()
+    builders = {"resnet18": RelNet, "efficientnet_lite0": LiteRelNet, "resnet18_lite0": DualRelNet}
+    return builders[config.backbone](config)

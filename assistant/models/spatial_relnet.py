@@ -333,7 +333,8 @@ def predict_maps(model: SpatialRelNet, rgb_camera: np.ndarray, reference_camera:
     try:
         with torch.inference_mode():
             rgb_small, box = resize_to_input(rgb_camera, reference_camera, model.config)
-            maps = model(encode_input(rgb_small, box, model.config)[None])[0]
+            device = next(model.parameters()).device
+            maps = model(encode_input(rgb_small, box, model.config)[None].to(device))[0].cpu()
             return upsample_maps(maps, camera_width, camera_height)
     finally:
         model.train(was_training)

@@ -1,4 +1,4 @@
-"""The RelNet input variants of the paper's Table I (torch-free, so the CLI can list them cheaply)."""
+"""RelNet's choices: Table I's input variants, backbones, optimizers (torch-free, so the CLI lists them cheaply)."""
 
 from __future__ import annotations
 
@@ -19,3 +19,10 @@ VARIANTS: dict[str, VariantSpec] = {
     "image_binary": VariantSpec("binary", True, "Image + Masks"),
     "full": VariantSpec("gaussian", True, "Full model"),
 }
+
+BACKBONES = ("resnet18", "resnet18_lite0", "efficientnet_lite0")
+"""resnet18: randomly initialised (the "no ImageNet" ablation); resnet18_lite0: that ResNet with an ImageNet
+EfficientNet-Lite0 stream on the RGB beside it, fused at stride 8; efficientnet_lite0: Lite0 alone from
+ImageNet, the masks through a stem of their own (`models/relnet.py`)."""
+
+OPTIMIZERS = ("sgd", "adamw")

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from assistant.models.device import model_device
 from assistant.models.relnet import NONE_CLASS, RelNet
 from assistant.relation import Relation
 from assistant.training.pairs import CLASS_NAMES, PairDataset
@@ -47,12 +48,13 @@ def predict(model: RelNet, pairs: PairDataset, batch: int = 64, limit: int | Non
     """(predicted, true) labels over the first `limit` examples (all by default), no augmentation."""
     n = len(pairs) if limit is None else min(limit, len(pairs))
     was_training = model.training
+    device = model_device(model)
     model.eval()
     predicted = []
     with torch.inference_mode():
         for start in tqdm(range(0, n, batch), desc="eval", unit="batch", disable=not progress, leave=False):
             x, _ = pairs.batch(range(start, min(start + batch, n)))
-            predicted.append(model(x).argmax(1).numpy())
+            predicted.append(model(x.to(device)).argmax(1).cpu().numpy())
     model.train(was_training)
     return (np.concatenate(predicted) if predicted else np.zeros(0, np.int64)), pairs.labels[:n]
 

@@ -37,8 +37,11 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
-from assistant.models.checkpoint import CHECKPOINT_FORMAT, RELNET_RETRAIN
-from assistant.models.relnet import RelNet, RelNetConfig, load_torchvision_init
+from assistant.models.checkpoint import CHECKPOINT_FORMAT, RELNET_RETRAIN, safe_load
+from assistant.models.device import resolve_device
+from assistant.models.efficientnet_lite import ImageNetWeightsMissing
+from assistant.models.relnet import PRETRAINED_RELNETS, RelNetConfig, build_relnet, load_torchvision_init
+from assistant.models.variants import OPTIMIZERS
 from assistant.training.pairs import BalancedSampler, PairDataset
 from assistant.training.relnet_eval import evaluate
 from assistant.training.run_state import rng_state, save_step, start_or_resume
@@ -76,18 +79,32 @@ class TrainConfig:
     val_limit: int | None = None
     max_images: int | None = None
     """Use only the first N images of `data` (smoke runs and tests)."""
+    backbone: str = "resnet18"
+    """"resnet18" from random weights, or "efficientnet_lite0" from ImageNet (`models/relnet.py`)."""
+    optimizer: str = "sgd"
+    """"sgd" (momentum `momentum`) or "adamw" (decoupled weight decay `weight_decay`)."""
+    pretrained_lr_scale: float = 1.0
+    """Learning rate of the ImageNet-initialised parameters as a fraction of `lr` (new layers get `lr`)."""
+    device: str = "cpu"
+    """`--device auto|cpu|cuda` (`models/device.py`); not part of the run's identity, so a resume may move."""
+
+    def __post_init__(self) -> None:
+        if self.optimizer not in OPTIMIZERS:
+            raise UsageError(f"unknown optimizer {self.optimizer!r}: choose one of {', '.join(OPTIMIZERS)}")
+        if not 0 < self.pretrained_lr_scale <= 10:
+            raise UsageError(f"pretrained learning-rate scale {self.pretrained_lr_scale} must lie in (0, 10]")
 
     @property
     def model_config(self) -> RelNetConfig:
         return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width,
-                            none_class=self.none_class, graded=self.graded)
+                            none_class=self.none_class, graded=self.graded, backbone=self.backbone)
 
     def to_json(self) -> dict:
         return asdict(self)
 
 
 RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "graded", "batch", "seed", "augment",
-                     "channel_shuffle", "object_recolour", "data")
+                     "channel_shuffle", "object_recolour", "data", "backbone", "optimizer", "pretrained_lr_scale")
 
 
 @dataclass
@@ -116,7 +133,7 @@ def init_state(path: Path) -> dict[str, torch.Tensor]:
     six-way one re-learns only the head's last layer from scratch.
     """
     try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
+        data = safe_load(path)
     except Exception as error:  # torch raises many types for a missing, corrupt or foreign file
         raise UsageError(f"--init {path}: not readable ({type(error).__name__}: {error})") from None
     if isinstance(data, dict) and data.get("format") == CHECKPOINT_FORMAT:
@@ -124,6 +141,22 @@ def init_state(path: Path) -> dict[str, torch.Tensor]:
     if not isinstance(data, dict) or not all(isinstance(v, torch.Tensor) for v in data.values()):
         raise UsageError(f"--init {path}: neither a torchvision resnet18 state dict nor a RelNet checkpoint")
     return data
+
+
+def make_optimizer(model: nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
+    """SGD or AdamW; an ImageNet backbone's parameters learn at `pretrained_lr_scale * lr`.
+
+    Batch-norm and bias parameters get weight decay like the rest (as the paper's SGD does);
+    the scheduler multiplies each group's own rate, so the ratio holds over the whole schedule.
+    """
+    if isinstance(model, PRETRAINED_RELNETS):
+        pretrained, new = model.parameter_groups()
+        groups = [{"params": pretrained, "lr": config.lr * config.pretrained_lr_scale}, {"params": new, "lr": config.lr}]
+    else:
+        groups = [{"params": list(model.parameters()), "lr": config.lr}]
+    if config.optimizer == "adamw":
+        return torch.optim.AdamW(groups, lr=config.lr, weight_decay=config.weight_decay)
+    return torch.optim.SGD(groups, lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay)
 
 
 def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = True,
@@ -149,14 +182,20 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     random.seed(config.seed)
     np.random.seed(config.seed)
     torch.manual_seed(config.seed)
-    model = RelNet(model_config)
+    model = build_relnet(model_config)
     if config.init:
         try:
             load_torchvision_init(model, init_state(Path(config.init)))
         except ValueError as error:
             raise UsageError(f"--init {config.init}: {error}") from None
-    optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
-                                weight_decay=config.weight_decay)
+    elif isinstance(model, PRETRAINED_RELNETS):
+        try:
+            model.load_imagenet()
+        except ImageNetWeightsMissing as error:
+            raise UsageError(str(error)) from None
+    device = resolve_device(config.device)
+    model.to(device)  # before the optimizer, whose state then lives on the device too
+    optimizer = make_optimizer(model, config)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
     step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, scheduler,
                                     CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN)
@@ -176,7 +215,8 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
             indices, rng = sampler.indices(step, config.batch)
             x, y, clarity = pairs.batch_with_clarity(indices, rng if config.augment else None, config.channel_shuffle,
                                                      config.object_recolour)
-            loss = criterion(model(x), clarity if model_config.graded else y)
+            target = clarity if model_config.graded else y
+            loss = criterion(model(x.to(device)), target.to(device))
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
+from assistant.models.device import model_device, resolve_device
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
 from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN, load_spatial_relnet
 from assistant.training.spatial_examples import SpatialExamples
@@ -67,6 +68,8 @@ class SpatialTrainConfig:
     keep: int = 3
     seed: int = 0
     threads: int = 2
+    device: str = "cpu"
+    """`--device auto|cpu|cuda` (`models/device.py`); not part of the run's identity, so a resume may move."""
     augment: bool = True
     max_examples: int | None = None
     val_limit: int | None = 200
@@ -119,11 +122,13 @@ def validate(model: SpatialRelNet, examples: SpatialExamples, config: SpatialTra
     was_training = model.training
     model.eval()
     n = len(examples) if limit is None else min(limit, len(examples))
-    generator = torch.Generator().manual_seed(0)
+    device = model_device(model)
+    generator = torch.Generator(device=device).manual_seed(0)
     dense = sampled = 0.0
     with torch.inference_mode():
         for start in range(0, n, batch):
             x, fields = examples.batch(range(start, min(start + batch, n)))
+            x, fields = x.to(device), fields.to(device)
             maps = model(x)
             targets = teacher_targets(fields, maps.shape[-2], maps.shape[-1])
             dense += float(dense_loss(maps, targets)) * len(x)
@@ -156,6 +161,8 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
     model = SpatialRelNet(model_config)
     if init is not None:
         model.load_state_dict(init)
+    device = resolve_device(config.device)
+    model.to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, None,
                                     SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN)
@@ -173,8 +180,8 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
             rng = np.random.default_rng([config.seed, step])
             indices = rng.integers(0, len(examples), size=config.batch)
             x, fields = examples.batch(indices, rng if config.augment else None)
-            generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
-            loss, part = step_loss(model, x, fields, config, generator)
+            generator = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
+            loss, part = step_loss(model, x.to(device), fields.to(device), config, generator)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

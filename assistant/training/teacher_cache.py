@@ -151,11 +151,9 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
         grid, checkpoint, step, relnet = oracle.grid, None, None, None
         fields_of = oracle.image_fields
     else:
-        if request.checkpoint is None:
-            raise UsageError(f"--checkpoint: the frozen RelNet whose posteriors the {request.teacher} teacher caches")
-        model, meta = load_relnet(request.checkpoint)
+        model, meta = load_relnet(request.checkpoint)  # None: the shipped RelNet
         oracle = None
-        grid, checkpoint, step, relnet = model.config.feature_size, str(request.checkpoint), meta.get("step"), \
+        grid, checkpoint, step, relnet = model.config.feature_size, meta["path"], meta.get("step"), \
             model.config.to_json()
 
         def fields_of(record, pairs):
