@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from assistant import __version__
 from assistant.cli import (dataset_commands, model_commands, perception_commands, reproduce_commands, run_commands,
                           scene_commands, spatial_commands, speech_commands, study_commands)
-from assistant.errors import AssistantError
+from assistant.errors import AssistantError, UsageError
 
 COMMAND_MODULES = (run_commands, scene_commands, dataset_commands, model_commands, spatial_commands, speech_commands,
                    study_commands, reproduce_commands, perception_commands)
@@ -41,6 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_seeds(args)
         return int(args.handler(args) or 0)
     except AssistantError as error:
         print(f"assistant: error: {error}", file=sys.stderr)
@@ -51,6 +52,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("assistant: interrupted", file=sys.stderr)
         return 130
+
+
+def _check_seeds(args: argparse.Namespace) -> None:
+    """Every seed option (`--seed`, `--sample-seed`, `--first-seed`, ...) of every command is zero or positive:
+    NumPy refuses negative seeds, deep inside the work, with a traceback."""
+    for name, value in sorted(vars(args).items()):
+        if (name == "seed" or name.endswith("_seed")) and isinstance(value, int) and value < 0:
+            raise UsageError(f"--{name.replace('_', '-')} is {value}; a seed must be zero or positive")
 
 
 if __name__ == "__main__":  # pragma: no cover
