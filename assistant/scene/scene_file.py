@@ -165,6 +165,8 @@ def load_scene(path: Path) -> SceneSpec:
         text = path.read_text()
     except FileNotFoundError:
         raise SceneFileError(f"scene file {str(path)!r} does not exist") from None
+    except UnicodeDecodeError:
+        raise SceneFileError(f"{path}: not a text file; a scene file is JSON (see `assistant scene show --help`)") from None
     except OSError as error:
         raise SceneFileError(f"cannot read scene file {str(path)!r}: {error.strerror}") from None
     try:

@@ -115,6 +115,10 @@ def parse_study(data: Any, where: str = "study file") -> Study:
         raise StudyFileError(f"{where}: format {found!r} is not {STUDY_FORMAT}; make one with `assistant study make`")
     participants = []
     seen: set[str] = set()
+    if not isinstance(data.get("participants") or [], list):
+        raise StudyFileError(f"{where}: field 'participants' must be a list of participants")
+    if not isinstance(data.get("made_by") or {}, dict):
+        raise StudyFileError(f"{where}: field 'made_by' must be an object (command, seed, ...)")
     for p_number, p in enumerate(data.get("participants") or []):
         here = f"{where}: participants[{p_number}]"
         try:
@@ -122,8 +126,14 @@ def parse_study(data: Any, where: str = "study file") -> Study:
             if pid in seen:
                 raise StudyFileError(f"{here}: participant id {pid!r} appears twice")
             seen.add(pid)
-            voice = Voice(str(p["voice"]["name"]), int(p["voice"]["speed"]), int(p["voice"]["pitch"])) if p.get("voice") else None
+            voice = None
+            if p.get("voice"):
+                voice = Voice(_text(p["voice"]["name"], f"{here}.voice.name"),
+                              _integer(p["voice"]["speed"], f"{here}.voice.speed", *VOICE_SPEED, "words per minute"),
+                              _integer(p["voice"]["pitch"], f"{here}.voice.pitch", *VOICE_PITCH))
             trials = []
+            if not isinstance(p["trials"], list):
+                raise StudyFileError(f"{here}.trials must be a list of trials")
             for t_number, t in enumerate(p["trials"]):
                 there = f"{here}.trials[{t_number}]"
                 try:
@@ -132,8 +142,11 @@ def parse_study(data: Any, where: str = "study file") -> Study:
                     raise StudyFileError(f"{there}: {error}") from None
                 scene = parse_scene(t["scene"], where=f"{there}.scene")
                 check_robot_clearance(scene, where=f"{there}.scene")  # a robot works in every study scene
-                trials.append(StudyTrial(int(t["index"]), int(t.get("seed", 0)), relation, str(t["subject"]),
-                                         str(t["reference"]), str(t["text"]), scene))
+                trials.append(StudyTrial(_integer(t["index"], f"{there}.index", 0, MAX_INTEGER),
+                                         _integer(t.get("seed", 0), f"{there}.seed", 0, MAX_INTEGER), relation,
+                                         _text(t["subject"], f"{there}.subject"),
+                                         _text(t["reference"], f"{there}.reference"),
+                                         _text(t["text"], f"{there}.text", MAX_TEXT), scene))
             if len({t.index for t in trials}) != len(trials):
                 raise StudyFileError(f"{here}: trial indices repeat")
         except (KeyError, TypeError) as error:
@@ -148,6 +161,32 @@ def parse_study(data: Any, where: str = "study file") -> Study:
     return Study(tuple(participants), dict(data.get("made_by") or {}), sensor)
 
 
+VOICE_SPEED = (80, 450)
+"""espeak-ng's range of speeds, words per minute."""
+VOICE_PITCH = (0, 99)
+MAX_INTEGER = 2**32 - 1
+"""Largest trial index or seed (NumPy seeds are 32-bit words)."""
+MAX_TEXT = 1000
+"""Longest phrasing, characters (a spoken instruction is a sentence)."""
+
+
+def _integer(value: Any, field_name: str, low: int, high: int, unit: str = "") -> int:
+    """A whole number in low..high (JSON 3.0 counts, "3" and true do not), or a StudyFileError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value != int(value):
+        raise StudyFileError(f"{field_name} must be a whole number, got {str(value)[:40]!r}")
+    if not low <= value <= high:
+        raise StudyFileError(f"{field_name} is {value}; give a whole number in {low}..{high}{' ' + unit if unit else ''}")
+    return int(value)
+
+
+def _text(value: Any, field_name: str, longest: int = 100) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise StudyFileError(f"{field_name} must be a non-empty string")
+    if len(value) > longest:
+        raise StudyFileError(f"{field_name} is {len(value)} characters long; at most {longest} are read")
+    return value
+
+
 def load_study(path: Path) -> Study:
     try:
         data = json.loads(Path(path).read_text())
@@ -155,4 +194,11 @@ def load_study(path: Path) -> Study:
         raise StudyFileError(f"study file {path} not found; make one with `assistant study make --out {path}`") from None
     except json.JSONDecodeError as error:
         raise StudyFileError(f"{path}: not JSON ({error})") from None
+    except RecursionError:
+        raise StudyFileError(f"{path}: the JSON is nested too deeply to be a study file") from None
+    except UnicodeDecodeError:
+        raise StudyFileError(f"{path}: not a text file; give a study file from `assistant study make`") from None
+    except OSError as error:
+        raise StudyFileError(f"cannot read study file {path} ({error.strerror}); give a study file from "
+                             "`assistant study make`") from None
     return parse_study(data, where=str(path))
