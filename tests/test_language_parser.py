@@ -9,6 +9,7 @@ from assistant.language.errors import (
     MissingSlotError,
     NoRelationError,
     SameObjectError,
+    TooLongError,
     UnknownObjectWordError,
 )
 from assistant.language.grammar import load_vocabulary
@@ -22,7 +23,8 @@ def parser():
     return Parser(load_vocabulary())
 
 
-def test_issue_example(parser):
+def test_a_polite_instruction_gives_subject_reference_and_relation(parser):
+    """"put the duck into the bowl please": the duck, the bowl, inside; the filler word is dropped."""
     text = "put the duck into the bowl please"
     assert parser.parse(text) == Instruction("duck", "bowl", Relation.INSIDE, text)
 
@@ -91,3 +93,19 @@ def test_same_object(parser):
 def test_two_relations_are_ambiguous(parser):
     with pytest.raises(AmbiguousInstructionError):
         parser.parse("put the mug on the plate in the box")
+
+
+@pytest.mark.parametrize("text", ["place the mug left of the bóx", "place the mug left of the ｂｏｘ",
+                                  "Place the MUG left of the BÓX"])
+def test_accents_and_wide_letters_do_not_split_words(text):
+    """Unicode is normalised before parsing: "bóx" is the box, not the unknown object "b"."""
+    instruction = Parser(load_vocabulary()).parse(text)
+    assert (instruction.subject, instruction.relation, instruction.reference) == ("mug", Relation.LEFT, "box")
+
+
+def test_a_very_long_instruction_is_refused_in_one_short_message():
+    """100 kB of text gives a message of a line, not one that quotes it (and a non-zero exit: exit 5)."""
+    with pytest.raises(TooLongError) as info:
+        Parser(load_vocabulary()).parse("place the mug " + "very " * 20_000 + "left of the box")
+    assert len(str(info.value)) < 200 and "100029 characters" in str(info.value)
+    assert info.value.exit_code == 5

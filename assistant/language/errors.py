@@ -22,6 +22,14 @@ class NotUnderstoodError(AssistantError):
     exit_code = 5
 
 
+class TooLongError(NotUnderstoodError):
+    """An instruction far longer than a spoken sentence (the message does not repeat it)."""
+
+    def __init__(self, length: int, longest: int) -> None:
+        super().__init__(f"the instruction is {length} characters long; please repeat it as one sentence of at "
+                         f"most {longest} characters, e.g. \"place the mug to the right of the box\"")
+
+
 class NoRelationError(NotUnderstoodError):
     """No relation phrase ("to the left of", "into", ...) occurs in the instruction."""
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import re
 import tomllib
+import unicodedata
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -31,7 +32,12 @@ def default_grammar_dir() -> Path:
 
 
 def tokenize(text: str) -> tuple[str, ...]:
-    """Lower-case word tokens; punctuation and digits separate words and are dropped."""
+    """Lower-case word tokens; punctuation and digits separate words and are dropped.
+
+    Unicode is normalised first (NFKD, combining accents dropped): "bóx" is "box" and a
+    full-width "ｂｏｘ" too, instead of an accented letter splitting the word ("b", "x").
+    """
+    text = "".join(c for c in unicodedata.normalize("NFKD", text) if not unicodedata.combining(c))
     return tuple(_TOKEN.findall(text.lower().replace("-", " ")))
 
 

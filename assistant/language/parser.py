@@ -19,6 +19,7 @@ from assistant.language.errors import (
     MissingSlotError,
     NoRelationError,
     SameObjectError,
+    TooLongError,
     UnknownObjectWordError,
 )
 from assistant.language.grammar import (
@@ -30,6 +31,9 @@ from assistant.language.grammar import (
 )
 from assistant.language.instruction import Instruction
 from assistant.relation import Relation
+
+MAX_INSTRUCTION_CHARS = 300
+"""Longest instruction read: a spoken sentence is far shorter, and every message quotes it."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,8 @@ class Parser:
     def parse(self, text: str) -> Instruction:
         """The instruction in `text`, or a NotUnderstoodError subclass saying what is wrong."""
         text = " ".join(text.split())
+        if len(text) > MAX_INSTRUCTION_CHARS:  # the messages below quote the text
+            raise TooLongError(len(text), MAX_INSTRUCTION_CHARS)
         tokens = self.spot(text)
         relations = [t for t in tokens if _kind(t) is PhraseKind.RELATION]
         if not relations:
