@@ -59,6 +59,12 @@ def test_empty_and_missing(tmp_path):
         read_wav(tmp_path / "missing.wav")
 
 
+def test_a_folder_is_not_called_missing(tmp_path):
+    """`--wav DIR` says it is a folder and asks for a WAV file in it, not "audio file not found"."""
+    with pytest.raises(AudioInputError, match="is a folder; give a WAV file in it"):
+        read_wav(tmp_path)
+
+
 def test_vad_and_endpointer(tmp_path):
     silence = np.zeros(SAMPLE_RATE, dtype=np.int16)
     speech = (tone(SAMPLE_RATE, 0.5, 0.3) * 32767).astype(np.int16)

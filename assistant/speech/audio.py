@@ -55,6 +55,8 @@ def to_mono_16k(samples: np.ndarray, sample_rate: int, source: str = "") -> Audi
 def read_wav(path: Path | str) -> Audio:
     """Read a WAV file as 16 kHz mono; a clear AudioInputError for anything else."""
     path = Path(path)
+    if path.is_dir():
+        raise AudioInputError(f"{path} is a folder; give a WAV file in it (e.g. {path / 'instruction.wav'})")
     if not path.is_file():
         raise AudioInputError(f"audio file not found: {path}")
     try:
