@@ -18,8 +18,8 @@ from assistant.study.records import failure_stage_of
 from assistant.scene.scene_file import PlacedObject, parse_scene
 from assistant.scene.world import ROBOT_ZONE, TABLE_HEIGHT, World
 
-ISSUE_SCENE = ('{"format":"assistant-scene/1","objects":[{"name":"box","position":[0.95,0.0]},'
-               '{"name":"bowl","position":[0.45,-0.15]}],"held":"mug"}')
+ROBOT_ZONE_SCENE = ('{"format":"assistant-scene/1","objects":[{"name":"box","position":[0.95,0.0]},'
+                    '{"name":"bowl","position":[0.45,-0.15]}],"held":"mug"}')
 
 
 def _poses(world: World, names) -> dict:
@@ -86,9 +86,9 @@ def test_a_disturbance_makes_the_place_a_failure():
 
 
 def test_run_refuses_a_scene_with_an_object_where_the_robot_stands(tmp_path, capsys):
-    """The issue's scene (a box at x 0.95) is refused before the arm is set up: exit 2, the object and the fix named."""
+    """A box where the robot stands (x 0.95) is refused before the arm is set up: exit 2, object and fix named."""
     scene = tmp_path / "s.json"
-    scene.write_text(ISSUE_SCENE)
+    scene.write_text(ROBOT_ZONE_SCENE)
     code = main(["run", "--text", "put the mug left of the bowl", "--scene", str(scene), "--heatmaps", "oracle",
                  "--out", str(tmp_path / "out")])
     error = capsys.readouterr().err

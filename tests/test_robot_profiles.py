@@ -12,7 +12,7 @@ from assistant.scene.world import World
 
 @pytest.mark.parametrize("name", ["panda", "ur5", "pr2"])
 def test_the_three_robots_have_profiles(name):
-    """The issue's three robots are known by name and their fields are consistent."""
+    """The three robots (Panda, UR5, the paper's PR2) are known by name and their fields are consistent."""
     profile = get_profile(name)
     assert profile.name == name
     assert len(profile.home) == profile.dof

@@ -189,11 +189,10 @@ def test_adapted_model_card(adapted):
 
 @pytest.mark.slow
 def test_adapted_pocketsphinx_accuracy_over_recordings(adapted):
-    """The issue's target, with the model adapted to the recordings' voices (other sentences).
-
-    Measured (README "Speech accuracy"): full 0.982, accepted & correct 0.810, accepted & wrong
-    0.006, negatives rejected 33/38 (the unknown objects "spoon", "knife", "hammer", "fork" heard
-    as known ones, and "play some music please"); stress voices (not adapted on) full 0.83.
+    """Adapted to the recordings' voices (on other sentences), the recognizer gets at least 97 % of the
+    instructions fully right and accepts at most 2 % wrongly; silence, noise and off-topic speech are
+    all refused (near misses with an unknown object may pass); the voices it was not adapted on reach
+    75 %. The measured figures are in docs/speech.md.
     """
     root, _ = adapted
     vocabulary = load_vocabulary()
@@ -205,8 +204,8 @@ def test_adapted_pocketsphinx_accuracy_over_recordings(adapted):
     assert min(accuracy["subject"], accuracy["reference"], accuracy["relation"]) >= 0.98
     assert rates["accepted_correct"] >= 0.78 and rates["accepted_wrong"] <= 0.02
     assert rates["negatives_rejected"] >= 0.84
-    # The issue's negatives (silence, noise only, off-topic: neg_168..181) are all refused; of the
-    # near misses added later (neg_182..205), 19 of 24.
+    # The original negatives (silence, noise only, off-topic: neg_168..181) are all refused; the near
+    # misses (neg_182..205) are counted apart.
     assert evaluation.negatives_rejected_by_set()["original"] == "14/14"
     stress = evaluate(load_manifest(default_recordings_dir() / "stress"), recognizer, Parser(vocabulary))
     assert stress.slot_accuracy()["full"] >= 0.75

@@ -1,6 +1,6 @@
 """The real recognizers over recordings/: accuracy and rejection pinned at what they measurably achieve.
 
-Thresholds are the measured values (README "Speech accuracy") minus a small margin; they guard
+Thresholds are the measured values (docs/speech.md, "Speech accuracy") minus a small margin; they guard
 against regressions, not against the engine's limits. If the grammar or decoder improves,
 raise them.
 """

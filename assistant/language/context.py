@@ -4,7 +4,7 @@ A person only asks for what the robot can do: put the object it holds (or one it
 next to, on or in something on the table. `assistant run` refuses anything else anyway ("there
 is no bowl on the table"), so the recognizer may as well listen for those instructions only: a
 grammar over 4 references instead of 20 objects leaves far fewer words to confuse (ball/bowl,
-box/book; measured in README "Speech accuracy"). The parser is unchanged: it still reads every
+box/book; measured in docs/speech.md, "Speech accuracy"). The parser is unchanged: it still reads every
 object word, so typed text is never restricted.
 """
 

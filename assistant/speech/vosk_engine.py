@@ -1,6 +1,6 @@
 """Vosk (Kaldi), grammar-restricted with the phrase list compiled from grammar/.
 
-Needs a model directory (none can be downloaded on the build machines; see README). Rejection:
+Needs a model directory (none can be downloaded on the build machines; see docs/speech.md, "Using Vosk"). Rejection:
 the phrase list ends in "[unk]", so out-of-vocabulary speech decodes to "[unk]" and is rejected;
 otherwise the lowest per-word confidence must reach `min_confidence`.
 """
