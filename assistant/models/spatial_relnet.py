@@ -30,7 +30,7 @@ Layers (Fast-SCNN, Poudel et al. 2019, Table 1; default widths, 128 x 96 input -
         2 x DSConv s1 128 -> 128, dropout 0.1, 1x1 128 -> 6 (with bias)   12x16
     bilinear upsample to H x W, sigmoid (in `forward`; `logits` stops before the sigmoid)
 
-Parameters: 1,128,054 at the default widths (Fast-SCNN has 1.11 M with 19 classes); the tests
+Parameters: about 1.13 M at the default widths (Fast-SCNN has 1.11 M with 19 classes); the tests
 pin the range. Choices, where Fast-SCNN or the paper leave room:
 
 - Widths 32/48/64 in learning-to-downsample, 64/96/128 in the bottlenecks, 128 fused, as in
@@ -54,12 +54,8 @@ pin the range. Choices, where Fast-SCNN or the paper leave room:
 - Initialisation: Kaiming-normal convs, BN weight 1 / bias 0 (as RelNet); the last layer's bias
   is 0, so an untrained net predicts ~0.5 everywhere (no relation preferred).
 
-Latency of one forward pass, batch 1, torch 2.13 CPU, `torch.inference_mode`, median of 100
-(development machine: 2 cores shared with a training job, so these are upper bounds):
-1 thread 4.6 ms at 128 x 96 and 21.6 ms at 320 x 240; 2 threads 8.3 ms / 60 ms at load ~2 and
-31 ms / 149 ms at load ~5 (OpenMP threads contending with the other job for both cores). The
-whole camera -> maps path (`predict_maps`, 320 x 240 camera) took 10.1 ms median on 1 thread.
-`assistant.models.spatial_bench.bench_spatial` measures each stage.
+`assistant.models.spatial_bench.bench_spatial` measures the latency of each stage (`assistant bench spatial`;
+recorded in docs/spatial_experiments.md).
 """
 
 from __future__ import annotations

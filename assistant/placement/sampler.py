@@ -133,8 +133,7 @@ def sample_candidates(
 
     Drawing keeps the fallbacks spread over the map (if the best spot is unreachable, the next
     one tried is not its neighbour by construction); ordering the draws best-first makes the arm
-    try the clearest of them first. Measured on 120 held-out placement tasks (seeds 100-219, the
-    shipped model, oracle Likert at the first candidate): draw order 7.9, best-first 9.1.
+    try the clearest of them first (`assistant eval sampling` compares both orders; docs/run.md).
 
     `sharpness` > 1 favours the map's clearest spots over its wide tails (the far end of "left"
     covers more pixels than the spot next to the reference, so plain sampling lands far too often).
@@ -224,8 +223,8 @@ class SeenFootprint:
         """The oriented rectangle around the reference's visible points (`cv2.minAreaRect`), None if under 3.
 
         Its centre, not the points' median, is where "on top" and "inside" are best: an oblique
-        camera sees a box's front face too, which pulls the median towards the camera (measured:
-        on top Likert 8.6 with the median, 9.8 with the rectangle's centre).
+        camera sees a box's front face too, which pulls the median towards the camera (docs/run.md
+        has the "on top" ratings of both).
         """
         if len(reference_points) < 3:
             return None

@@ -6,15 +6,12 @@ twice: once with the JSGF grammar, once with an unrestricted phone loop (the `al
 over the same acoustic model). For in-grammar speech the grammar path scores almost as well as
 (or better than) the free phone sequence; for silence, noise and off-topic speech it scores
 clearly worse. The per-frame score margin is mapped to `confidence = 1 / (1 + exp(-margin))`
-and utterances below `min_confidence` are rejected. The default rejects every
-even-indexed negative of recordings/manifest.jsonl (the calibration half); the odd-indexed half is
-held out (17/19 rejected: "put the spoon on the plate" passes as "put can onto a plate", "tell me
-a joke" as "set ring on duck"). See README "Speech accuracy".
+and utterances below `min_confidence` are rejected. The default is calibrated on the
+even-indexed negatives of recordings/manifest.jsonl; the odd-indexed half is held out.
 
-Not used, measured: pocketsphinx 5.1.1's `nbest()` under a JSGF search yields the 1-best path
-repeatedly (no alternatives to rescore); lattice word posteriors from `seg()` as the rejection
-signal reject fewer held-out negatives (84 %) at a far lower accepted-correct rate (33 %) than the
-phone-loop margin, so the second decode stays.
+Neither N-best rescoring nor lattice word posteriors replace the phone loop: under a JSGF search
+`nbest()` offers no alternatives, and word posteriors separate negatives worse (the measurements,
+and those of every default below, are in docs/speech.md, "Speech accuracy").
 """
 
 from __future__ import annotations
@@ -42,15 +39,15 @@ CONTEXT_SEARCHES_KEPT = 8
 
 @dataclass(frozen=True)
 class PocketSphinxConfig:
-    """Decoder settings; the defaults were measured on recordings/ (README "Speech accuracy")."""
+    """Decoder settings; the defaults were chosen on the even-indexed recordings/ (docs/speech.md)."""
 
-    language_weight: float = 8.0  # grammar decode -lw (15 -> 8: 75.0 -> 76.2 % full, README)
+    language_weight: float = 8.0  # grammar decode -lw (8 instead of PocketSphinx's 15: better on the tuning half)
     phone_language_weight: float = 15.0  # phone-loop decode -lw (kept: lower is slower, no gain)
     # Frequency warping (VTLN, inverse_linear) of the front end. 0.92 was chosen on the even-indexed
-    # recordings (+2.4 pts there, +3.6 on the odd ones); 1.0 turns it off. It is a mild global
+    # recordings and holds on the odd ones; 1.0 turns it off. It is a mild global
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
     warp: float = 0.92
-    min_confidence: float = 0.80  # rejects all even-indexed negatives (max 0.7956); held-out odd half 17/19
+    min_confidence: float = 0.80  # the lowest that rejects every even-indexed (calibration) negative
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
     acoustic_model: Path | None = None
     """A model directory in place of the wheel's en-us one: one that `assistant train asr` adapted
