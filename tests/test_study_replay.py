@@ -68,6 +68,21 @@ def test_replay_resumes_without_redoing_trials(tmp_path):
                      progress=False)
 
 
+def test_a_replay_that_stopped_before_any_trial_does_not_claim_the_folder(tmp_path):
+    """A --speech audio replay that cannot start (no recognizer here) logs nothing and leaves no manifest, and
+    a folder whose manifest has no logged trial behind it is taken over: a text replay then runs in it."""
+    from assistant.errors import AssistantError
+
+    study = make_study(MakeSettings(1, 1, 3), VOCABULARY)
+    with pytest.raises(AssistantError):
+        replay_study(study, tmp_path, ReplaySettings(speech="audio", heatmaps="oracle"), VOCABULARY, progress=False)
+    assert not (tmp_path / "replay.json").exists()
+    (tmp_path / "replay.json").write_text('{"format": "assistant-replay/1", "speech": "audio"}\n')  # an older start
+    result = replay_study(study, tmp_path, ReplaySettings(speech="text", heatmaps="oracle"), VOCABULARY, progress=False)
+    assert (result.ran, result.total) == (1, 1)
+    assert '"speech": "text"' in (tmp_path / "replay.json").read_text()
+
+
 @pytest.mark.slow
 def test_sigkill_mid_replay_then_rerun_gives_every_trial_once(tmp_path):
     """SIGKILL after the first logged trial; the rerun completes the set, earlier records byte-identical."""

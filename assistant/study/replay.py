@@ -115,13 +115,13 @@ def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: 
 
 def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary: Vocabulary,
                    recognizer_factory: Callable[[], Recognizer] | None, progress: bool) -> ReplayResult:
-    _check_or_write_manifest(out, study, settings)
     recognizer = None
     if settings.speech == "audio":
         check_tools()
         if recognizer_factory is None:
             raise UsageError("--speech audio needs a recognizer")
         recognizer = recognizer_factory()
+    _check_or_write_manifest(out, study, settings)  # once the replay can run: a failed start claims nothing
     parser = Parser(vocabulary)
     all_trials = study.trials()
     with TrialLog.open(out / "trials.jsonl") as log:
@@ -141,10 +141,16 @@ def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary
 
 
 def _check_or_write_manifest(out: Path, study: Study, settings: ReplaySettings) -> None:
+    """Write what this replay is, or check it against the folder's: a folder whose log holds trials of
+    other settings is refused; one without a finished trial (a replay that stopped before any) is taken over."""
     manifest = {"format": REPLAY_FORMAT, "study": study.digest(), **settings.to_json()}
     path = out / "replay.json"
-    if path.exists():
-        old = json.loads(path.read_text())
+    log = out / "trials.jsonl"
+    if path.exists() and log.exists() and log.stat().st_size > 0:  # trials were logged under these settings
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError):
+            raise UsageError(f"{path} is damaged, and {log} holds trials; use another --out folder") from None
         if old != manifest:
             differs = ", ".join(k for k in manifest if old.get(k) != manifest[k])
             raise UsageError(f"{out} holds a replay with other settings ({differs}); "
