@@ -129,6 +129,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sampling.add_argument("--json", action="store_true")
     sampling.set_defaults(handler=_eval_sampling)
 
+    distractors = evaluate.add_parser(
+        "distractors", help="how often a map's mode is drawn to an object of the reference's colour",
+        description="Generated scenes with a distractor painted in the reference's colour 20-26 cm away; for each "
+        "relation the reference affords, is the map's mode nearer the distractor than the reference? Compare "
+        "--heatmaps model against --heatmaps oracle (whose rate is what the geometry alone gives).")
+    distractors.add_argument("--heatmaps", default="model", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
+    distractors.add_argument("--scenes", type=int, default=60, help="number of cases (default 60)")
+    distractors.add_argument("--first-seed", type=int, default=0, help="first case (default 0)")
+    distractors.add_argument("--json", action="store_true")
+    distractors.set_defaults(handler=_eval_distractors)
+
     bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
     plan = bench.add_parser("plan", help="IK, planning and end-to-end (text to release) times, medians")
     plan.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
@@ -251,6 +262,23 @@ def _eval_placement(args: argparse.Namespace) -> int:
         print(f"| {relation} | {row['trials']} | {row['success']:.2f} | {row['likert']:.1f} |")
     if report["failures"]:
         print("failures: " + ", ".join(f"{k} {v}" for k, v in report["failures"].items()))
+    return 0
+
+
+def _eval_distractors(args: argparse.Namespace) -> int:
+    from assistant.pipeline.evaluate_distractors import evaluate_distractors
+
+    if args.scenes < 1:
+        raise UsageError("--scenes must be at least 1")
+    report = evaluate_distractors(args.heatmaps, args.scenes, args.first_seed, progress=not args.json).to_json()
+    if args.json:
+        print_json(report)
+        return 0
+    print(f"{report['heatmaps']} maps over {report['cases']} cases ({report['maps']} maps): mode nearer the "
+          f"same-coloured distractor than the reference in {100 * report['drawn_to_distractor']:.0f} %")
+    print("| relation | drawn to the distractor |\n|---|---|")
+    for relation, rate in report["per_relation"].items():
+        print(f"| {relation} | {'-' if rate is None else f'{100 * rate:.0f} %'} |")
     return 0
 
 
