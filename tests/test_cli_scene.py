@@ -78,3 +78,23 @@ def test_missing_scene_file_and_bad_output_name(tmp_path: Path):
     assert missing.returncode == 2 and "does not exist" in missing.stderr
     not_png = run("scene", "show", "--seed", "1", "--out", str(tmp_path / "a.jpg"))
     assert not_png.returncode == 2 and "must end in .png" in not_png.stderr
+
+
+def test_save_scene_writes_the_settled_scene(tmp_path: Path, capsys):
+    """A cube dropped from z 2.0 is saved where it came to rest (bottom on the table), not at 2.0; the saved file
+    loads again and shows the same scene."""
+    from assistant.cli import main
+    from assistant.scene.scene_file import load_scene
+    from assistant.scene.world import TABLE_HEIGHT
+
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"objects": [{"name": "cube", "position": [0.5, 0.1], "z": 1.6},
+                                             {"name": "book", "position": [0.45, -0.15]}]}))
+    saved = tmp_path / "settled.json"
+    assert main(["scene", "show", "--scene", str(scene), "--out", str(tmp_path / "s.png"),
+                 "--save-scene", str(saved)]) == 0
+    capsys.readouterr()
+    cube, book = load_scene(saved).objects
+    assert cube.z is not None and abs(cube.z - TABLE_HEIGHT) < 0.01
+    assert abs(cube.position[0] - 0.5) < 0.05 and abs(cube.position[1] - 0.1) < 0.05
+    assert book.z is None and abs(book.position[0] - 0.45) < 0.01

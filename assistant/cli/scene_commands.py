@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.outputs import check_output_file, make_parent_folder, write_image
 from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
-from assistant.scene.inspect import all_relations, draw_boxes, labelled_view, scene_from_seed
-from assistant.scene.scene_file import SceneSpec, load_scene, save_scene
+from assistant.cli.scene_views import all_relations, draw_boxes, labelled_view, scene_from_seed
+from assistant.scene.scene_file import SceneSpec, load_scene, save_scene, settled_scene
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -66,12 +67,15 @@ def _show(args: argparse.Namespace) -> int:
     spec = _spec(args)
     with spec.build() as world:
         view = labelled_view(world, spec)
+        settled, notes = settled_scene(world, spec)
     image = draw_boxes(view.observation.rgb, view.boxes)
     make_parent_folder(args.out, "--out")
     write_image(args.out, image)
     if args.save_scene:
         make_parent_folder(args.save_scene, "--save-scene")
-        save_scene(spec, args.save_scene)
+        save_scene(settled, args.save_scene)
+        for note in notes:
+            print(f"assistant: note: {note}", file=sys.stderr)
     print(f"wrote {args.out} ({', '.join(sorted(view.boxes))})")
     return 0
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -147,6 +147,24 @@ def scene_to_text(spec: SceneSpec) -> str:
             lines.append(f"  {json.dumps(key)}: {json.dumps(value)}{comma}")
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def settled_scene(world: World, spec: SceneSpec) -> tuple[SceneSpec, list[str]]:
+    """`spec` as physics left it in `world`: each object at its settled x, y and yaw (and, where the file gave
+    a `z`, its settled bottom height). An object that fell off the table is left out, and named in the notes
+    returned with the scene, rather than saved at a height it no longer has."""
+    objects, notes = [], []
+    (x_lo, x_hi), (y_lo, y_hi) = _table_bounds()
+    for obj in spec.objects:
+        position, _ = world.pose(obj.name)
+        bottom = world.geometry(obj.name).z_min
+        x, y = float(position[0]), float(position[1])
+        if bottom < TABLE_HEIGHT - 0.05 or not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
+            notes.append(f"the {obj.name} fell off the table while the scene settled; it is left out of the saved scene")
+            continue
+        objects.append(replace(obj, position=(x, y), yaw=world.yaw(obj.name),
+                               z=max(bottom, TABLE_HEIGHT) if obj.z is not None else None))
+    return replace(spec, objects=tuple(objects)), notes
 
 
 def save_scene(spec: SceneSpec, path: Path) -> None:
