@@ -13,7 +13,7 @@ from assistant.cli import main
 from assistant.motion.profiles import PROFILES, get_profile
 from assistant.motion.robot import Robot
 from assistant.pipeline.run import robot_holding
-from assistant.study.rating import Rating, find_disturbances, with_disturbances
+from assistant.scene.rating import Rating, find_disturbances, with_disturbances
 from assistant.study.records import failure_stage_of
 from assistant.scene.scene_file import PlacedObject, parse_scene
 from assistant.scene.world import ROBOT_ZONE, TABLE_HEIGHT, World

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from assistant.evaluation.ground_truth import (
+from assistant.dataset.ground_truth import (
     ANNOTATORS, ImageGroundTruth, annotate_image, distribution_from_points, placement_region, respray, spray,
 )
 from assistant.perception.boxes import boxes_from_segmentation

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from assistant.cli import main
-from assistant.study.rating import Rating, ask_human_rating
+from assistant.scene.rating import Rating, ask_human_rating
 
 SIMULATED = Rating(success=True, likert=9, score=0.9, upright=True, on_table=True)
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from assistant.evaluation.ground_truth import distribution_from_points
+from assistant.dataset.ground_truth import distribution_from_points
 from assistant.evaluation.spatial_metrics import (
     Aggregate,
     MapComparison,

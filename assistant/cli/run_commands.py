@@ -40,13 +40,13 @@ from assistant.pipeline.run import (
 )
 from assistant.pipeline.trial import TRIAL_FORMAT
 from assistant.placement.sampler import SamplerSettings
-from assistant.scene.inspect import scene_from_seed
+from assistant.cli.scene_views import scene_from_seed
 from assistant.scene.scene_file import SceneSpec, load_scene
 from assistant.scene.world import check_display
 from assistant.speech.audio import read_wav
 from assistant.speech.engines import ENGINES, describe_recognizer, make_recognizer
 from assistant.speech.understanding import understand
-from assistant.study.rating import ask_human_rating
+from assistant.scene.rating import ask_human_rating
 
 
 HEATMAP_HELP = ("placement maps: Spatial-RelNet (model), the relation oracle, uniform (a flat map through the same "

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from assistant.errors import DatasetError
-from assistant.evaluation.ground_truth import ImageGroundTruth
+from assistant.dataset.ground_truth import ImageGroundTruth
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 from assistant.scene.camera import Intrinsics, Viewpoint

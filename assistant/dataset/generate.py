@@ -25,7 +25,7 @@ from assistant.dataset.format import (
     write_json_atomic, write_png_atomic,
 )
 from assistant.errors import DatasetError, UsageError
-from assistant.evaluation.ground_truth import annotate_image
+from assistant.dataset.ground_truth import annotate_image
 from assistant.locks import LOCK_NAME, folder_lock
 from assistant.perception.boxes import boxes_from_segmentation
 from assistant.relation import Relation

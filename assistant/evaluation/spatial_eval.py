@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset, ImageRecord
 from assistant.errors import DatasetError
-from assistant.evaluation.ground_truth import ImageGroundTruth, clarity_on_grid, respray
+from assistant.dataset.ground_truth import ImageGroundTruth, clarity_on_grid, respray
 from assistant.evaluation.spatial_metrics import Aggregate, compare
 from assistant.models.hallucination import ImplantOp
 from assistant.models.relnet import RelNet, RelNetConfig

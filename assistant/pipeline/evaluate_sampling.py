@@ -31,7 +31,7 @@ from assistant.pipeline.scene_knowledge import scene_model
 from assistant.placement.sampler import SamplerSettings, draw_placements, held_radius
 from assistant.relation import Relation
 from assistant.scene.relations import ViewerFrame, placement_scores
-from assistant.study.rating import likert_from_score
+from assistant.scene.rating import likert_from_score
 
 FALLBACKS = 4
 """Candidates averaged for `likert_fallbacks` (the arm's `max_attempts`)."""

@@ -51,7 +51,7 @@ from assistant.scene.relations import ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings, sense, specular_bodies
 from assistant.scene.world import World
-from assistant.study.rating import find_disturbances, rate_placement, with_disturbances
+from assistant.scene.rating import find_disturbances, rate_placement, with_disturbances
 
 
 class SceneMismatchError(UsageError):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from assistant.language.instruction import Instruction
-from assistant.study.rating import Rating
+from assistant.scene.rating import Rating
 
 TRIAL_FORMAT = "assistant-trial/1"
 

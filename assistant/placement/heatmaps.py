@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from assistant.evaluation.ground_truth import placement_region
+from assistant.dataset.ground_truth import placement_region
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
