@@ -26,6 +26,7 @@ def _with(change) -> dict:
     (lambda d, p, t: t.update(index=2.5), "trials[0].index must be a whole number"),
     (lambda d, p, t: t.update(seed=-1), "trials[0].seed is -1; give a whole number in 0..4294967295"),
     (lambda d, p, t: t.update(seed=True), "trials[0].seed must be a whole number"),
+    (lambda d, p, t: t.update(seed=float("inf")), "trials[0].seed must be a whole number"),
     (lambda d, p, t: t.update(text=""), "trials[0].text must be a non-empty string"),
     (lambda d, p, t: t.update(subject=["duck"]), "trials[0].subject must be a non-empty string"),
     (lambda d, p, t: p.update(voice={"name": "en-us", "speed": 1e9, "pitch": 50}), "voice.speed is 1000000000.0"),

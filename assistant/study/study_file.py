@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -172,7 +173,8 @@ MAX_TEXT = 1000
 
 def _integer(value: Any, field_name: str, low: int, high: int, unit: str = "") -> int:
     """A whole number in low..high (JSON 3.0 counts, "3" and true do not), or a StudyFileError naming the field."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or value != int(value):
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+            or value != int(value)):
         raise StudyFileError(f"{field_name} must be a whole number, got {str(value)[:40]!r}")
     if not low <= value <= high:
         raise StudyFileError(f"{field_name} is {value}; give a whole number in {low}..{high}{' ' + unit if unit else ''}")
