@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from assistant.motion.profiles import PROFILES, UnknownRobotError, get_profile
+from assistant.motion.profiles import PROFILES, ProfileError, UnknownRobotError, get_profile, load_profile
 from assistant.motion.robot import Robot
 from assistant.scene.world import World
 
@@ -51,3 +53,27 @@ def test_home_is_inside_the_limits(name):
         assert kinematics.within_limits(kinematics.home)
         for seed in kinematics.seeds:
             assert kinematics.within_limits(seed)
+
+
+PANDA_TOML = (Path(__file__).parents[1] / "robots" / "panda.toml").read_text()
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ("max_joint_speed = 1.0", "max_joint_speed = nan", "motion.max_joint_speed must be a finite number"),
+    ("max_joint_speed = 1.0", "max_joint_speed = -1.0", "motion.max_joint_speed is -1.0"),
+    ("joint_limit_margin = 0.03", "joint_limit_margin = \"wide\"", "arm.joint_limit_margin must be a finite number"),
+    ("max_width = 0.08", "max_width = inf", "gripper.max_width must be a finite number"),
+    ("home = [0.0, -1.5,", "home = [inf, -1.5,", "arm.home must be a list of finite numbers"),
+    ("[motion]\n", "[motion_unused]\n", "missing field 'motion'"),
+    ('name = "panda"', 'name = "panda"\nmotion = 3', "wrong type"),
+])
+def test_a_robot_file_with_a_bad_number_names_the_field(old, new, words, tmp_path):
+    """NaN, infinities (TOML allows both), negatives, strings and wrong types are ProfileErrors naming the field."""
+    assert old in PANDA_TOML
+    path = tmp_path / "panda.toml"
+    text = PANDA_TOML.replace(old, new, 1)
+    if "motion = 3" in new:  # a number where the [motion] table belongs
+        text = text.replace("[motion]\n", "[motion_unused]\n")
+    path.write_text(text)
+    with pytest.raises(ProfileError, match=words):
+        load_profile(path)

@@ -131,11 +131,21 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
 
 
 def _floats(value: Any, field: str, where: Path, length: int | None = None) -> tuple[float, ...]:
-    if not isinstance(value, list) or not all(isinstance(v, (int, float)) for v in value):
-        raise ProfileError(f"{where}: {field} must be a list of numbers")
+    if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                              and math.isfinite(v) for v in value):
+        raise ProfileError(f"{where}: {field} must be a list of finite numbers")
     if length is not None and len(value) != length:
         raise ProfileError(f"{where}: {field} must have {length} numbers, not {len(value)}")
     return tuple(float(v) for v in value)
+
+
+def _number(value: Any, field: str, where: Path, low: float, high: float) -> float:
+    """A finite number in low..high (TOML allows nan and inf), or a ProfileError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ProfileError(f"{where}: {field} must be a finite number, got {value!r}")
+    if not low <= value <= high:
+        raise ProfileError(f"{where}: {field} is {value}; give a number in {low:g}..{high:g}")
+    return float(value)
 
 
 def load_profile(path: Path) -> RobotProfile:
@@ -160,9 +170,10 @@ def load_profile(path: Path) -> RobotProfile:
             base_xyz_on_table=_floats(base["xyz_on_table"], "base.xyz_on_table", path, 3),
             base_rpy=_floats(base["rpy"], "base.rpy", path, 3),
             arm_joints=joints,
-            fixed_joints=MappingProxyType({str(k): float(v) for k, v in arm.get("fixed", {}).items()}),
-            joint_limit_margin=float(arm["joint_limit_margin"]),
-            continuous_limit=float(arm.get("continuous_limit", math.pi)),
+            fixed_joints=MappingProxyType({str(k): _number(v, f"arm.fixed.{k}", path, -10.0, 10.0)
+                                           for k, v in arm.get("fixed", {}).items()}),
+            joint_limit_margin=_number(arm["joint_limit_margin"], "arm.joint_limit_margin", path, 0.0, 0.5),
+            continuous_limit=_number(arm.get("continuous_limit", math.pi), "arm.continuous_limit", path, 0.1, 10.0),
             home=home,
             ik_seeds=seeds,
             tool_frame=str(tool["frame"]),
@@ -171,15 +182,17 @@ def load_profile(path: Path) -> RobotProfile:
             gripper_joints=gripper_joints,
             gripper_open=_floats(grip["open"], "gripper.open", path, len(gripper_joints)),
             gripper_closed=_floats(grip["closed"], "gripper.closed", path, len(gripper_joints)),
-            gripper_max_width=float(grip["max_width"]),
+            gripper_max_width=_number(grip["max_width"], "gripper.max_width", path, 0.001, 0.5),
             gripper_links=tuple(str(link) for link in grip["links"]),
-            max_joint_speed=float(motion["max_joint_speed"]),
-            max_joint_force=float(motion["max_joint_force"]),
+            max_joint_speed=_number(motion["max_joint_speed"], "motion.max_joint_speed", path, 0.01, 10.0),
+            max_joint_force=_number(motion["max_joint_force"], "motion.max_joint_force", path, 0.1, 10_000.0),
             camera=CameraProfile(kind=str(camera["kind"]), link=str(camera.get("link", "")),
                                  hide_links=tuple(str(x) for x in camera.get("hide_links", []))),
         )
     except KeyError as error:
         raise ProfileError(f"{path}: missing field {error.args[0]!r}") from None
+    except (TypeError, ValueError, AttributeError) as error:  # a table where a list belongs, a list for a table...
+        raise ProfileError(f"{path}: a field has the wrong type ({error}); compare with robots/panda.toml") from None
     if profile.name != path.stem:
         raise ProfileError(f"{path}: name {profile.name!r} must match the file name {path.stem!r}")
     if profile.camera.kind not in ("scene", "head"):
