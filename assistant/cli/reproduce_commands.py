@@ -1,6 +1,6 @@
-"""`assistant reproduce weights`: the shipped Spatial-RelNet's whole recipe in one resumable command.
+"""`assistant reproduce weights`: the shipped weights' whole recipe in one resumable command.
 
-    assistant reproduce weights --dry-run                 # the sixteen commands it runs
+    assistant reproduce weights --dry-run                 # the nineteen commands it runs
     assistant reproduce weights --work runs/reproduce     # hours on 2 cores; rerun to continue
     assistant reproduce weights --quick --work runs/toy   # every stage at toy size, minutes
 """
@@ -19,11 +19,13 @@ from assistant.cli.output import print_json
 def register(subparsers: argparse._SubParsersAction) -> None:
     reproduce = command_group(subparsers, "reproduce", "rebuild shipped artefacts from scratch")
     r = reproduce.add_parser(
-        "weights", help="the shipped Spatial-RelNet from nothing: datasets, RelNet teachers, caches, training",
-        description="Run the model card's chain of commands (datasets, the three RelNet trainings, the teacher "
-        "caches, the two Spatial-RelNet trainings, export, evaluation next to the shipped weights) under --work. "
-        "Done stages are skipped and an interrupted one resumes: rerun the same command to continue. The result "
-        "is WORK/spatial_relnet.pt (use it with assistant run --spatial-weights); the shipped file is not touched.")
+        "weights", help="the shipped Spatial-RelNet and RelNet from nothing: datasets, RelNets, caches, training",
+        description="Run the model cards' chain of commands (datasets, the three RelNet teachers, the teacher "
+        "caches, the two Spatial-RelNet trainings, export, the ImageNet RelNet and its control, export, "
+        "evaluation next to the shipped weights) under --work. Done stages are skipped and an interrupted one "
+        "resumes: rerun the same command to continue. The results are WORK/spatial_relnet.pt (use it with "
+        "assistant run --spatial-weights) and WORK/relnet.pt (eval relnet --checkpoint); the shipped files are "
+        "not touched.")
     r.add_argument("--work", type=Path, default=Path("runs/reproduce"), help="folder for everything it makes "
                    "(default runs/reproduce)")
     r.add_argument("--quick", action="store_true", help="every stage at toy size (minutes): checks the chain, "
