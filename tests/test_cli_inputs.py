@@ -39,3 +39,24 @@ def test_bench_plan_with_no_trials_prints_valid_json(capsys):
     assert main(["bench", "plan", "--trials", "0", "--tasks", "0", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["trials"] == 0 and report["plan_ms_median"] is None
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["eval", "sampling", "--sharpness", "nan", "--scenes", "1"], "--sharpness is nan"),
+    (["eval", "sampling", "--near-scale", "inf", "--scenes", "1"], "--near-scale is inf"),
+    (["dataset", "generate", "--scenes", "1", "--size-jitter", "nan", "--out", "OUT"], "--size-jitter is nan"),
+    (["study", "make", "--gripper-width", "inf", "--out", "OUT/s.json"], "--gripper-width is inf"),
+])
+def test_a_number_option_must_be_finite(argv, option, tmp_path, capsys):
+    """argparse reads "nan" and "inf" as floats; every command refuses them before any work, naming the option."""
+    argv = [a.replace("OUT", str(tmp_path / "out")) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert option in err and "finite" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("size", [["--width", "0"], ["--width", "-5"], ["--height", "100000"]])
+def test_a_dataset_image_size_out_of_range_is_refused(size, tmp_path, capsys):
+    """Width 0 was an OpenCV traceback and -5 killed the process (bad_alloc): now one message naming both sizes."""
+    assert main(["dataset", "generate", "--scenes", "1", "--workers", "1", "--out", str(tmp_path / "d"), *size]) == 2
+    assert "each must lie in 32..2048 pixels" in capsys.readouterr().err

@@ -11,6 +11,7 @@ one place that says which groups exist (no registration by import side effects).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -41,7 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        _check_seeds(args)
+        _check_numbers(args)
         return int(args.handler(args) or 0)
     except AssistantError as error:
         print(f"assistant: error: {error}", file=sys.stderr)
@@ -54,12 +55,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-def _check_seeds(args: argparse.Namespace) -> None:
-    """Every seed option (`--seed`, `--sample-seed`, `--first-seed`, ...) of every command is zero or positive:
-    NumPy refuses negative seeds, deep inside the work, with a traceback."""
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Checks every command's numeric options share, before any work: a number option is finite (argparse reads
+    "nan" and "inf" as floats, which then poison a draw or a mean), and a seed option (`--seed`, `--sample-seed`,
+    `--first-seed`, ...) is zero or positive (NumPy refuses negative seeds deep inside the work)."""
     for name, value in sorted(vars(args).items()):
+        option = f"--{name.replace('_', '-')}"
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"{option} is {value}; give a finite number")
         if (name == "seed" or name.endswith("_seed")) and isinstance(value, int) and value < 0:
-            raise UsageError(f"--{name.replace('_', '-')} is {value}; a seed must be zero or positive")
+            raise UsageError(f"{option} is {value}; a seed must be zero or positive")
 
 
 if __name__ == "__main__":  # pragma: no cover

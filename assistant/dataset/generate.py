@@ -85,12 +85,19 @@ def scene_rng(seed: int, split: str, index: int) -> np.random.Generator:
     return np.random.default_rng([seed, SPLITS.index(split), index])
 
 
+MIN_IMAGE_SIDE, MAX_IMAGE_SIDE = 32, 2048
+"""Image sizes a dataset may have, pixels per side (the renderer fails or runs out of memory beyond)."""
+
+
 def generate_dataset(request: GenerationRequest, progress: bool = True) -> GenerationReport:
     """Generate (or finish) a split in `request.out`."""
     if request.split not in SPLITS:
         raise UsageError(f"unknown split {request.split!r}; choose one of {', '.join(SPLITS)}")
     if request.scenes < 1 or request.views < 1 or request.workers < 1:
         raise UsageError("--scenes, --views and --workers must be at least 1")
+    if not (MIN_IMAGE_SIDE <= request.width <= MAX_IMAGE_SIDE and MIN_IMAGE_SIDE <= request.height <= MAX_IMAGE_SIDE):
+        raise UsageError(f"--width {request.width} --height {request.height}: each must lie in "
+                         f"{MIN_IMAGE_SIDE}..{MAX_IMAGE_SIDE} pixels (default 320 x 240)")
     if not 0.0 <= request.size_jitter <= MAX_SIZE_JITTER:
         raise UsageError(f"--size-jitter is {request.size_jitter}; give a fraction in 0..{MAX_SIZE_JITTER} (e.g. 0.3)")
     if not 0.0 <= request.random_shapes <= 1.0:
