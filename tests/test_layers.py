@@ -22,12 +22,7 @@ import assistant
 ROOT = Path(assistant.__file__).parent
 PACKAGES = sorted(p.name for p in ROOT.iterdir() if p.is_dir() and (p / "__init__.py").exists())
 
-KNOWN_CYCLES: dict[frozenset[str], str] = {
-    frozenset({"evaluation", "training"}): (
-        "training/oracle_fields.py imports placement_region and clarity_on_grid through the alias "
-        "evaluation/ground_truth.py; import them from assistant.dataset.ground_truth and delete the alias "
-        "(evaluation/spatial_eval.py's TeacherFieldMaps then imports training one way only)"),
-}
+KNOWN_CYCLES: dict[frozenset[str], str] = {}
 """Strongly connected groups of packages that are still cyclic, and what closes each (empty: the layers hold)."""
 
 

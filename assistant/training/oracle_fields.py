@@ -6,7 +6,7 @@ architecture, the sampled loss, a few hundred images, generalising to unseen obj
 perfect field of an (image, reference): for every stride-8 cell, the mean over its pixels of the
 oracle's clarity of each relation for a small subject set down there, `clip(2 (score - 0.5), 0,
 1)`, the target a graded RelNet is trained to (`scene/relations.py`). The scores are those of the
-test split's ground truth (`evaluation.ground_truth.placement_region`): the free surface lifted to
+test split's ground truth (`dataset.ground_truth.placement_region`): the free surface lifted to
 3-D with the depth image, zero elsewhere. So unlike any RelNet field this one also knows which
 surface is free and where the table ends.
 
@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from assistant.dataset.format import Dataset
-from assistant.evaluation.ground_truth import clarity_on_grid, placement_region
+from assistant.dataset.ground_truth import clarity_on_grid, placement_region
 from assistant.perception.projection import depth_image_to_world, pixels_to_world
 from assistant.relation import Relation
 from assistant.scene.camera import CameraSettings, Observation
