@@ -143,3 +143,18 @@ class Exploit:
 
     def __reduce__(self):
         return (Path.touch, (self.path,))
+
+
+def test_eval_without_checkpoint_uses_the_shipped_relnet(tiny, checkpoint, tmp_path, monkeypatch, capsys):
+    """No --checkpoint: the package's RelNet file; without one, a message naming how to get one."""
+    import assistant.models.checkpoint as checkpoints
+
+    monkeypatch.setattr(checkpoints, "SHIPPED_RELNET", tmp_path / "absent.pt")
+    assert main(["eval", "relnet", "--data", str(tiny), "--quiet"]) == 2
+    assert "no RelNet ships with this installation" in capsys.readouterr().err
+    shipped = tmp_path / "relnet.pt"
+    assert main(["export", "relnet", "--checkpoint", str(checkpoint), "--out", str(shipped)]) == 0
+    monkeypatch.setattr(checkpoints, "SHIPPED_RELNET", shipped)
+    capsys.readouterr()
+    assert main(["eval", "relnet", "--data", str(tiny), "--json", "--quiet"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["checkpoint"] == str(shipped)

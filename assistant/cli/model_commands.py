@@ -24,6 +24,10 @@ from assistant.models.variants import BACKBONES, OPTIMIZERS, VARIANTS
 from assistant.relation import Relation
 
 
+BACKBONE_LABELS = {"resnet18_lite0": ", ImageNet stream", "efficientnet_lite0": ", Lite0 from ImageNet"}
+"""What a Table I row adds to its variant's name for a RelNet with ImageNet weights (none: random init)."""
+
+
 def _slice_size(text: str | None) -> tuple[int, int] | None:
     if not text:
         return None
@@ -222,7 +226,7 @@ def _eval(args: argparse.Namespace) -> int:
     import torch
 
     from assistant.dataset.format import Dataset
-    from assistant.models.checkpoint import SHIPPED_RELNET, load_relnet
+    from assistant.models.checkpoint import load_relnet
     from assistant.training.pairs import PairDataset
     from assistant.training.relnet_eval import evaluate, table_markdown, weakest_groups
 
@@ -230,9 +234,11 @@ def _eval(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     dataset = Dataset(args.data)
     rows, results, cached = [], [], {}
-    checkpoints = args.checkpoint or [SHIPPED_RELNET]
-    for path in checkpoints:
+    checkpoints = []
+    for path in args.checkpoint or [None]:  # None: the shipped RelNet
         model, meta = load_relnet(path)
+        path = Path(meta["path"])
+        checkpoints.append(path)
         model.to(device)
         key = (model.config.variant, model.config.width, model.config.height, model.config.learns_unrelated)
         if key not in cached:
@@ -240,7 +246,7 @@ def _eval(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         s = evaluate(model, cached[key], limit=args.limit, progress=not args.quiet, per_reference=args.by_reference)
         label = model.config.spec.label + (" + no-relation class" if model.config.none_class else "") \
-            + (", graded" if model.config.graded else "")
+            + (", graded" if model.config.graded else "") + BACKBONE_LABELS.get(model.config.backbone, "")
         rows.append((label, s))
         results.append({"checkpoint": str(path), "variant": model.config.variant, "label": label,
                         "step": meta.get("step"), "seconds": round(time.perf_counter() - t0, 1), **s.to_json()})
