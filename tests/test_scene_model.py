@@ -174,3 +174,57 @@ def test_depth_holes_are_left_out():
     for obj in scene.objects.values():
         assert np.isfinite(obj.points).all()
         assert not missing.reshape(-1)[obj.top_pixels].any()
+
+
+LONE_DOMINO = {"objects": [{"name": "domino", "position": [0.5, 0.02], "yaw": 0.4}], "viewpoint": "oblique"}
+
+
+def _without_depth(observation, body, keep, seed=0):
+    """`observation` with all but a `keep` share of `body`'s depth pixels missing (NaN), as on a black surface."""
+    rng = np.random.default_rng(seed)
+    depth = observation.depth.copy()
+    pixels = np.flatnonzero(observation.segmentation.reshape(-1) == body)
+    lost = rng.choice(pixels, size=len(pixels) - int(round(keep * len(pixels))), replace=False)
+    depth.reshape(-1)[lost] = np.nan
+    return replace(observation, depth=depth), len(pixels)
+
+
+def test_an_object_that_lost_most_of_its_depth_is_still_perceived():
+    """A domino that keeps a fifth of its depth (black plastic under a Kinect): its mask is large enough, so it
+    is perceived from the pixels with depth; its lost pixels, at their nearest seen neighbour's depth, keep the
+    footprint covering the truth (the seen points alone miss more), and no target pixel lacks depth."""
+    world, full = _frame(parse_scene(LONE_DOMINO))
+    try:
+        body = world.objects["domino"].body
+        observation, mask = _without_depth(full, body, keep=0.2)
+        labels = detector_labels(world, observation)
+        settings = PerceptionSettings()
+        assert mask >= settings.min_pixels and int(round(0.2 * mask)) < settings.min_pixels
+        scene = perceive(observation, labels, settings=settings)
+        (error,) = footprint_errors(world, scene)
+        unfilled = perceive(observation, labels, settings=replace(settings, fill_radius=0.0))
+        (unfilled_error,) = footprint_errors(world, unfilled)
+    finally:
+        world.close()
+    domino = scene.require("domino")
+    assert error.max_outside <= FOOTPRINT_TOLERANCE, error
+    assert error.covered >= 0.98 and error.area_ratio <= AREA_LIMIT, error
+    assert unfilled_error.covered < error.covered
+    assert np.isfinite(observation.depth.reshape(-1)[domino.pixels]).all()
+    assert np.isfinite(observation.depth.reshape(-1)[domino.top_pixels]).all()
+
+
+def test_an_object_whose_depth_is_lost_says_so():
+    """A domino in full view with (almost) no depth left cannot be located: "I cannot see the domino", exit 8,
+    saying its pixels show but lack depth."""
+    world, full = _frame(parse_scene(LONE_DOMINO))
+    try:
+        observation, mask = _without_depth(full, world.objects["domino"].body, keep=0.05)
+        scene = perceive(observation, detector_labels(world, observation))
+    finally:
+        world.close()
+    assert "domino" not in scene.objects and scene.unusable["domino"] == mask
+    with pytest.raises(CannotSeeError, match=r"I cannot see the domino from here \(its \d+ pixels show, but only "
+                       r"\d+ of them have depth") as raised:
+        scene.require("domino")
+    assert raised.value.exit_code == 8

@@ -37,6 +37,7 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from assistant.errors import AssistantError
 from assistant.perception.polygons import (
@@ -47,7 +48,7 @@ from assistant.perception.polygons import (
     shrink_polygon,
     simplify_convex,
 )
-from assistant.perception.projection import depth_image_to_world
+from assistant.perception.projection import depth_image_to_world, pixels_to_world
 from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.depth_sensor import valid_depth
@@ -97,7 +98,15 @@ class PerceptionSettings:
     opening_margin: float = 0.012
     """A container's opening is its rim's hull shrunk by this (the thickness of a wall)."""
     min_pixels: int = 30
-    """An object with fewer visible pixels is "occluded beyond use"."""
+    """An object whose mask (its segmentation pixels, with or without depth) is smaller is "occluded beyond use"."""
+    min_depth_pixels: int = 8
+    """An object with fewer pixels that have depth cannot be located in 3-D, however large its mask. Lower
+    than `min_pixels` on purpose: a dark or shiny object keeps its mask (the detector sees it in the RGB)
+    while the depth sensor loses most of it (a black domino keeps ~20 of ~80 pixels under Kinect noise)."""
+    fill_radius: float = 3.0
+    """Mask pixels without depth count for the footprint at the depth of the nearest pixel of the same object
+    that has depth, if it is at most this many pixels away (a hole's surface is assumed to continue its
+    neighbours'); farther ones stay out (see `filled_points`)."""
     min_height: float = 0.004
     """Object points below this height above the plane are left out: at an object's edge a pixel can
     carry the table's depth behind it (a mixed pixel, a sensor's lateral noise)."""
@@ -183,7 +192,9 @@ class PerceivedScene:
     """(K, 2) hull of the table surface seen."""
     camera_position: np.ndarray
     unusable: dict[str, int] = field(default_factory=dict)
-    """Labelled objects with too few valid pixels to use: name -> pixel count."""
+    """Labelled objects too little of which is seen to use: name -> pixel count of its mask."""
+    unusable_depth: dict[str, int] = field(default_factory=dict)
+    """Of those, the ones whose mask is large enough but whose depth is (mostly) missing: name -> depth pixels."""
     source: str = "perceived"
     """"perceived" (from the frame) or "oracle" (the simulator's exact geometry: an upper bound)."""
 
@@ -193,6 +204,9 @@ class PerceivedScene:
             return self.objects[name]
         seen = self.unusable.get(name)
         detail = f" (only {seen} pixels of it are visible)" if seen else ""
+        if name in self.unusable_depth:
+            detail = (f" (its {seen} pixels show, but only {self.unusable_depth[name]} of them have depth: "
+                      "a dark or shiny surface)")
         raise CannotSeeError(name, detail)
 
     def obstacles(self, exclude: Collection[str] = ()) -> list[PerceivedObject]:
@@ -301,7 +315,8 @@ def occlusion_edges(observation: Observation, valid: np.ndarray, occluders: np.n
 
 
 def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb: np.ndarray, plane: TablePlane,
-            camera: np.ndarray, settings: PerceptionSettings, edges: tuple[np.ndarray, np.ndarray]) -> PerceivedObject:
+            camera: np.ndarray, settings: PerceptionSettings, edges: tuple[np.ndarray, np.ndarray],
+            filled: np.ndarray = np.zeros((0, 3))) -> PerceivedObject:
     heights = plane.height(points)
     raised = heights >= settings.min_height
     if raised.sum() >= 3:  # points on (or under) the plane are the table seen through a mixed edge pixel
@@ -311,7 +326,12 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
     seen = convex_hull(xy)
     camera_height = float(plane.height(camera[None])[0])
     extended = shadow_points(xy, np.maximum(heights, 0.0), camera, camera_height, settings.hidden_depth)
+    height = float(max(np.percentile(heights, 99.0), 0.0))
     outline = [xy, extended]
+    if len(filled):  # mask pixels the sensor lost (dark, shiny, edges), at their nearest seen neighbour's depth
+        filled_heights = np.maximum(plane.height(filled), 0.0)
+        filled_xy = (filled - filled_heights[:, None] * plane.normal[None])[:, :2]
+        outline += [filled_xy, shadow_points(filled_xy, filled_heights, camera, camera_height, settings.hidden_depth)]
     edge_points, edge_ahead = edges
     if len(edge_points):
         # continue along the image direction at the edge pixel's depth, but never below the table:
@@ -326,7 +346,6 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
     # dilated by the margin plus that millimetre (a circumscribed octagon per vertex) it stays conservative
     hull = simplify_convex(convex_hull(np.concatenate(outline)), SIMPLIFY_TOLERANCE)
     footprint = dilate_polygon(hull, settings.margin + SIMPLIFY_TOLERANCE, segments=8)
-    height = float(max(np.percentile(heights, 99.0), 0.0))
     on_top = heights >= height - settings.top_band
     top = simplify_convex(convex_hull(xy[on_top]), 0.001)
     top_z = float(np.median(points[on_top, 2]))
@@ -376,19 +395,50 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
     ordered = segmentation[order]
     occluders = (labelled | own).reshape(depth.shape)
     edges = occlusion_edges(observation, valid, occluders, settings)
+    unusable_depth: dict[str, int] = {}
     for segment, name in labels.items():
         lo, hi = np.searchsorted(ordered, [segment, segment + 1])
-        pixels = order[lo:hi]
-        pixels = np.sort(pixels[valid_flat[pixels]])
-        if len(pixels) < settings.min_pixels:
-            unusable[name] = int(len(pixels))
+        mask = np.sort(order[lo:hi])  # the detector's pixels of it, with or without depth
+        has_depth = valid_flat[mask]
+        pixels = mask[has_depth]
+        if len(mask) < settings.min_pixels:
+            unusable[name] = int(len(mask))
+            continue
+        if len(pixels) < settings.min_depth_pixels:
+            unusable[name], unusable_depth[name] = int(len(mask)), int(len(pixels))
             continue
         at_edge = edges.segment == segment
         edge_pixels = edges.pixel[at_edge]
         candidate = _object(name, int(segment), pixels, flat_points[pixels], observation.rgb, plane, camera, settings,
-                            (flat_points[edge_pixels], edges.ahead[at_edge]))
+                            (flat_points[edge_pixels], edges.ahead[at_edge]),
+                            filled_points(observation, mask, has_depth, settings.fill_radius))
         if polygon_area(candidate.seen_footprint) <= 0.0:
-            unusable[name] = int(len(pixels))
+            unusable[name] = int(len(mask))
             continue
         objects[name] = candidate
-    return PerceivedScene(plane, objects, points, table.reshape(depth.shape), table_outline, camera, unusable)
+    return PerceivedScene(plane, objects, points, table.reshape(depth.shape), table_outline, camera, unusable,
+                          unusable_depth=unusable_depth)
+
+
+def filled_points(observation: Observation, mask: np.ndarray, has_depth: np.ndarray, radius: float) -> np.ndarray:
+    """World points (M, 3) of an object's mask pixels without depth, each at its nearest depth pixel's depth.
+
+    `mask` holds the object's flat pixel indices, `has_depth` which of them have depth. A pixel
+    whose nearest one with depth (of the same object) is farther than `radius` pixels stays out.
+    Only the footprint uses these points: no target, top or height comes from an invented depth.
+    """
+    lost = ~has_depth
+    if not lost.any() or not has_depth.any():
+        return np.zeros((0, 3))
+    width = observation.segmentation.shape[1]
+    v, u = np.divmod(mask, width)
+    v0, u0 = v.min(), u.min()
+    crop = np.ones((v.max() - v0 + 1, u.max() - u0 + 1), bool)  # True: no depth of this object here
+    crop[v[has_depth] - v0, u[has_depth] - u0] = False
+    distance, (nearest_v, nearest_u) = ndimage.distance_transform_edt(crop, return_indices=True)
+    lv, lu = v[lost] - v0, u[lost] - u0
+    near = distance[lv, lu] <= radius
+    lv, lu = lv[near], lu[near]
+    source = (nearest_v[lv, lu] + v0) * width + nearest_u[lv, lu] + u0
+    z = observation.depth.reshape(-1)[source].astype(float)
+    return pixels_to_world(lu + u0, lv + v0, z, observation.intrinsics, observation.world_T_camera).reshape(-1, 3)
