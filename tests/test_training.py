@@ -336,3 +336,41 @@ def test_train_relnet_refuses_graded_with_none_class_and_bad_probabilities(tmp_p
     assert main(base + ["--object-recolour", "1.5"]) == 2
     assert "--object-recolour 1.5" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_damaged_teacher_cache_file_is_made_again_and_named_when_read(tmp_path, tiny_set):
+    """Truncated, foreign or NaN field files: resume makes them again; reading one names the file."""
+    from assistant.errors import DatasetError
+    from assistant.models.checkpoint import save_checkpoint
+    from assistant.models.relnet import RelNet
+    from assistant.training.teacher_cache import CacheRequest, TeacherCache, build_teacher_cache
+
+    torch.manual_seed(0)
+    model = RelNet(RelNetConfig(**MODEL)).eval()
+    ckpt = tmp_path / "relnet.pt"
+    save_checkpoint(ckpt, {"config": model.config.to_json(), "model": model.state_dict(), "step": 1})
+    request = CacheRequest(data=tiny_set, checkpoint=ckpt, out=tmp_path / "cache", pairs_per_image=2, max_images=4,
+                           threads=1)
+    build_teacher_cache(request, progress=False)
+    def pairs_in(path):
+        with np.load(path) as data:
+            return len(data["fields"])
+
+    files = sorted((tmp_path / "cache" / "fields").glob("*.npz"), key=lambda p: (pairs_in(p) == 0, p.name))
+    assert pairs_in(files[1]) > 0
+    good = files[0].read_bytes()
+    files[0].write_bytes(good[: len(good) // 2])  # torn by a kill
+    with np.load(files[1]) as data:
+        poisoned = data["fields"].astype(np.float32)
+        poisoned[0, 0, 0, 0] = np.nan
+        np.savez(files[1], fields=poisoned, references=data["references"], subjects=data["subjects"])
+    files[2].write_bytes(b"")
+    cache = TeacherCache(tmp_path / "cache")
+    for path, reason in zip(files[:3], ("damaged", "non-finite", "damaged")):
+        with pytest.raises(DatasetError, match=reason) as error:
+            cache.field(path.stem, "x", "y")
+        assert str(path) in str(error.value) and "cache teacher" in str(error.value)
+    report = build_teacher_cache(request, progress=False)
+    assert report["images_remade"] == 3 and report["images_resumed"] == 1
+    assert files[0].read_bytes() == good  # made again, the same bytes
+    assert len(TeacherCache(tmp_path / "cache").entries()) > 0

@@ -34,6 +34,7 @@ halves the size); `dtype="float32"` stores exactly what the on-the-fly computati
 from __future__ import annotations
 
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -186,13 +187,18 @@ def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: di
                              "use another --out or delete it")
     write_json_atomic(out / "manifest.json", {**manifest, "images": 0})
     ids = dataset.image_ids[:request.max_images] if request.max_images else dataset.image_ids
-    made = resumed = pairs_total = 0
+    made = resumed = damaged = pairs_total = 0
     t0 = time.perf_counter()
     for image_id in tqdm(ids, desc="teacher cache", unit="img", disable=not progress, dynamic_ncols=True):
         path = out / "fields" / f"{image_id}.npz"
         if path.exists():
-            resumed += 1
-            continue
+            try:
+                read_field_file(path)
+                resumed += 1
+                continue
+            except DatasetError as error:  # a torn or poisoned file is made again, and said so
+                tqdm.write(f"note: {error}; making it again", file=sys.stderr)
+                damaged += 1
         record = dataset.record_by_id(image_id)
         pairs = image_pairs(record, request.pairs_per_image, request.seed)
         fields = fields_of(record, pairs)
@@ -206,9 +212,32 @@ def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: di
     complete = bool(dataset.manifest.complete) and not request.max_images
     write_json_atomic(out / "manifest.json", {**manifest, "images": made + resumed, "complete": complete})
     return {"out": str(out), "teacher": request.teacher, "images_made": made, "images_resumed": resumed,
+            "images_remade": damaged,
             "pairs_made": pairs_total, "seconds": round(seconds, 2),
             "seconds_per_pair": round(seconds / pairs_total, 4) if pairs_total else None,
             "complete": complete}
+
+
+def read_field_file(path: Path) -> tuple[np.ndarray, list[str], list[str]]:
+    """(fields, references, subjects) of one image's file; a DatasetError naming the file when it is damaged.
+
+    Damaged means: not a readable npz (truncated, empty, foreign), a missing array, a fields array
+    that is not (pairs, 6, H, W) with one reference and one subject per pair, or a value that is
+    not finite (a NaN field would train a network to NaN without saying where it came from).
+    """
+    try:
+        with np.load(path) as data:
+            fields, references, subjects = data["fields"], data["references"].tolist(), data["subjects"].tolist()
+    except Exception as error:  # numpy raises many types for a truncated or foreign file
+        raise DatasetError(f"teacher-cache file {path} is damaged ({type(error).__name__}: {error}); rerun the same "
+                           "`assistant cache teacher` command to rebuild it") from None
+    if fields.ndim != 4 or fields.shape[1] != 6 or not len(references) == len(subjects) == len(fields):
+        raise DatasetError(f"teacher-cache file {path} holds fields of shape {fields.shape} for {len(references)} "
+                           "pairs; rerun the same `assistant cache teacher` command to rebuild it")
+    if not np.all(np.isfinite(fields)):
+        raise DatasetError(f"teacher-cache file {path} holds non-finite values (NaN or inf); rerun the same "
+                           "`assistant cache teacher` command to rebuild it")
+    return fields, [str(r) for r in references], [str(s) for s in subjects]
 
 
 def _read_manifest(folder: Path) -> dict | None:
@@ -241,9 +270,8 @@ class TeacherCache:
             path = self.folder / "fields" / f"{image_id}.npz"
             if not path.exists():
                 raise DatasetError(f"the teacher cache {self.folder} has no fields for image {image_id}")
-            with np.load(path) as data:
-                index = {(r, s): i for i, (r, s) in enumerate(zip(data["references"].tolist(), data["subjects"].tolist()))}
-                self._loaded[image_id] = (data["fields"], index)
+            fields, references, subjects = read_field_file(path)
+            self._loaded[image_id] = (fields, {(r, s): i for i, (r, s) in enumerate(zip(references, subjects))})
         return self._loaded[image_id]
 
     def entries(self) -> list[tuple[str, str, str]]:
@@ -252,8 +280,8 @@ class TeacherCache:
         for path in sorted((self.folder / "fields").glob("*.npz")):
             if path.name.endswith(".tmp.npz"):
                 continue
-            with np.load(path) as data:
-                out.extend((path.stem, str(r), str(s)) for r, s in zip(data["references"], data["subjects"]))
+            _, references, subjects = read_field_file(path)
+            out.extend((path.stem, r, s) for r, s in zip(references, subjects))
         return out
 
     def field(self, image_id: str, reference: str, subject: str) -> np.ndarray:
