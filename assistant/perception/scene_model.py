@@ -103,6 +103,10 @@ class PerceptionSettings:
     """An object with fewer pixels that have depth cannot be located in 3-D, however large its mask. Lower
     than `min_pixels` on purpose: a dark or shiny object keeps its mask (the detector sees it in the RGB)
     while the depth sensor loses most of it (a black domino keeps ~20 of ~80 pixels under Kinect noise)."""
+    outlier_depth: float = 0.03
+    """An object pixel whose depth lies farther than this from the median of its neighbours of the same object
+    is left out: at a border, the sensor's lateral noise gives a pixel the depth of the surface beside or
+    behind it (see `depth_outliers`)."""
     fill_radius: float = 3.0
     """Mask pixels without depth count for the footprint at the depth of the nearest pixel of the same object
     that has depth, if it is at most this many pixels away (a hole's surface is assumed to continue its
@@ -394,12 +398,13 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
     order = np.argsort(segmentation, kind="stable")
     ordered = segmentation[order]
     occluders = (labelled | own).reshape(depth.shape)
-    edges = occlusion_edges(observation, valid, occluders, settings)
+    outliers = depth_outliers(observation, valid, labelled, settings.outlier_depth)
+    edges = occlusion_edges(observation, valid & ~outliers.reshape(depth.shape), occluders, settings)
     unusable_depth: dict[str, int] = {}
     for segment, name in labels.items():
         lo, hi = np.searchsorted(ordered, [segment, segment + 1])
         mask = np.sort(order[lo:hi])  # the detector's pixels of it, with or without depth
-        has_depth = valid_flat[mask]
+        has_depth = valid_flat[mask] & ~outliers[mask]
         pixels = mask[has_depth]
         if len(mask) < settings.min_pixels:
             unusable[name] = int(len(mask))
@@ -418,6 +423,37 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
         objects[name] = candidate
     return PerceivedScene(plane, objects, points, table.reshape(depth.shape), table_outline, camera, unusable,
                           unusable_depth=unusable_depth)
+
+
+def depth_outliers(observation: Observation, valid: np.ndarray, labelled: np.ndarray, limit: float) -> np.ndarray:
+    """(H*W,) bool: labelled pixels whose depth is more than `limit` from the median depth of their 8-neighbours
+    of the same segment that have depth (pixels with no such neighbour are kept).
+
+    Lateral noise lets a pixel at an object's border report its neighbour's depth: the table or
+    another object behind it. Such a point lies far behind the object, and through the hull and
+    its shadow it would stretch the footprint by decimetres (the top of a bottle's neck took the
+    depth of the surface 22 cm behind it). Along the object's own surface neighbours differ by
+    far less (a 6 cm ball's silhouette: ~1.5 cm per pixel at 320 x 240).
+    """
+    height, width = observation.segmentation.shape
+    seg, depth = observation.segmentation.reshape(-1), observation.depth.reshape(-1)
+    candidates = np.flatnonzero(labelled & valid.reshape(-1))
+    v, u = np.divmod(candidates, width)
+    flat_valid = valid.reshape(-1)
+    around = np.full((len(candidates), 8), np.nan)
+    offsets = [(dv, du) for dv in (-1, 0, 1) for du in (-1, 0, 1) if dv or du]
+    for k, (dv, du) in enumerate(offsets):
+        nv, nu = v + dv, u + du
+        inside = (nv >= 0) & (nv < height) & (nu >= 0) & (nu < width)
+        neighbour = np.clip(nv, 0, height - 1) * width + np.clip(nu, 0, width - 1)
+        same = inside & flat_valid[neighbour] & (seg[neighbour] == seg[candidates])
+        around[same, k] = depth[neighbour[same]]
+    outliers = np.zeros(len(seg), bool)
+    counted = np.isfinite(around).any(axis=1)
+    median = np.full(len(candidates), np.nan)
+    median[counted] = np.nanmedian(around[counted], axis=1)
+    outliers[candidates[counted]] = np.abs(depth[candidates[counted]] - median[counted]) > limit
+    return outliers
 
 
 def filled_points(observation: Observation, mask: np.ndarray, has_depth: np.ndarray, radius: float) -> np.ndarray:
