@@ -228,3 +228,30 @@ def test_an_object_whose_depth_is_lost_says_so():
                        r"\d+ of them have depth") as raised:
         scene.require("domino")
     assert raised.value.exit_code == 8
+
+
+def test_a_border_pixel_with_the_depth_behind_it_does_not_stretch_the_footprint():
+    """Lateral noise can give the top of a bottle's neck the depth of the surface 22 cm behind it. Those pixels
+    differ from their neighbours on the bottle by far more than `outlier_depth` and are left out, so the
+    footprint stays within the tolerance of the truth; kept, they stretch it several times."""
+    spec = parse_scene({"objects": [{"name": "bottle", "position": [0.5, 0.02]}], "viewpoint": "oblique"})
+    world, observation = _frame(spec)
+    try:
+        width = observation.segmentation.shape[1]
+        mask = np.flatnonzero(observation.segmentation.reshape(-1) == world.objects["bottle"].body)
+        v, u = np.divmod(mask, width)
+        top = mask[v == v.min()][:2]  # the neck's top row, as the sensor shifted it
+        depth = observation.depth.copy()
+        depth.reshape(-1)[top] += 0.22
+        shifted = replace(observation, depth=depth)
+        labels = detector_labels(world, shifted)
+        scene = perceive(shifted, labels)
+        (error,) = footprint_errors(world, scene)
+        (kept,) = footprint_errors(world, perceive(shifted, labels, settings=PerceptionSettings(outlier_depth=np.inf)))
+        (clean,) = footprint_errors(world, perceive(observation, labels))
+    finally:
+        world.close()
+    assert not np.isin(top, scene.objects["bottle"].pixels).any()
+    assert error.max_outside <= FOOTPRINT_TOLERANCE and error.area_ratio <= AREA_LIMIT, error
+    assert error.area_ratio == pytest.approx(clean.area_ratio, rel=0.05)
+    assert kept.area_ratio > 2 * clean.area_ratio
