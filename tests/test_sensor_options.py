@@ -148,3 +148,47 @@ def test_run_and_eval_placement_perceive_through_the_asked_sensor(capsys):
     assert main(["eval", "placement", "--scenes", "1", "--heatmaps", "uniform", "--depth-noise", "kinect", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["heatmaps"] == "uniform" and report["sensor"]["depth_noise"] == "kinect" and report["trials"] == 1
+
+
+def test_a_study_file_keeps_its_scene_knowledge_and_an_older_one_is_perceived():
+    """`scene_knowledge` round-trips through the study file; a file without it (made before it existed) is
+    perceived; an unknown value is a StudyFileError naming it."""
+    study = replace(make_study(MakeSettings(1, 2, 3), load_vocabulary()), scene_knowledge="oracle")
+    data = json.loads(study.to_text())
+    assert data["scene_knowledge"] == "oracle"
+    again = parse_study(data)
+    assert again.scene_knowledge == "oracle" and again.to_text() == study.to_text()
+    assert again.digest() == study.digest()
+    del data["scene_knowledge"]
+    assert parse_study(data).scene_knowledge == "perceived"
+    data["scene_knowledge"] = "telepathy"
+    with pytest.raises(StudyFileError, match="scene_knowledge 'telepathy'"):
+        parse_study(data, where="s.json")
+
+
+def test_study_make_and_replay_spell_scene_knowledge_like_eval_placement():
+    """`--scene-knowledge` on study make and replay; left out on replay it is None (the study file's)."""
+    parser = build_parser()
+    assert parser.parse_args(["study", "replay", "s.json", "--out", "r"]).scene_knowledge is None
+    for command in (["study", "make", "--out", "s.json"], ["study", "replay", "s.json", "--out", "r"],
+                    ["eval", "placement"]):
+        assert parser.parse_args(command + ["--scene-knowledge", "oracle"]).scene_knowledge == "oracle"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["study", "replay", "s.json", "--out", "r", "--scene-knowledge", "telepathy"])
+
+
+def test_study_make_writes_the_scene_knowledge(tmp_path):
+    out = tmp_path / "s.json"
+    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out", str(out),
+                 "--scene-knowledge", "oracle"]) == 0
+    data = json.loads(out.read_text())
+    assert data["scene_knowledge"] == "oracle" and "--scene-knowledge oracle" in data["made_by"]["command"]
+    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out", str(tmp_path / "p.json")]) == 0
+    assert json.loads((tmp_path / "p.json").read_text())["scene_knowledge"] == "perceived"
+
+
+def test_the_replay_manifest_names_the_scene_knowledge_only_when_it_is_oracle():
+    """So replays made before the option existed still resume, and an oracle replay is never mixed with a perceived one."""
+    assert "scene_knowledge" not in ReplaySettings().to_json()
+    assert "scene_knowledge" not in ReplaySettings(scene_knowledge="perceived").to_json()
+    assert ReplaySettings(scene_knowledge="oracle").to_json()["scene_knowledge"] == "oracle"

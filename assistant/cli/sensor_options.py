@@ -2,6 +2,7 @@
 
     --depth-noise none|kinect                       the depth the assistant perceives (default none)
     --camera-calibration-error none|typical|MM,DEG  the error of the camera pose it believes (default none)
+    --scene-knowledge perceived|oracle              on study make / replay: what the decisions know of the scene
 
 See `assistant.scene.sensing` and docs/depth_sensor.md.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 
+from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.scene.camera_calibration import CalibrationError
 from assistant.scene.sensing import DEPTH_NOISE_CHOICES, SensorSettings
 
@@ -30,3 +32,10 @@ def sensor_from_args(args: argparse.Namespace, default: SensorSettings = SensorS
     calibration = (CalibrationError.parse(args.camera_calibration_error) if args.camera_calibration_error is not None
                    else default.calibration)
     return SensorSettings(noise, calibration)
+
+
+def add_scene_knowledge_option(parser: argparse.ArgumentParser, default_help: str) -> None:
+    """`--scene-knowledge` left out as None, so `study replay` can fall back on the study file's."""
+    parser.add_argument("--scene-knowledge", default=None, choices=SCENE_KNOWLEDGE_CHOICES,
+                        help="what the decisions know of the scene: perceived (the camera's scene model) or oracle "
+                        f"(the simulator's exact geometry, an upper bound; docs/perception.md) (default {default_help})")

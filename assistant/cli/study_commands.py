@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from assistant.cli.output import print_json
-from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
+from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
 from assistant.outputs import check_output_file, check_output_folder
 from assistant.language.grammar import load_vocabulary
@@ -41,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     make.add_argument("--gripper-width", type=float, default=0.08, help="metres (default 0.08)")
     make.add_argument("--out", type=Path, required=True, help="study file to write (JSON)")
     add_sensor_arguments(make)  # written into the study file's `sensor`
+    add_scene_knowledge_option(make, "perceived")  # written into the study file's `scene_knowledge`
     make.set_defaults(handler=_make)
 
     replay = commands.add_parser("replay", help="run every trial of a study file through the pipeline (resumable)")
@@ -52,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES,
                         help="placement maps: model, oracle, uniform (a flat map) or auto (default auto)")
     add_sensor_arguments(replay, default_help="the study file's sensor, else none")
+    add_scene_knowledge_option(replay, "the study file's scene_knowledge, else perceived")
     replay.add_argument("--repeats", type=int, default=2, help="times a participant repeats a not-understood instruction")
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
@@ -74,9 +76,12 @@ def _make(args: argparse.Namespace) -> int:
     if not sensor.is_perfect:
         command += " " + shlex.join(["--depth-noise", sensor.depth_noise,
                                      "--camera-calibration-error", sensor.calibration.to_text()])
+    knowledge = args.scene_knowledge or "perceived"
+    if knowledge != "perceived":
+        command += " " + shlex.join(["--scene-knowledge", knowledge])
     study = make_study(MakeSettings(args.participants, args.trials, args.seed, args.gripper_width), load_vocabulary(),
                        command=command)
-    study = replace(study, sensor=sensor)
+    study = replace(study, sensor=sensor, scene_knowledge=knowledge)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(study.to_text())
     counts: dict[str, int] = {}
@@ -94,7 +99,8 @@ def _replay(args: argparse.Namespace) -> int:
     model = find_acoustic_model(args.acoustic_model)  # $ASSISTANT_ACOUSTIC_MODEL too: recorded either way
     model = None if model is None else str(model.resolve())
     settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.repeats, model,
-                              sensor=sensor_from_args(args, default=study.sensor))
+                              sensor=sensor_from_args(args, default=study.sensor),
+                              scene_knowledge=args.scene_knowledge or study.scene_knowledge)
     result = replay_study(study, args.out, settings, vocabulary,
                           recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary, acoustic_model=model),
                           progress=not args.json)

@@ -80,6 +80,8 @@ class ReplaySettings:
     """An adapted PocketSphinx model (`assistant train asr`) for --speech audio; None: the wheel's."""
     sensor: SensorSettings | None = None
     """The sensor model every trial is perceived through; None: the study file's `sensor`."""
+    scene_knowledge: str | None = None
+    """What the decisions know of the scene (`--scene-knowledge`); None: the study file's `scene_knowledge`."""
 
     def to_json(self) -> dict:
         settings = {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
@@ -87,6 +89,8 @@ class ReplaySettings:
             settings["acoustic_model"] = self.acoustic_model
         if self.sensor is not None and not self.sensor.is_perfect:  # likewise
             settings["sensor"] = self.sensor.to_json()
+        if self.scene_knowledge not in (None, "perceived"):  # likewise
+            settings["scene_knowledge"] = self.scene_knowledge
         return settings
 
 
@@ -108,6 +112,8 @@ def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: 
         raise UsageError(f"repeats must be 0..{len(REPEAT_SPEED_STEPS) - 1}")
     if settings.sensor is None:
         settings = replace(settings, sensor=study.sensor)
+    if settings.scene_knowledge is None:
+        settings = replace(settings, scene_knowledge=study.scene_knowledge)
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "study replay"):  # a second replay into `out` is refused: it would log every trial twice
         return _replay_locked(study, out, settings, vocabulary, recognizer_factory, progress)
@@ -195,7 +201,8 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
     try:
         result = run_instruction(RunRequest(instruction, trial.scene, f"{participant.id} trial {trial.index}",
                                             robot=settings.robot, heatmaps=settings.heatmaps, seed=trial.seed,
-                                            transcript=transcript, sensor=settings.sensor or SensorSettings()))
+                                            transcript=transcript, sensor=settings.sensor or SensorSettings(),
+                                            scene_knowledge=settings.scene_knowledge or "perceived"))
     except SceneMismatchError as error:
         return failed("scene", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except NoPlacementError as error:
@@ -211,6 +218,7 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
         transcript=transcript, parsed=parsed, speech_tries=tries, pixel=result.pixel, target=result.target,
         stages=stages, message="; ".join(result.notes),
         extra={"attempts": result.attempts, "score": rating.score if rating else None, "sensor": result.sensor,
+               "scene_knowledge": result.scene_knowledge,
                "final_position": list(result.final_position) if result.final_position else None},
     )
 

@@ -7,6 +7,7 @@ Format "assistant-study/1":
   "format": "assistant-study/1",
   "made_by": {"command": "assistant study make ...", "seed": 7, "gripper_width": 0.08},
   "sensor": {"depth_noise": "kinect", "camera_calibration_error": "typical"},
+  "scene_knowledge": "perceived",
   "participants": [
     {"id": "P01", "voice": {"name": "en-us+m3", "speed": 155, "pitch": 50},
      "trials": [
@@ -23,6 +24,9 @@ Format "assistant-study/1":
 * `sensor` (optional; absent in older files: a perfect sensor): the sensor model the assistant
   perceives every trial through, spelled as `--depth-noise` and `--camera-calibration-error`
   (`assistant.scene.sensing.SensorSettings`); each trial's `seed` seeds its noise.
+* `scene_knowledge` (optional; absent in older files: `perceived`): what the decisions know of
+  each trial's scene, spelled as `--scene-knowledge`: `perceived` (the camera's scene model) or
+  `oracle` (the simulator's exact geometry, an upper bound; `assistant.pipeline.scene_knowledge`).
 * each trial's `scene` is a scene file (see `assistant.scene.scene_file`) whose `held` is the
   subject; `seed` seeds the placement draw; `text` is how the participant phrased it.
 """
@@ -37,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from assistant.errors import UsageError
+from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.relation import Relation
 from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings
@@ -92,10 +97,12 @@ class Study:
     participants: tuple[Participant, ...]
     made_by: dict[str, Any]
     sensor: SensorSettings = SensorSettings()
+    scene_knowledge: str = "perceived"
+    """`--scene-knowledge` of every trial: "perceived" (default) or "oracle" (an upper bound)."""
 
     def to_json(self) -> dict[str, Any]:
         return {"format": STUDY_FORMAT, "made_by": self.made_by, "sensor": self.sensor.to_json(),
-                "participants": [p.to_json() for p in self.participants]}
+                "scene_knowledge": self.scene_knowledge, "participants": [p.to_json() for p in self.participants]}
 
     def to_text(self) -> str:
         """Stable JSON text (one trial per line is not needed; indent keeps diffs readable)."""
@@ -159,7 +166,10 @@ def parse_study(data: Any, where: str = "study file") -> Study:
         sensor = SensorSettings.from_json(data.get("sensor"), where=f"{where}: sensor")
     except UsageError as error:
         raise StudyFileError(str(error)) from None
-    return Study(tuple(participants), dict(data.get("made_by") or {}), sensor)
+    knowledge = data.get("scene_knowledge", "perceived")
+    if knowledge not in SCENE_KNOWLEDGE_CHOICES:
+        raise StudyFileError(f"{where}: scene_knowledge {knowledge!r}: choose one of {', '.join(SCENE_KNOWLEDGE_CHOICES)}")
+    return Study(tuple(participants), dict(data.get("made_by") or {}), sensor, knowledge)
 
 
 VOICE_SPEED = (80, 450)
