@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from assistant.cli.groups import command_group
+from assistant.cli.groups import command_group, export_command
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.models.device import DEVICES, resolve_device
@@ -132,12 +132,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(handler=_cache)
 
-    export = command_group(subparsers, "export", "write weights-only files")
-    x = export.add_parser("relnet", help="weights-only RelNet file (default: the shipped RelNet)")
-    x.add_argument("--checkpoint", type=Path, required=True, help="training checkpoint")
-    x.add_argument("--out", type=Path, help="output file (default: the package's shipped RelNet)")
-    x.add_argument("--float32", action="store_true", help="keep float32 (default float16, half the size)")
-    x.set_defaults(handler=_export)
+    export_command(subparsers, "relnet", "RelNet", _export)
 
     h = subparsers.add_parser("hallucinate", help="image of RelNet's posterior over every implant position",
                               description="Implant the subject's features (or, with --teacher paste, paste its "

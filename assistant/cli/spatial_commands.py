@@ -16,7 +16,7 @@ import argparse
 import time
 from pathlib import Path
 
-from assistant.cli.groups import command_group
+from assistant.cli.groups import command_group, export_command
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.models.device import DEVICES
@@ -109,12 +109,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--json", action="store_true", help="print the report as JSON")
     b.set_defaults(handler=_bench)
 
-    export = command_group(subparsers, "export", "write weights-only files")
-    x = export.add_parser("spatial", help="weights-only Spatial-RelNet file (default: the shipped weights)")
-    x.add_argument("--checkpoint", type=Path, required=True, help="training checkpoint")
-    x.add_argument("--out", type=Path, help="output file (default: the package's shipped weights)")
-    x.add_argument("--float32", action="store_true", help="keep float32 (default float16, half the size)")
-    x.set_defaults(handler=_export)
+    export_command(subparsers, "spatial", "Spatial-RelNet", _export)
 
 
 def _train(args: argparse.Namespace) -> int:
