@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from assistant.errors import UsageError
-from assistant.models.relnet import LiteRelNet, RelNet, RelNetConfig, build_relnet
+from assistant.models.relnet import DualRelNet, LiteRelNet, RelNet, RelNetConfig, build_relnet
 
 CHECKPOINT_FORMAT = "assistant-relnet-checkpoint/1"
 
@@ -82,7 +82,7 @@ def read_checkpoint(path: Path, fmt: str = CHECKPOINT_FORMAT, what: str = "RelNe
     return data
 
 
-def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> RelNet | LiteRelNet:
+def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> RelNet | LiteRelNet | DualRelNet:
     try:
         config = RelNetConfig.from_json(data["config"])
     except (TypeError, ValueError) as error:
@@ -96,7 +96,7 @@ def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> Re
     return model
 
 
-def load_relnet(path: Path | None = None) -> tuple[RelNet | LiteRelNet, dict[str, Any]]:
+def load_relnet(path: Path | None = None) -> tuple[RelNet | LiteRelNet | DualRelNet, dict[str, Any]]:
     """Eval-mode float32 RelNet from `path` (default: the shipped weights) and its metadata."""
     if path is None and not SHIPPED_RELNET.is_file():
         raise UsageError("no RelNet ships with this installation; give --checkpoint FILE (a `train relnet` run's "

@@ -31,6 +31,11 @@ so `head(features(x)) == forward(x)`. Layer names follow torchvision's `resnet18
 torchvision state dict loads with `load_torchvision_init` (conv1 extended to the mask channels,
 fc left at its random initialisation because the 1000-way ImageNet head does not apply).
 
+Backbones (`RelNetConfig.backbone`, `variants.BACKBONES`): `resnet18` is the network above from
+random weights; `resnet18_lite0` (`DualRelNet`) adds an ImageNet EfficientNet-Lite0 stream over
+the RGB, concatenated into the stride-8 map; `efficientnet_lite0` (`LiteRelNet`) is Lite0 alone,
+the masks through a stem of their own. `build_relnet` makes the one a config names.
+
 Variants (the paper's Table I), see `VARIANTS`:
     full          image + Gaussian attention masks (the paper's model)
     image_binary  image + binary box masks
@@ -80,7 +85,8 @@ class RelNetConfig:
     graded: bool = False
     """Six sigmoid outputs trained to the oracle's clarity of each relation (see the module docstring)."""
     backbone: str = "resnet18"
-    """"resnet18" (randomly initialised, the "no ImageNet" ablation) or "efficientnet_lite0" (ImageNet)."""
+    """"resnet18" (random initialisation, the "no ImageNet" ablation), "resnet18_lite0" (`DualRelNet`)
+    or "efficientnet_lite0" (`LiteRelNet`); see `variants.BACKBONES`."""
 
     def __post_init__(self) -> None:
         if self.backbone not in BACKBONES:
@@ -235,8 +241,9 @@ class LiteRelNet(nn.Module):
     summed with the RGB stem's output before its batch norm. At step 0 the network therefore is
     Lite0 on the image, exactly as ImageNet trained it, and the mask pathway grows from there.
     Initialising the mask filters as the mean RGB filter instead (as `load_torchvision_init` does
-    for the ResNet) makes every mask look like a grey image to filters tuned for photos; that
-    start trained to near chance here.
+    for the ResNet) would make every mask look like a grey image to filters tuned for photos.
+    Even from this start the masks are slow to get through the pretrained filters, which is why
+    `DualRelNet` gives them a stream of their own (runs in docs/relnet_experiments.md).
 
     Split. `features` = stem + blocks[0:5] (stages 1-3): 40 channels at stride 8, where Lite0's
     stage 3 ends, the same stride as the paper's conv3_x. `head` = blocks[5:] + head conv (1280)
@@ -285,8 +292,6 @@ class LiteRelNet(nn.Module):
     relation_posteriors = RelNet.relation_posteriors
 
 
-
-
 class DualRelNet(nn.Module):
     """The ResNet-18 RelNet with an ImageNet stream beside it, fused at the implant map (stride 8).
 
@@ -299,8 +304,8 @@ class DualRelNet(nn.Module):
     `features` returns both, (128 + 40) channels at stride 8, so an implanted subject slice
     carries its ImageNet features along with its ResNet ones. `head` is the ResNet's layer3
     (its first block's 1x1 projection takes the 168 channels) + layer4 + pool + fc, from scratch.
-    The masks do not enter the ImageNet stream: through pretrained filters they train to chance
-    (`LiteRelNet`), while the ResNet stream reads them from the first layer.
+    The masks do not enter the ImageNet stream: through pretrained filters they are slow to get
+    through (`LiteRelNet`), while the ResNet stream reads them from its first layer.
     """
 
     def __init__(self, config: RelNetConfig) -> None:

@@ -3,9 +3,11 @@
 Optimisation (the paper: "SGD with a learning rate of 1e-3", from ImageNet weights):
 - SGD, momentum 0.9, weight decay 1e-4, base learning rate `lr` (default 1e-3, the paper's);
 - schedule: linear warm-up over `warmup` steps, then cosine decay to 0 at `steps`.
-  The paper fine-tunes a pretrained network; here random initialisation is the default (no
-  ImageNet weights can be downloaded), and from scratch 1e-3 is slow, so a run may set a larger
-  `lr` (the run reported in the README says which it used).
+  The paper fine-tunes a pretrained network. Here random initialisation is the default backbone
+  (`resnet18`), and from scratch 1e-3 is slow, so a run may set a larger `lr`; the backbones with
+  an ImageNet part (`resnet18_lite0`, `efficientnet_lite0`) start it from the registry package's
+  weights, and `pretrained_lr_scale` keeps those layers at a fraction of `lr`. AdamW
+  (`optimizer="adamw"`) is the alternative to SGD.
 - batches of `batch` examples drawn by `BalancedSampler` with the augmentation of `pairs.py`
   (`channel_shuffle`: its optional RGB permutation).
 
