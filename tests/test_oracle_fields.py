@@ -98,6 +98,7 @@ def test_cache_teacher_oracle_feeds_spatial_training(test_split, tmp_path, capsy
     (["--teacher", "oracle", "--checkpoint", "x.pt"], "asks no RelNet; leave out --checkpoint"),
     (["--teacher", "oracle", "--benchmark", "2"], "the oracle teacher asks no RelNet"),
     (["--teacher", "oracle", "--mask-mode", "fixed"], "belong to the implant teacher"),
+    (["--teacher", "paste"], "no RelNet ships with this installation"),
 ])
 def test_cache_teacher_refuses_settings_that_do_not_fit_the_teacher(test_split, tmp_path, capsys, extra, message):
     code = main(["cache", "teacher", "--data", str(test_split), "--out", str(tmp_path / "c"), "--quiet", *extra])
