@@ -171,12 +171,47 @@ def test_off_table_position(position):
     assert "x -0.10..1.00" in message and "y -0.75..0.75" in message
 
 
-def test_duplicate_names():
-    """The same object type twice fails naming the type and saying each may appear once."""
+def test_a_type_may_appear_several_times_each_instance_with_an_id():
+    """Two books without ids are numbered in file order; given ids are kept and written back; the rest keep their names."""
     data = scene()
     data["objects"].append({"name": "book", "position": [0.6, -0.2]})
+    spec = parse_scene(data)
+    assert [o.key for o in spec.objects] == ["book_1", "duck", "bowl", "book_2"]
+    data["objects"][0]["id"] = "blue_book"
+    spec = parse_scene(data)
+    assert [o.key for o in spec.objects] == ["blue_book", "duck", "bowl", "book_1"]
+    assert parse_scene(json.loads(json.dumps(spec.to_json()))) == spec
+
+
+@pytest.mark.parametrize("ids, words", [
+    (["same", "same"], "objects[0] and objects[3] are both 'same'"),
+    (["Red Mug", None], "lower-case letters"),
+    (["bowl", None], "another object type"),
+    (["book_2", None], None),
+])
+def test_bad_object_ids_are_refused_naming_the_object(ids, words):
+    """An id given twice, one that is not a plain lower-case word, or another type's name, is refused by name."""
+    data = scene()
+    data["objects"].append({"name": "book", "position": [0.6, -0.2]})
+    for index, object_id in zip((0, 3), ids):
+        if object_id is not None:
+            data["objects"][index]["id"] = object_id
+    if words is None:  # a numbered id skips the one taken
+        assert [o.key for o in parse_scene(data).objects] == ["book_2", "duck", "bowl", "book_1"]
+        return
     message = str(error_of(data))
-    assert "'objects'" in message and "book" in message and "more than once" in message
+    assert words in message
+
+
+def test_a_scene_with_two_mugs_builds_both_under_their_ids():
+    """The world knows each instance by its id, with the catalog type on its handle."""
+    data = scene()
+    data["objects"] = [{"name": "mug", "id": "red_mug", "position": [0.45, -0.15], "color": [0.8, 0.1, 0.1]},
+                       {"name": "mug", "id": "blue_mug", "position": [0.45, 0.15], "color": [0.1, 0.2, 0.8]}]
+    with parse_scene(data).build() as world:
+        assert set(world.objects) == {"red_mug", "blue_mug"}
+        assert {h.otype.name for h in world.objects.values()} == {"mug"}
+        assert world.pose("red_mug")[0][1] < 0 < world.pose("blue_mug")[0][1]
 
 
 def test_bad_viewpoint_name_lists_the_named_ones():

@@ -176,6 +176,13 @@ class PerceivedObject:
     color: tuple[float, float, float]
     """Mean RGB (0-255) of its pixels."""
     interior: PerceivedInterior | None = None
+    kind: str = ""
+    """The detector's class (a catalog type) when `name` is an instance id ("mug_2"); empty: `name` is the type."""
+
+    @property
+    def type_name(self) -> str:
+        """What kind of object it is (the detector's class): "mug" for "mug_2"."""
+        return self.kind or self.name
 
     @property
     def pixel_count(self) -> int:
@@ -320,7 +327,7 @@ def occlusion_edges(observation: Observation, valid: np.ndarray, occluders: np.n
 
 def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb: np.ndarray, plane: TablePlane,
             camera: np.ndarray, settings: PerceptionSettings, edges: tuple[np.ndarray, np.ndarray],
-            filled: np.ndarray = np.zeros((0, 3))) -> PerceivedObject:
+            filled: np.ndarray = np.zeros((0, 3)), kind: str = "") -> PerceivedObject:
     heights = plane.height(points)
     raised = heights >= settings.min_height
     if raised.sum() >= 3:  # points on (or under) the plane are the table seen through a mixed edge pixel
@@ -355,7 +362,7 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
     top_z = float(np.median(points[on_top, 2]))
     color = tuple(float(c) for c in rgb.reshape(-1, 3)[pixels].mean(axis=0))
     interior = None
-    otype = CATALOG.get(name)
+    otype = CATALOG.get(kind or name)
     if otype is not None and otype.container:
         opening = shrink_polygon(top, settings.opening_margin)
         if len(opening) >= 3:
@@ -365,16 +372,20 @@ def _object(name: str, segment: int, pixels: np.ndarray, points: np.ndarray, rgb
             floor_z = float(np.percentile(points[inside, 2], 5.0)) if inside.any() else top_z
             interior = PerceivedInterior(opening, floor_z, top_z, pixels[inside])
     return PerceivedObject(name, segment, pixels, points, seen, footprint, height, top, top_z, pixels[on_top],
-                           color, interior)
+                           color, interior, "" if kind == name else kind)
 
 
 def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collection[int] = (),
-             settings: PerceptionSettings = PerceptionSettings()) -> PerceivedScene:
+             settings: PerceptionSettings = PerceptionSettings(),
+             kinds: Mapping[str, str] | None = None) -> PerceivedScene:
     """Build the `PerceivedScene` of one frame (see the module docstring).
 
-    `labels` maps segment ids to object names (the detector's output); `ignore` holds the
-    robot's own segments. Vectorised: one pass over the image per object, no per-pixel Python.
+    `labels` maps segment ids to object names (the detector's output: instance ids such as
+    "mug_2" where a type appears more than once); `kinds` maps such an id to its class ("mug"),
+    names missing from it are their own class. `ignore` holds the robot's own segments.
+    Vectorised: one pass over the image per object, no per-pixel Python.
     """
+    kinds = kinds or {}
     depth = observation.depth
     valid = valid_depth(depth)
     safe_depth = np.where(valid, depth, np.nan)
@@ -416,7 +427,7 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
         edge_pixels = edges.pixel[at_edge]
         candidate = _object(name, int(segment), pixels, flat_points[pixels], observation.rgb, plane, camera, settings,
                             (flat_points[edge_pixels], edges.ahead[at_edge]),
-                            filled_points(observation, mask, has_depth, settings.fill_radius))
+                            filled_points(observation, mask, has_depth, settings.fill_radius), kinds.get(name, ""))
         if polygon_area(candidate.seen_footprint) <= 0.0:
             unusable[name] = int(len(mask))
             continue

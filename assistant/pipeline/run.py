@@ -302,7 +302,7 @@ def run_instruction(request: RunRequest) -> Trial:
         stage("rating")
         disturbed = find_disturbances(before, {name: world.pose(name) for name in before},
                                       {name: world.geometry(name).z_min for name in before},
-                                      frozenset(n for n in before if CATALOG[n].shape == "sphere"))
+                                      frozenset(n for n in before if world.objects[n].otype.shape == "sphere"))
         rating = with_disturbances(rating, disturbed)
         if disturbed:
             stage("disturbance", DISTURBED, "; ".join(d.describe() for d in disturbed))

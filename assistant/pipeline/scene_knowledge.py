@@ -40,11 +40,17 @@ def detector_labels(world: World, observation: Observation) -> dict[int, str]:
     return {handle.body: name for name, handle in world.objects.items() if handle.body in present}
 
 
+def detector_classes(world: World) -> dict[str, str]:
+    """The class a detector gives each instance: object id -> catalog type ("mug_2" -> "mug")."""
+    return {name: handle.otype.name for name, handle in world.objects.items()}
+
+
 def scene_model(world: World, observation: Observation, knowledge: str, own_segments: Collection[int] = (),
                 settings: PerceptionSettings = PerceptionSettings()) -> PerceivedScene:
     """The scene model the decisions use, by `--scene-knowledge`."""
     if knowledge == "perceived":
-        return perceive(observation, detector_labels(world, observation), own_segments, settings)
+        return perceive(observation, detector_labels(world, observation), own_segments, settings,
+                        detector_classes(world))
     if knowledge == "oracle":
         return oracle_scene(world, observation)
     raise UsageError(f"--scene-knowledge {knowledge!r}: choose one of {', '.join(SCENE_KNOWLEDGE_CHOICES)}")
@@ -74,7 +80,7 @@ def oracle_scene(world: World, observation: Observation) -> PerceivedScene:
         color = tuple(float(c) for c in rgb[pixels].mean(axis=0)) if len(pixels) else (0.0, 0.0, 0.0)
         objects[name] = PerceivedObject(name, handle.body, pixels, flat[pixels], footprint, footprint,
                                         geometry.z_max - TABLE_HEIGHT, footprint, geometry.z_max, pixels, color,
-                                        interior)
+                                        interior, "" if handle.otype.name == name else handle.otype.name)
     (cx, cy), (sx, sy) = TABLE_TOP_CENTER, TABLE_TOP_SIZE
     outline = np.array([[cx - sx / 2, cy - sy / 2], [cx + sx / 2, cy - sy / 2], [cx + sx / 2, cy + sy / 2],
                         [cx - sx / 2, cy + sy / 2]])

@@ -273,9 +273,9 @@ def _settled_spec(spec: SceneSpec, world: World) -> SceneSpec:
     """The spec with each object at its settled (x, y, yaw): a scene file of what the camera saw."""
     objects = []
     for obj in spec.objects:
-        position, _ = world.pose(obj.name)
-        objects.append(PlacedObject(obj.name, (float(position[0]), float(position[1])), world.yaw(obj.name), obj.color,
-                                    scale=obj.scale))
+        position, _ = world.pose(obj.key)
+        objects.append(PlacedObject(obj.name, (float(position[0]), float(position[1])), world.yaw(obj.key), obj.color,
+                                    scale=obj.scale, id=obj.id))
     return SceneSpec(tuple(objects), spec.viewpoint, spec.tablecloth, spec.lighting, spec.held, spec.floor)
 
 

@@ -16,7 +16,11 @@ Format (version "assistant-scene/1"):
 }
 ```
 
-* `objects`: catalog names (`assistant scene objects` lists them), each at most once. `position`
+* `objects`: catalog names (`assistant scene objects` lists them); a type may appear several times
+  (two mugs), each instance then known by its `id` (lower case, e.g. "red_mug"; left out, the
+  instances of a repeated type are numbered "mug_1", "mug_2" in file order; a type that appears
+  once is known by its name). Instructions tell them apart by colour, size and place, seen by the
+  camera (`assistant.perception.referents`), never by these fields. `position`
   is (x, y) in metres on the table (the camera looks along +x from near x = 0; the workspace
   is x 0.30..0.70, y -0.28..0.28). Each object's footprint must lie 1 cm inside the table top
   (or the file is refused); where a robot works (run, study), also in front of the robot's strip at
@@ -40,6 +44,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -65,6 +70,8 @@ MAX_Z_ABOVE_TABLE = 1.0
 """Highest bottom (metres above the table top) an object's `z` may give."""
 ROUND_SHAPES = frozenset({"cylinder", "sphere", "round_container", "bottle"})
 """Shapes whose footprint is a disc: their yaw does not change how far they reach."""
+OBJECT_ID = re.compile(r"[a-z][a-z0-9_]{0,31}")
+"""What an object's `id` may be: short, lower case, safe in file names and on a command line."""
 MIN_EXTENT, MAX_EXTENT = 0.005, 0.45
 """Allowed extent (metres) of a scaled object along each axis: from a thin slab to the workspace's width."""
 
@@ -80,10 +87,19 @@ class PlacedObject:
     z: float | None = None
     scale: tuple[float, float, float] | None = None
     """Per-axis factors on the catalog size (an instance of another size); None is the catalog size."""
+    id: str | None = None
+    """The instance's id in the scene (several mugs: "mug_1", "red_mug"); None: the type's name is its id."""
+
+    @property
+    def key(self) -> str:
+        """The id the world, the detector and every record know this object by."""
+        return self.id or self.name
 
     def to_json(self) -> dict:
         data: dict[str, Any] = {"name": self.name, "position": [round(self.position[0], 5), round(self.position[1], 5)],
                                 "yaw": round(self.yaw, 5)}
+        if self.id is not None:
+            data["id"] = self.id
         if self.color is not None:
             data["color"] = [round(c, 4) for c in self.color]
         if self.z is not None:
@@ -124,7 +140,8 @@ class SceneSpec:
                       floor_color=self.floor, gui=gui)
         try:
             for obj in self.objects:
-                world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z, scale=obj.scale)
+                world.add_object(obj.name, obj.position, obj.yaw, color=obj.color, bottom_z=obj.z, scale=obj.scale,
+                                 object_id=obj.key)
             if settle:
                 world.settle()
         except BaseException:
@@ -156,13 +173,13 @@ def settled_scene(world: World, spec: SceneSpec) -> tuple[SceneSpec, list[str]]:
     objects, notes = [], []
     (x_lo, x_hi), (y_lo, y_hi) = _table_bounds()
     for obj in spec.objects:
-        position, _ = world.pose(obj.name)
-        bottom = world.geometry(obj.name).z_min
+        position, _ = world.pose(obj.key)
+        bottom = world.geometry(obj.key).z_min
         x, y = float(position[0]), float(position[1])
         if bottom < TABLE_HEIGHT - 0.05 or not (x_lo <= x <= x_hi and y_lo <= y <= y_hi):
-            notes.append(f"the {obj.name} fell off the table while the scene settled; it is left out of the saved scene")
+            notes.append(f"the {obj.key} fell off the table while the scene settled; it is left out of the saved scene")
             continue
-        objects.append(replace(obj, position=(x, y), yaw=world.yaw(obj.name),
+        objects.append(replace(obj, position=(x, y), yaw=world.yaw(obj.key),
                                z=max(bottom, TABLE_HEIGHT) if obj.z is not None else None))
     return replace(spec, objects=tuple(objects)), notes
 
@@ -213,12 +230,9 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
     raw_objects = data.get("objects")
     if not isinstance(raw_objects, list) or not raw_objects:
         raise SceneFileError(f"{where}: field 'objects' must be a non-empty list of objects")
-    objects = tuple(_parse_object(item, f"{where}: objects[{i}]") for i, item in enumerate(raw_objects))
+    objects = _with_ids(tuple(_parse_object(item, f"{where}: objects[{i}]") for i, item in enumerate(raw_objects)),
+                        where)
     names = [o.name for o in objects]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise SceneFileError(f"{where}: field 'objects' names {', '.join(duplicates)} more than once; "
-                             "each object type may appear once so instructions can name it")
     viewpoint = _parse_viewpoint(data.get("viewpoint", "oblique"), where)
     tablecloth = data.get("tablecloth", "white")
     if not isinstance(tablecloth, str) or tablecloth not in TABLECLOTHS:
@@ -238,7 +252,7 @@ def parse_scene(data: Any, where: str = "scene") -> SceneSpec:
         if not CATALOG[held].graspable:
             graspable = ", ".join(n for n, t in CATALOG.items() if t.graspable)
             raise SceneFileError(f"{where}: field 'held' is {held!r}, which the gripper cannot hold; graspable: {graspable}")
-        if held in names:
+        if held in names or held in {o.key for o in objects}:
             raise SceneFileError(f"{where}: field 'held' is {held!r}, which is also on the table; use another object")
     return SceneSpec(objects=objects, viewpoint=viewpoint, tablecloth=tablecloth, lighting=lighting, held=held,
                      floor=floor)
@@ -280,10 +294,10 @@ def _parse_lighting(raw: Any, where: str) -> Lighting:
 def _parse_object(item: Any, where: str) -> PlacedObject:
     if not isinstance(item, dict):
         raise SceneFileError(f"{where} must be an object with 'name' and 'position'")
-    unknown_fields = set(item) - {"name", "position", "yaw", "color", "z", "scale"}
+    unknown_fields = set(item) - {"name", "position", "yaw", "color", "z", "scale", "id"}
     if unknown_fields:
         raise SceneFileError(f"{where}: unknown field(s) {', '.join(sorted(unknown_fields))}; "
-                             "allowed: name, position, yaw, color, z, scale")
+                             "allowed: name, position, yaw, color, z, scale, id")
     name = item.get("name")
     if not isinstance(name, str):
         raise SceneFileError(f"{where}.name must be a catalog name (see `assistant scene objects`)")
@@ -321,9 +335,40 @@ def _parse_object(item: Any, where: str) -> PlacedObject:
             raise SceneFileError(f"{where}.scale {list(scale)} makes the {name} "
                                  f"{' x '.join(f'{e * 100:.1f}' for e in extent)} cm; each side must lie in "
                                  f"{MIN_EXTENT * 100:g}..{MAX_EXTENT * 100:g} cm")
-    placed = PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale)
+    object_id = None
+    if "id" in item:
+        object_id = item["id"]
+        if not isinstance(object_id, str) or not OBJECT_ID.fullmatch(object_id):
+            raise SceneFileError(f"{where}.id is {object_id!r}; give lower-case letters, digits and '_' (up to 32, "
+                                 "starting with a letter), e.g. \"red_mug\"")
+        if object_id in CATALOG and object_id != name:
+            raise SceneFileError(f"{where}.id is {object_id!r}, the name of another object type; choose another id")
+    placed = PlacedObject(name=name, position=(x, y), yaw=yaw, color=color, z=z, scale=scale, id=object_id)
     _check_footprint(placed, where)
     return placed
+
+
+def _with_ids(objects: tuple[PlacedObject, ...], where: str) -> tuple[PlacedObject, ...]:
+    """Every object of a type that appears more than once without an id gets one ("mug_1", "mug_2", in file
+    order, skipping ids already taken); an id given twice is refused naming both objects."""
+    counts: dict[str, int] = {}
+    for obj in objects:
+        counts[obj.name] = counts.get(obj.name, 0) + 1
+    taken = {o.id for o in objects if o.id is not None}
+    result, seen = [], {}
+    for i, obj in enumerate(objects):
+        if obj.id is None and counts[obj.name] > 1:
+            k = 1
+            while f"{obj.name}_{k}" in taken:
+                k += 1
+            obj = replace(obj, id=f"{obj.name}_{k}")
+            taken.add(obj.id)
+        if obj.key in seen:
+            raise SceneFileError(f"{where}: objects[{seen[obj.key]}] and objects[{i}] are both {obj.key!r}; give each "
+                                 "object of one type its own 'id' (or leave the ids out to have them numbered)")
+        seen[obj.key] = i
+        result.append(obj)
+    return tuple(result)
 
 
 def footprint_half_extents(obj: PlacedObject) -> tuple[float, float, float]:

@@ -88,9 +88,10 @@ def check_display() -> None:
 
 @dataclass(frozen=True)
 class ObjectHandle:
-    """A spawned object: its catalog type, body id and instance colour."""
+    """A spawned object: its id in the scene, catalog type, body id and instance colour."""
 
     name: str
+    """The object's id in the scene: its type's name, or the instance id when a type appears more than once."""
     body: int
     otype: ObjectType
     color: RGBA
@@ -194,6 +195,7 @@ class World:
         bottom_z: float | None = None,
         drop: float = 0.004,
         scale: tuple[float, float, float] | None = None,
+        object_id: str | None = None,
     ) -> ObjectHandle:
         """Put a catalog object at (x, y), turned by `yaw`, resting on whatever is below it.
 
@@ -201,9 +203,12 @@ class World:
         surface under (x, y) (table, an object's top, or a container's floor) plus `drop`.
         `scale` multiplies the catalog size per axis (`ObjectType.scaled`); the handle's `otype`
         is then the scaled type, so geometry, the oracle and rendering all see the instance's size.
+        `object_id` is the key of this instance in `objects` (several of one type: "mug_1", "mug_2");
+        by default the type's name. The handle's `name` is that key, `otype.name` the type.
         """
-        if name in self.objects:
-            raise SimulationError(f"the scene already holds a {name!r}; each object type may appear once")
+        key = object_id or name
+        if key in self.objects:
+            raise SimulationError(f"the scene already holds an object {key!r}; give this {name} another id")
         otype = get_object_type(name)
         if scale is not None:
             otype = otype.scaled(tuple(float(f) for f in scale))
@@ -215,8 +220,8 @@ class World:
         body = build_body(otype, center, orientation, self.client)
         rgba = tuple(color) if color is not None else otype.colors[0]
         p.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=self.client)
-        handle = ObjectHandle(name, body, otype, rgba, tuple(float(e) for e in extents))
-        self.objects[name] = handle
+        handle = ObjectHandle(key, body, otype, rgba, tuple(float(e) for e in extents))
+        self.objects[key] = handle
         return handle
 
     def remove_object(self, name: str) -> None:
