@@ -55,6 +55,10 @@ class MotionStatus(str, Enum):
     """The planner found no collision-free path in its time budget."""
     EXECUTION_FAILED = "execution_failed"
     """The simulated arm did not follow the trajectory (blocked, or did not arrive)."""
+    GRASP_MISSED = "grasp_missed"
+    """The fingers closed without holding the object between them (felt by the finger contacts and width)."""
+    GRASP_SLIPPED = "grasp_slipped"
+    """The object was held when the fingers closed but not after the lift (it did not follow the hand)."""
 
 
 @dataclass(frozen=True)
