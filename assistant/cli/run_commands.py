@@ -27,7 +27,7 @@ from assistant.language.parser import Parser
 from assistant.motion.benchmark import bench_plan
 from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
 from assistant.outputs import check_output_folder, make_folder, write_text
-from assistant.pipeline.evaluate import evaluate_placements, placement_task
+from assistant.pipeline.evaluate import TASK_SETS, evaluate_placements, placement_task
 from assistant.pipeline.evaluate_sampling import evaluate_sampling
 from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.pipeline.run import (
@@ -102,6 +102,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     placements.add_argument("--first-seed", type=int, default=0)
+    placements.add_argument("--task-set", default="standard", choices=TASK_SETS,
+                            help="standard: the generated scenes; cluttered: the same tasks among 5-8 objects with "
+                            "test-only distractors, a held-out tablecloth and the camera turned 8-25 degrees and "
+                            "raised to 32-62 degrees (default standard)")
     add_sensor_arguments(placements)
     add_scene_knowledge_argument(placements)
     placements.add_argument("--json", action="store_true")
@@ -248,12 +252,13 @@ def _eval_placement(args: argparse.Namespace) -> int:
     check_named_weights(args.heatmaps, args.spatial_weights)
     report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
                                  spatial_weights=args.spatial_weights, sensor=sensor_from_args(args),
-                                 scene_knowledge=args.scene_knowledge).to_json()
+                                 scene_knowledge=args.scene_knowledge, task_set=args.task_set).to_json()
     if args.json:
         print_json(report)
         return 0
     sensor = report["sensor"]
-    print(f"{report['robot']} with {report['heatmaps']} heatmaps, {report['scene_knowledge']} scene knowledge "
+    print(f"{report['robot']} with {report['heatmaps']} heatmaps, {report['scene_knowledge']} scene knowledge, "
+          f"{report['task_set']} tasks "
           f"(depth noise {sensor['depth_noise']}, calibration error {sensor['camera_calibration_error']}): "
           f"success {report['success']:.2f}, "
           f"likert {report['likert']:.1f} over {report['trials']} tasks (median {report['median_seconds']:.1f} s)")
