@@ -14,7 +14,7 @@ from __future__ import annotations
 import re
 import tomllib
 import unicodedata
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 
@@ -55,6 +55,23 @@ class Vocabulary:
     articles: tuple[str, ...]
     fillers_before: tuple[tuple[str, ...], ...]  # optional slots before the verb, in order
     fillers_after: tuple[tuple[str, ...], ...]  # optional slots after the reference, in order
+    colors: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Basic colour term -> spoken words ("the red mug")."""
+    sizes: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """"big" / "small" -> spoken words ("the bigger box")."""
+    places: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """left, right, front, back, middle -> spoken phrases ("the mug on the left", "the leftmost mug")."""
+    neighbours: tuple[str, ...] = ()
+    """Phrases naming a referent by an object beside it ("the mug next to the plate")."""
+    ordinals: tuple[str, ...] = ()
+    """Answer words that pick a candidate by its place in the question ("the first")."""
+    placeholders: tuple[str, ...] = ()
+    """The word standing for the object type in an answer ("the red one")."""
+
+    def referring_phrases(self) -> tuple[str, ...]:
+        """Every word and phrase that tells objects of one type apart, answers included."""
+        groups = (*self.colors.values(), *self.sizes.values(), *self.places.values())
+        return tuple(p for g in groups for p in g) + self.neighbours + self.ordinals + self.placeholders
 
     @property
     def fillers(self) -> tuple[str, ...]:
@@ -72,7 +89,7 @@ class Vocabulary:
         """Every phrase of every kind, in file order."""
         return (
             self.verbs + self.articles + self.fillers + self.object_phrases()
-            + self.relation_phrases()
+            + self.relation_phrases() + self.referring_phrases()
         )
 
     def words(self) -> tuple[str, ...]:
@@ -125,6 +142,17 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
             raise GrammarError(f"{path}: fillers.{key} must be a list of phrase lists")
         return tuple(phrase_list(v, f"fillers.{key}[{i}]") for i, v in enumerate(value))
 
+    def optional_table(key: str, allowed: tuple[str, ...] | None = None) -> dict[str, tuple[str, ...]]:
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            raise GrammarError(f"{path}: [{key}] must be a table of phrase lists")
+        if allowed is not None and set(value) - set(allowed):
+            raise GrammarError(f"{path}: [{key}] has {', '.join(sorted(set(value) - set(allowed)))}; "
+                               f"allowed: {', '.join(allowed)}")
+        return {name: phrase_list(v, f"{key}.{name}") for name, v in value.items()}
+
+    neighbours = optional_table("neighbours")
+    answers = optional_table("answers", ("ordinals", "placeholder"))
     return Vocabulary(
         objects=objects,
         relations=relations,
@@ -132,7 +160,27 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
         articles=phrase_list(data.get("articles"), "articles"),
         fillers_before=slots("before"),
         fillers_after=slots("after"),
+        colors=optional_table("colors"),
+        sizes=optional_table("sizes", SIZE_TERMS),
+        places=optional_table("places", PLACE_TERMS),
+        neighbours=tuple(p for phrases in neighbours.values() for p in phrases),
+        ordinals=answers.get("ordinals", ()),
+        placeholders=answers.get("placeholder", ()),
     )
+
+
+SIZE_TERMS = ("big", "small")
+"""The size terms the resolver knows (`assistant.perception.referents`)."""
+PLACE_TERMS = ("left", "right", "front", "back", "middle")
+"""The place terms the resolver knows."""
+ORDINAL_INDEX = {"first": 0, "second": 1, "third": 2, "last": -1}
+"""Candidate index an ordinal answer picks."""
+_PREPOSITIONS = ("in", "on", "at")
+
+
+def _before_noun(phrase: str) -> bool:
+    """A place phrase that stands before the object word ("the left mug"), not after it ("the mug on the left")."""
+    return phrase.split()[0] not in _PREPOSITIONS
 
 
 # --- JSGF for PocketSphinx -----------------------------------------------------------------
@@ -160,16 +208,75 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
         f"<{relation.value}> = {alternatives(phrases)};"
         for relation, phrases in vocabulary.relations.items()
     ]
+    referring, modifiers_rules = _referring_rules(vocabulary, articles, references)
     lines = [
         "#JSGF V1.0;",
         "grammar instruction;",
         f"public <instruction> = {body};",
         f"<verb> = {alternatives(vocabulary.verbs)};",
-        f"<subject> = {articles} ({alternatives(subjects)});",
-        f"<reference> = {articles} ({alternatives(references)});",
+        f"<subject> = {articles} {referring['subject']}({alternatives(subjects)});",
+        f"<reference> = {articles} {referring['before']}({alternatives(references)}){referring['after']};",
         "<relation> = " + " | ".join(f"<{r.value}>" for r in vocabulary.relations) + ";",
         *relation_rules,
+        *modifiers_rules,
     ]
+    return "\n".join(lines) + "\n"
+
+
+def _referring_rules(vocabulary: Vocabulary, articles: str, references: tuple[str, ...]) -> tuple[dict[str, str], list[str]]:
+    """The optional words that tell objects apart, as rule references for the subject and the reference, and
+    their rules: size and colour before a subject; place, size and colour before a reference and a place or
+    a neighbour after it ("the big red mug", "the mug on the left", "the mug next to the plate"). Kept to
+    one optional word per slot so that the grammar stays small for the decoder."""
+    slots = {"subject": "", "before": "", "after": ""}
+    rules: list[str] = []
+    colors = tuple(p for phrases in vocabulary.colors.values() for p in phrases)
+    sizes = tuple(p for phrases in vocabulary.sizes.values() for p in phrases)
+    places = tuple(p for phrases in vocabulary.places.values() for p in phrases)
+    before_places = tuple(p for p in places if _before_noun(p))
+    after_places = tuple(p for p in places if not _before_noun(p))
+    if sizes:
+        rules.append(f"<size> = {' | '.join(sizes)};")
+        slots["subject"] += "[<size>] "
+    if colors:
+        rules.append(f"<color> = {' | '.join(colors)};")
+        slots["subject"] += "[<color>] "
+    if before_places:
+        rules.append(f"<place_word> = {' | '.join(before_places)};")
+        slots["before"] += "[<place_word>] "
+    slots["before"] += slots["subject"]
+    locative = []
+    if after_places:
+        rules.append(f"<place_phrase> = {' | '.join(after_places)};")
+        locative.append("<place_phrase>")
+    link = ["<relation>"] + (["<neighbour>"] if vocabulary.neighbours else [])
+    if vocabulary.neighbours:
+        rules.append(f"<neighbour> = {' | '.join(vocabulary.neighbours)};")
+    if colors or sizes or places or vocabulary.neighbours:
+        color = "[<color>] " if colors else ""
+        rules.append(f"<landmark> = {articles} {color}({' | '.join(references)});")
+        locative.append(f"({' | '.join(link)}) <landmark>")
+        rules.append(f"<locative> = {' | '.join(locative)};")
+        slots["after"] = " [<locative>]"
+    return slots, rules
+
+
+def compile_answer_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) -> str:
+    """A JSGF grammar for the answer to a clarification question ("which mug?"): "the red one", "the one on
+    the left", "the first", "the big mug", or a whole new reference. `context` narrows the object words to
+    the scene's references, as for instructions."""
+    articles = f"[{' | '.join(vocabulary.articles)}]"
+    _, references = object_phrases_in(vocabulary, context)
+    slots, rules = _referring_rules(vocabulary, articles, references)
+    noun = " | ".join(vocabulary.placeholders + references)
+    ordinal = f" | {articles} <ordinal> [{' | '.join(vocabulary.placeholders)}]" if vocabulary.ordinals and \
+        vocabulary.placeholders else ""
+    lines = ["#JSGF V1.0;", "grammar answer;",
+             f"public <answer> = {articles} {slots['before']}({noun}){slots['after']}{ordinal};",
+             "<relation> = " + " | ".join(f"<{r.value}>" for r in vocabulary.relations) + ";",
+             *(f"<{r.value}> = {' | '.join(p)};" for r, p in vocabulary.relations.items()), *rules]
+    if ordinal:
+        lines.append(f"<ordinal> = {' | '.join(vocabulary.ordinals)};")
     return "\n".join(lines) + "\n"
 
 
@@ -216,6 +323,12 @@ class PhraseKind(str, Enum):
     VERB = "verb"
     ARTICLE = "article"
     FILLER = "filler"
+    COLOR = "color"
+    SIZE = "size"
+    PLACE = "place"
+    NEIGHBOUR = "neighbour"
+    ORDINAL = "ordinal"
+    PLACEHOLDER = "placeholder"
 
 
 @dataclass(frozen=True)
@@ -250,7 +363,15 @@ def compile_phrase_table(vocabulary: Vocabulary) -> PhraseTable:
     for relation, phrases in vocabulary.relations.items():
         for phrase in phrases:
             add(phrase, Phrase(PhraseKind.RELATION, relation.value))
+    for kind, table in ((PhraseKind.COLOR, vocabulary.colors), (PhraseKind.SIZE, vocabulary.sizes),
+                        (PhraseKind.PLACE, vocabulary.places)):
+        for term, phrases in table.items():
+            for phrase in phrases:
+                add(phrase, Phrase(kind, term))
     for kind, phrases in (
+        (PhraseKind.NEIGHBOUR, vocabulary.neighbours),
+        (PhraseKind.ORDINAL, vocabulary.ordinals),
+        (PhraseKind.PLACEHOLDER, vocabulary.placeholders),
         (PhraseKind.VERB, vocabulary.verbs),
         (PhraseKind.ARTICLE, vocabulary.articles),
         (PhraseKind.FILLER, vocabulary.fillers),
