@@ -90,9 +90,56 @@ def test_same_object(parser):
         parser.parse("put the cup on the mug")
 
 
-def test_two_relations_are_ambiguous(parser):
+@pytest.mark.parametrize("text", ["put the mug on in the box", "put the mug on the plate in the box near the bowl",
+                                  "put the ball left of the mug the box"])
+def test_two_relations_or_objects_in_one_slot_are_ambiguous(parser, text):
     with pytest.raises(AmbiguousInstructionError):
-        parser.parse("put the mug on the plate in the box")
+        parser.parse(text)
+
+
+@pytest.mark.parametrize("text, subject, reference, relation, words", [
+    ("put the ball left of the red mug", "ball", "mug", Relation.LEFT, "the red mug"),
+    ("place the cube on the leftmost box", "cube", "box", Relation.ON_TOP, "the box on the left"),
+    ("place the cube in the middle bowl", "cube", "bowl", Relation.INSIDE, "the bowl in the middle"),
+    ("put the ball into the bowl on the plate", "ball", "bowl", Relation.INSIDE, "the bowl on the plate"),
+    ("put the ball in front of the mug next to the blue plate", "ball", "mug", Relation.IN_FRONT,
+     "the mug next to the blue plate"),
+    ("put the ball behind the smaller bowl please", "ball", "bowl", Relation.BEHIND, "the small bowl"),
+    ("put the cube to the right of the big grey mug on the left", "cube", "mug", Relation.RIGHT,
+     "the big grey mug on the left"),
+])
+def test_referring_expressions_describe_the_reference(parser, text, subject, reference, relation, words):
+    """Colour, size, place and neighbour words go to the reference's description; the relation is the first after
+    the subject, a later one names the reference's neighbour."""
+    instruction = parser.parse(text)
+    assert (instruction.subject, instruction.reference, instruction.relation) == (subject, reference, relation)
+    assert instruction.reference_description.phrase() == words
+    assert instruction.subject_description is None
+
+
+def test_a_bare_instruction_has_no_descriptions(parser):
+    instruction = parser.parse("put the red ball on the box")
+    assert instruction.reference_description is None
+    assert instruction.subject_description.colors == ("red",)
+    assert instruction.described("reference").is_bare
+
+
+@pytest.mark.parametrize("text, kind, words", [
+    ("the red one", None, "the red one"), ("the one on the left", None, "the one on the left"),
+    ("the first", None, "the first one"), ("the left one", None, "the one on the left"),
+    ("the bigger mug", "mug", "the big mug"), ("the one next to the plate", None, "the one next to the plate"),
+    ("next to the plate", None, "the one next to the plate"), ("the last one please", None, "the last one"),
+])
+def test_answers_to_which_one(parser, text, kind, words):
+    answer = parser.parse_answer(text)
+    assert answer.kind == kind and answer.phrase() == words
+
+
+def test_an_answer_that_tells_nothing_apart_says_how_to_answer(parser):
+    from assistant.language.errors import NotUnderstoodError
+
+    with pytest.raises(NotUnderstoodError, match="the red one"):
+        parser.parse_answer("that one")
 
 
 @pytest.mark.parametrize("text", ["place the mug left of the bóx", "place the mug left of the ｂｏｘ",
