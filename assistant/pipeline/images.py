@@ -39,6 +39,26 @@ def heatmap_overlay(rgb: np.ndarray, heatmap: np.ndarray, alpha: float = 0.55, p
     return (rgb * (1 - weight) + colours * weight).astype(np.uint8)
 
 
+CAPTION_FONT = cv2.FONT_HERSHEY_SIMPLEX
+CAPTION_SCALE = 0.6
+
+
+def draw_caption(image: np.ndarray, text: str, origin: tuple[int, int] = (8, 22)) -> np.ndarray:
+    """Write `text` in white with a one-pixel black outline at `origin` (the baseline's left end), in place.
+
+    The outline is the same thin text drawn at the eight one-pixel offsets: OpenCV advances each glyph by
+    more at a larger thickness, so a thick black copy under a thin white one drifts apart letter by letter
+    and the caption reads as two overlapping texts.
+    """
+    u, v = origin
+    for du in (-1, 0, 1):
+        for dv in (-1, 0, 1):
+            if du or dv:
+                cv2.putText(image, text, (u + du, v + dv), CAPTION_FONT, CAPTION_SCALE, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(image, text, (u, v), CAPTION_FONT, CAPTION_SCALE, (255, 255, 255), 1, cv2.LINE_AA)
+    return image
+
+
 def write_trial_images(out: Path, images: TrialImages, trial: Trial, scale: int = 2) -> None:
     """Write before.png, heatmap.png (overlay, candidates, chosen pixel), after.png and trial.json into `out`."""
     out = make_folder(Path(out), "--out")
@@ -53,9 +73,7 @@ def write_trial_images(out: Path, images: TrialImages, trial: Trial, scale: int 
         cv2.circle(overlay, (u * scale, v * scale), 3, (255, 255, 255), 1, cv2.LINE_AA)
     u, v = images.chosen
     cv2.drawMarker(overlay, (u * scale, v * scale), (255, 0, 255), cv2.MARKER_CROSS, 18, 2, cv2.LINE_AA)
-    caption = f"{trial.instruction.relation.value} {trial.instruction.reference} ({trial.heatmaps})"
-    cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(overlay, caption, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+    draw_caption(overlay, f"{trial.instruction.relation.value} {trial.instruction.reference} ({trial.heatmaps})")
     for name, image in (("before.png", big(images.before)), ("heatmap.png", overlay), ("after.png", big(images.after))):
         write_image(out / name, image)
     write_text(out / "trial.json", json.dumps(trial.to_json(), indent=1) + "\n", "--out")
