@@ -52,10 +52,32 @@ def test_jsgf_compiles_in_pocketsphinx(vocabulary):
 
 def test_vosk_phrases_are_the_parser_phrases(vocabulary):
     """Vosk may only hear what the parser can read, plus [unk] for everything else."""
+    from assistant.language.context import SceneContext
+
     table = compile_phrase_table(vocabulary)
-    phrases = compile_vosk_phrases(vocabulary)
+    phrases = compile_vosk_phrases(vocabulary, SceneContext(controls=True))
     assert phrases[-1] == UNKNOWN_WORD
     assert {tuple(p.split()) for p in phrases[:-1]} == set(table.entries)
+    instructions_only = compile_vosk_phrases(vocabulary)  # `run` does not listen for "undo" or "stop"
+    assert set(instructions_only) == set(phrases) - set(vocabulary.control_phrases())
+
+
+def test_session_grammar_hears_control_words_on_their_own(vocabulary):
+    """A session's JSGF takes "undo" / "stop" / "again" / "yes" / "no" as whole utterances, and compiles."""
+    from pocketsphinx import Decoder
+
+    from assistant.language.context import SceneContext
+    from assistant.language.parser import Parser
+
+    assert set(vocabulary.controls) == {"undo", "stop", "again", "yes", "no"}
+    jsgf = compile_jsgf(vocabulary, SceneContext(controls=True))
+    assert "| <control>;" in jsgf.splitlines()[2] and "<control> = undo" in jsgf
+    assert "<control>" not in compile_jsgf(vocabulary)
+    Decoder(samprate=16000, loglevel="FATAL").add_jsgf_string("session", jsgf)
+    parser = Parser(vocabulary)
+    assert [parser.control(t) for t in ("undo that", "cancel", "stop please", "once more", "yes", "no")] == \
+        ["undo", "stop", "stop", "again", "yes", "no"]
+    assert parser.control("put the mug on the box") is None and parser.control("undo the mug") is None
 
 
 def test_phrase_table_kinds(vocabulary):

@@ -20,6 +20,8 @@ class SceneContext:
 
     subjects: frozenset[str] | None = None
     references: frozenset[str] | None = None
+    controls: bool = False
+    """Listen for the session's control words too ("undo", "stop", "again", "yes", "no")."""
 
     @staticmethod
     def restricted(subjects: Iterable[str] | None, references: Iterable[str] | None) -> SceneContext:
@@ -28,7 +30,7 @@ class SceneContext:
 
     @property
     def is_open(self) -> bool:
-        return self.subjects is None and self.references is None
+        return self.subjects is None and self.references is None and not self.controls
 
     def describe(self) -> str:
         def names(values: frozenset[str] | None) -> str:

@@ -67,6 +67,11 @@ class Vocabulary:
     """Answer words that pick a candidate by its place in the question ("the first")."""
     placeholders: tuple[str, ...] = ()
     """The word standing for the object type in an answer ("the red one")."""
+    controls: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Session control term (undo, stop, again, yes, no) -> spoken phrases; each is a whole utterance."""
+
+    def control_phrases(self) -> tuple[str, ...]:
+        return tuple(p for phrases in self.controls.values() for p in phrases)
 
     def referring_phrases(self) -> tuple[str, ...]:
         """Every word and phrase that tells objects of one type apart, answers included."""
@@ -89,7 +94,7 @@ class Vocabulary:
         """Every phrase of every kind, in file order."""
         return (
             self.verbs + self.articles + self.fillers + self.object_phrases()
-            + self.relation_phrases() + self.referring_phrases()
+            + self.relation_phrases() + self.referring_phrases() + self.control_phrases()
         )
 
     def words(self) -> tuple[str, ...]:
@@ -166,9 +171,12 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
         neighbours=tuple(p for phrases in neighbours.values() for p in phrases),
         ordinals=answers.get("ordinals", ()),
         placeholders=answers.get("placeholder", ()),
+        controls=optional_table("control", CONTROL_TERMS),
     )
 
 
+CONTROL_TERMS = ("undo", "stop", "again", "yes", "no")
+"""The session control terms (`assistant.session`)."""
 SIZE_TERMS = ("big", "small")
 """The size terms the resolver knows (`assistant.perception.referents`)."""
 PLACE_TERMS = ("left", "right", "front", "back", "middle")
@@ -209,10 +217,14 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
         for relation, phrases in vocabulary.relations.items()
     ]
     referring, modifiers_rules = _referring_rules(vocabulary, articles, references)
+    controls = vocabulary.control_phrases() if context is not None and context.controls else ()
+    if controls:  # a session also listens for "undo", "stop", "again", "yes", "no" on their own
+        body = f"({body}) | <control>"
     lines = [
         "#JSGF V1.0;",
         "grammar instruction;",
         f"public <instruction> = {body};",
+        *([f"<control> = {alternatives(controls)};"] if controls else []),
         f"<verb> = {alternatives(vocabulary.verbs)};",
         f"<subject> = {articles} {referring['subject']}({alternatives(subjects)});",
         f"<reference> = {articles} {referring['before']}({alternatives(references)}){referring['after']};",
@@ -308,6 +320,8 @@ def compile_vosk_phrases(vocabulary: Vocabulary, context: SceneContext | None = 
     neither slot may take.
     """
     phrases = set(vocabulary.phrases())
+    if context is None or not context.controls:
+        phrases -= set(vocabulary.control_phrases())
     if context is not None and not context.is_open:
         subjects, references = object_phrases_in(vocabulary, context)
         phrases = (phrases - set(vocabulary.object_phrases())) | set(subjects) | set(references)
@@ -329,6 +343,7 @@ class PhraseKind(str, Enum):
     NEIGHBOUR = "neighbour"
     ORDINAL = "ordinal"
     PLACEHOLDER = "placeholder"
+    CONTROL = "control"
 
 
 @dataclass(frozen=True)
@@ -368,6 +383,9 @@ def compile_phrase_table(vocabulary: Vocabulary) -> PhraseTable:
         for term, phrases in table.items():
             for phrase in phrases:
                 add(phrase, Phrase(kind, term))
+    for term, phrases in vocabulary.controls.items():
+        for phrase in phrases:
+            add(phrase, Phrase(PhraseKind.CONTROL, term))
     for kind, phrases in (
         (PhraseKind.NEIGHBOUR, vocabulary.neighbours),
         (PhraseKind.ORDINAL, vocabulary.ordinals),
