@@ -90,6 +90,7 @@ def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
     (["hallucinate", "--data", "{tiny}", "--image", "000000_0", "--reference", "a", "--subject", "b",
       "--relation", "near", "--checkpoint", "{ckpt}", "--out", "{tmp}/x.png"], 2, "unknown relation"),
     (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--size", "30x20"], 2, "multiples of 8"),
+    (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--base-width", "0"], 2, "8 or more channels"),
 ])
 def test_refusals_are_one_line(tiny, checkpoint, tmp_path, capsys, argv, code, message):
     argv = [a.format(tiny=tiny, tmp=tmp_path, ckpt=checkpoint) for a in argv]

@@ -95,6 +95,8 @@ class RelNetConfig:
             raise ValueError(f"unknown RelNet variant {self.variant!r}: known variants are {', '.join(VARIANTS)}")
         if self.width % FEATURE_STRIDE or self.height % FEATURE_STRIDE:
             raise ValueError(f"input size {self.width}x{self.height} must be a multiple of {FEATURE_STRIDE}")
+        if self.base_width < 8:
+            raise ValueError(f"base width {self.base_width} is too narrow: use 8 or more channels (ResNet-18's is 64)")
         if self.graded and self.none_class:
             raise ValueError("a graded RelNet has no none class: its six outputs are all 0 for pairs in no relation")
 
