@@ -109,3 +109,35 @@ def test_container_walls_cover_everything_outside_the_opening():
     wall = (radius > 0.0715) & (radius < 0.084)
     assert covered(samples[wall], 0.05).all()
     assert not covered(samples[radius < 0.06], 0.05).any()
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "pr2"])
+def test_the_planning_robot_has_the_collision_shapes_of_the_real_one_and_no_visuals(robot_name):
+    """The planning scene loads its robot without visual meshes (it is never rendered): every link's
+    collision shapes are those of the robot the physics world loads, and no visual mesh file is read."""
+    import pybullet as p
+
+    spec = parse_scene({"objects": [{"name": "box", "position": list(BOX_AT)}], "viewpoint": "oblique"})
+    world = spec.build(settle=False)
+    planning = PlanningScene(get_profile(robot_name))
+    try:
+        real = robot_holding(world, get_profile(robot_name), "cube")
+        mine = planning.robot
+        links = [-1, *range(p.getNumJoints(real.body, physicsClientId=world.client))]
+        assert p.getNumJoints(mine.body, physicsClientId=planning.client) == len(links) - 1
+
+        def shapes(body, client):
+            return [[(s[2], tuple(np.round(s[3], 6)), s[4], tuple(np.round(s[5], 6)), tuple(np.round(s[6], 6)))
+                     for s in p.getCollisionShapeData(body, link, physicsClientId=client)] for link in links]
+
+        assert shapes(mine.body, planning.client) == shapes(real.body, world.client)
+        assert sum(len(s) for s in shapes(mine.body, planning.client)) >= 8  # the arm and hand links at least
+        collision_files = {s[4] for link in links for s in p.getCollisionShapeData(real.body, link,
+                                                                                   physicsClientId=world.client)}
+        real_visual_files = {v[4] for v in p.getVisualShapeData(real.body, physicsClientId=world.client)}
+        mine_visual_files = {v[4] for v in p.getVisualShapeData(mine.body, physicsClientId=planning.client)}
+        assert mine_visual_files <= collision_files  # PyBullet shows the collision meshes; no visual mesh was read
+        assert real_visual_files - collision_files  # the real robot has visual meshes of its own
+    finally:
+        planning.close()
+        world.close()

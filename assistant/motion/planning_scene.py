@@ -164,7 +164,8 @@ class PlanningScene:
     def __init__(self, profile: RobotProfile, held: HeldShape | None = None) -> None:
         self.world = CollisionWorld()
         try:
-            self.robot = Robot(self.world, profile)  # type: ignore[arg-type]  # a CollisionWorld is world enough
+            # a CollisionWorld is world enough; never rendered, so without the visual meshes
+            self.robot = Robot(self.world, profile, visuals=False)  # type: ignore[arg-type]
             if held is not None:
                 self._add_held(held)
         except BaseException:

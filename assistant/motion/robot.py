@@ -213,7 +213,9 @@ def _quiet_c_output(enabled: bool) -> Iterator[None]:
 class Robot:
     """A robot standing in a `World`: one PyBullet body plus its Pinocchio `Kinematics`."""
 
-    def __init__(self, world: World, profile: RobotProfile, *, quiet: bool = True) -> None:
+    def __init__(self, world: World, profile: RobotProfile, *, quiet: bool = True, visuals: bool = True) -> None:
+        """`visuals=False` loads the collision shapes alone: for a world that is never rendered (a
+        planning scene), where parsing the visual meshes was nearly all of the URDF's load time."""
         self.world = world
         self.client = world.client
         self.profile = profile
@@ -223,7 +225,8 @@ class Robot:
         position, quaternion = _matrix_to_pose(self.kinematics.world_T_base)
         with _quiet_c_output(quiet):
             self.body = p.loadURDF(str(urdf), position, quaternion, useFixedBase=True,
-                                   flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client)
+                                   flags=p.URDF_USE_INERTIA_FROM_FILE | (0 if visuals else p.URDF_IGNORE_VISUAL_SHAPES),
+                                   physicsClientId=self.client)
         if self.body < 0:
             raise SimulationError(f"PyBullet could not load {urdf}")
         self.joint_index: dict[str, int] = {}
@@ -260,7 +263,7 @@ class Robot:
         self.set_configuration(self.kinematics.home)
         self.command(self.kinematics.home)
         self.set_gripper(profile.gripper_open)
-        hidden = [self.link_index[n] for n in profile.camera.hide_links if n in self.link_index]
+        hidden = [self.link_index[n] for n in profile.camera.hide_links if n in self.link_index and visuals]
         for link in hidden:
             p.changeVisualShape(self.body, link, rgbaColor=[0, 0, 0, 0], physicsClientId=self.client)
 
