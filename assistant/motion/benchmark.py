@@ -21,6 +21,7 @@ from assistant.motion.robot import Kinematics, Robot
 from assistant.scene.assets import body_extents
 from assistant.scene.catalog import get_object_type
 from assistant.scene.world import TABLE_HEIGHT, WORKSPACE, World
+from assistant.stages import Stage
 
 OBSTACLES = ("box", "bowl", "can", "basket", "mug", "bottle", "brick", "plate")
 
@@ -94,9 +95,9 @@ def bench_plan(robot_name: str = DEFAULT_ROBOT, trials: int = 20, seed: int = 0,
             successes += ok
             key = outcome.status.value if not outcome.success else ("ok" if ok else "missed_target")
             statuses[key] = statuses.get(key, 0) + 1
-            ik_ms.append(outcome.stage("ik").seconds * 1e3)
-            if outcome.stage("plan_approach") is not None:
-                plan_ms.append(outcome.stage("plan_approach").seconds * 1e3)
+            ik_ms.append(outcome.stage(Stage.IK).seconds * 1e3)
+            if outcome.stage(Stage.PLAN_APPROACH) is not None:
+                plan_ms.append(outcome.stage(Stage.PLAN_APPROACH).seconds * 1e3)
     solve = ik_solve_times(robot_name, 50, seed)
     return BenchResult(robot_name, trials, successes, float(np.median(solve) * 1e3), float(np.median(ik_ms)),
                        float(np.median(plan_ms)) if plan_ms else math.nan, float(np.median(place_s)), statuses)

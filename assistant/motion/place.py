@@ -1,23 +1,26 @@
 """Hold an object and place it top-down on a target: the staged place of the user study.
 
 The subject starts in the gripper (`Robot.hold`: a fixed constraint between the tool link and
-the object). `place` then runs, each stage with a typed outcome and its time:
+the object). `place` then runs these stages (`assistant.stages.Stage`), each recording a
+`StageOutcome` with its time, and stops at the first that fails:
 
-1. `ik`        top-down place pose (object bottom `release_clearance` above the target) and the
-               approach pose `approach_height` above it, same yaw; the first yaw whose place
-               pose, approach pose and straight descent are collision-free wins;
-2. `approach`  OMPL plan from the current configuration to the approach pose, then execution;
-               when the planner finds no path, the same place in other IK branches (shoulder,
-               elbow or wrist flipped: `other_branches`) is tried, up to `ik_branches` in all;
-   `check_home` before the approach is executed: a plan from the approach pose back home with
-               the object already resting on the target (`way_home_after`); a place the arm
-               could not leave again is refused while the object is still held, so the caller
-               can try another spot (a UR5 folded over a spot next to its own base);
-3. `descend`   the straight joint segment down to the place pose, executed slowly;
-4. `release`   open the gripper, remove the constraint, let the object drop the clearance;
-5. `retreat`   straight back up to the approach pose (the placed object is not an obstacle yet);
-6. `home`      OMPL plan back to the home configuration and execution;
-7. `settle`    physics runs until everything rests; the error is measured.
+1. `ik`            top-down place pose (object bottom `release_clearance` above the target) and the
+                   approach pose `approach_height` above it, same yaw; the first yaw whose place
+                   pose, approach pose and straight descent are collision-free wins;
+2. `plan_approach` OMPL plan from the current configuration to the approach pose; when the planner
+                   finds no path, the same place in other IK branches (shoulder, elbow or wrist
+                   flipped: `other_branches`) is tried, up to `ik_branches` in all;
+3. `check_home`    (when `check_home` is set) a plan from the approach pose back home with the object
+                   already resting on the target (`way_home_after`); a place the arm could not leave
+                   again is refused while the object is still held and nothing has moved, so the
+                   caller can try another spot (a UR5 folded over a spot next to its own base);
+4. `approach`      execute the approach plan;
+5. `descend`       the straight joint segment down to the place pose, executed slowly;
+6. `release`       open the gripper, remove the constraint, let the object drop the clearance;
+7. `retreat`       straight back up to the approach pose (the placed object is not an obstacle yet);
+8. `plan_home`     OMPL plan back to the home configuration, past the placed object;
+9. `home`          execute it (skipped when there is no plan: the object is placed all the same);
+10. `settle`       physics runs until everything rests; the error is measured.
 
 Every collision check (IK poses, plans, the way home) runs in the `PlanningScene` when one is
 given (perceived knowledge: obstacles built from the camera's frame, the robot and the held
@@ -32,13 +35,12 @@ surface and z the height of that surface (table top, a box's top, a container's 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from assistant.errors import SimulationError
-from assistant.motion.execution import ExecutionResult, execute, time_parameterize
+from assistant.motion.execution import execute, time_parameterize
 from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_pose, top_down_yaws, wrap_angle
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
@@ -54,6 +56,7 @@ from assistant.motion.planning_scene import PlanningScene
 from assistant.motion.robot import Robot
 from assistant.scene.bullet import p
 from assistant.scene.world import World
+from assistant.stages import OK, Stage, StageLog, StageOutcome
 
 ROUND_SHAPES = ("cylinder", "sphere", "round_container", "bottle")
 """Catalog shapes whose footprint does not depend on yaw."""
@@ -94,19 +97,6 @@ class PlaceSettings:
 
 
 @dataclass(frozen=True)
-class StageOutcome:
-    stage: str
-    status: MotionStatus
-    seconds: float
-    """Wall-clock time of the stage."""
-    message: str = ""
-
-    def to_json(self) -> dict:
-        return {"stage": self.stage, "status": self.status.value, "seconds": round(self.seconds, 4),
-                "message": self.message}
-
-
-@dataclass(frozen=True)
 class PlaceOutcome:
     object_name: str
     target: tuple[float, float, float]
@@ -121,7 +111,7 @@ class PlaceOutcome:
     @property
     def status(self) -> MotionStatus:
         """The first stage that did not succeed, else OK."""
-        return next((s.status for s in self.stages if s.status is not MotionStatus.OK), MotionStatus.OK)
+        return next((MotionStatus(s.status) for s in self.stages if not s.ok), MotionStatus.OK)
 
     @property
     def success(self) -> bool:
@@ -135,10 +125,10 @@ class PlaceOutcome:
     def refused_for_the_way_home(self) -> bool:
         """The place was refused before the arm moved: no way home past the placed object."""
         last = self.stages[-1] if self.stages else None
-        return last is not None and last.stage == "check_home" and last.status is not MotionStatus.OK
+        return last is not None and last.stage is Stage.CHECK_HOME and not last.ok
 
-    def stage(self, name: str) -> StageOutcome | None:
-        return next((s for s in self.stages if s.stage == name), None)
+    def stage(self, stage: Stage) -> StageOutcome | None:
+        return next((s for s in self.stages if s.stage == stage), None)
 
     def to_json(self) -> dict:
         return {"object": self.object_name, "target": list(self.target), "status": self.status.value,
@@ -290,7 +280,7 @@ def collision_robot(robot: Robot, planning: PlanningScene | None) -> Robot:
 
 def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
           settings: PlaceSettings = PlaceSettings(), planning: PlanningScene | None = None) -> PlaceOutcome:
-    """Place the held `object_name` with its bottom centre on `target_xyz`; see the module docstring.
+    """Place the held `object_name` with its bottom centre on `target_xyz`; the stages are the module docstring's.
 
     Collisions are checked in `planning` (the perceived planning scene) when given, else against
     the physics world's exact bodies (the oracle's knowledge); the arm moves in `world` either way.
@@ -301,32 +291,72 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
         holding = "nothing" if robot.held is None else f"the {robot.held.name}"
         raise NotHeldError(f"the robot holds {holding}, not the {object_name}; hold it first (Robot.hold)")
     target = tuple(float(v) for v in target_xyz)
-    stages: list[StageOutcome] = []
-    kin = robot.kinematics
+    log = StageLog()
     checker = collision_robot(robot, planning)
-
-    def done(yaw: float = math.nan) -> PlaceOutcome:
-        return PlaceOutcome(object_name, target, tuple(stages), yaw=yaw)
-
-    def run(path: np.ndarray, speed: float) -> ExecutionResult:
-        return execute(robot, time_parameterize(path, speed))
-
-    # 1. IK
-    started = time.perf_counter()
     obstacles = world_obstacles(checker)
-    with checker.saved_state():
-        poses, status, message = place_poses(checker, np.array(target), yaw_hint, settings, obstacles)
-    stages.append(StageOutcome("ik", status, time.perf_counter() - started, message))
-    if poses is None:
-        return done()
 
-    # 2. approach: plan (in another IK branch when there is no path to the first) and execute
-    started = time.perf_counter()
+    def stopped(yaw: float = math.nan) -> PlaceOutcome:
+        return PlaceOutcome(object_name, target, log.outcomes, yaw=yaw)
+
+    with log.timed(Stage.IK) as stage, checker.saved_state():
+        poses, status, message = place_poses(checker, np.array(target), yaw_hint, settings, obstacles)
+        stage.report(status, message)
+    if poses is None:
+        return stopped()
+    with log.timed(Stage.PLAN_APPROACH) as stage:
+        poses, plan, branches = plan_approach(robot, checker, poses, yaw_hint, settings, obstacles)
+        stage.report(plan.status, plan.message if branches == 1 else f"{plan.message} (IK branches tried: {branches})")
+    if not plan.ok:
+        return stopped(poses.yaw)
+    if settings.check_home:
+        with log.timed(Stage.CHECK_HOME) as stage:
+            back = way_home_after(checker, poses, np.array(target), settings)
+            stage.report(back.status, "" if back.ok else f"no way home past the placed {object_name}: {back.message}")
+        if not back.ok:
+            return stopped(poses.yaw)
+    _move(log, Stage.APPROACH, robot, plan.path, robot.profile.max_joint_speed)
+    if not log.failed:
+        _move(log, Stage.DESCEND, robot, np.stack([robot.configuration(), poses.place]), settings.descend_speed)
+    if log.failed:
+        return stopped(poses.yaw)
+
+    with log.timed(Stage.RELEASE):
+        released_body = _release(world, robot, planning)
+    try:  # the placed object may touch the open fingers: it is no obstacle for the retreat
+        _move(log, Stage.RETREAT, robot, np.stack([robot.configuration(), poses.approach]), settings.descend_speed)
+    finally:
+        _gripper_contacts(robot, released_body, enabled=True)
+    if log.failed:
+        return stopped(poses.yaw)
+
+    with log.timed(Stage.PLAN_HOME) as stage:
+        home = plan_home(robot, planning, settings)
+        stage.report(home.status, home.message)
+    if home.ok:
+        _move(log, Stage.HOME, robot, home.path, robot.profile.max_joint_speed)
+    with log.timed(Stage.SETTLE) as stage:
+        settled = world.settle(max_seconds=settings.settle_seconds).settled
+        stage.report(OK, "" if settled else "objects still moving")
+        position, rotation = world.pose(object_name)  # measured after the place: where the object came to rest
+        bottom = position - rotation @ np.array([0.0, 0.0, world.objects[object_name].extents[2] / 2])
+    error = float(np.hypot(bottom[0] - target[0], bottom[1] - target[1]))
+    return PlaceOutcome(object_name, target, log.outcomes, tuple(float(v) for v in bottom), error, poses.yaw)
+
+
+def plan_approach(robot: Robot, checker: Robot, poses: PlacePoses, yaw_hint: float | None, settings: PlaceSettings,
+                  obstacles: list[int]) -> tuple[PlacePoses, PlanResult, int]:
+    """An OMPL plan from the current configuration to the approach pose of `poses`, or of the same place in
+    another IK branch when the planner finds no path to it (`other_branches`, straight segments first).
+
+    Returns the poses planned to, the plan (the last one tried when none was found) and how many
+    branches were tried. Collisions are checked with `checker` (`collision_robot`).
+    """
+    kin = robot.kinematics
     with checker.saved_state():
         start = robot.configuration()
         collision = get_collision_fn(checker, obstacles, margin=settings.margin, held_margin=settings.held_margin)
 
-        def plan_to(goal: np.ndarray):
+        def plan_to(goal: np.ndarray) -> PlanResult:
             return plan_joint_motion(start, goal, lower=kin.lower, upper=kin.upper, collision_fn=collision,
                                      planner=settings.planner, timeout=settings.plan_timeout,
                                      resolution=settings.resolution)
@@ -341,74 +371,40 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
                 branches += 1
                 other_plan = plan_to(other.approach)
                 if other_plan.ok:
-                    poses, plan = other, other_plan
-                    break
-    message = plan.message if branches == 1 else f"{plan.message} (IK branches tried: {branches})"
-    stages.append(StageOutcome("plan_approach", plan.status, time.perf_counter() - started, message))
-    if not plan.ok:
-        return done(poses.yaw)
-    if settings.check_home:
-        started = time.perf_counter()
-        back = way_home_after(checker, poses, np.array(target), settings)
-        message = "" if back.ok else f"no way home past the placed {object_name}: {back.message}"
-        stages.append(StageOutcome("check_home", back.status, time.perf_counter() - started, message))
-        if not back.ok:
-            return done(poses.yaw)
-    started = time.perf_counter()
-    result = run(plan.path, robot.profile.max_joint_speed)
-    stages.append(StageOutcome("approach", result.status, time.perf_counter() - started, result.message))
-    if not result.ok:
-        return done(poses.yaw)
+                    return other, other_plan, branches
+    return poses, plan, branches
 
-    # 3. descend
-    started = time.perf_counter()
-    result = run(np.stack([robot.configuration(), poses.place]), settings.descend_speed)
-    stages.append(StageOutcome("descend", result.status, time.perf_counter() - started, result.message))
-    if not result.ok:
-        return done(poses.yaw)
 
-    # 4. release
-    started = time.perf_counter()
+def plan_home(robot: Robot, planning: PlanningScene | None, settings: PlaceSettings) -> PlanResult:
+    """An OMPL plan from the current configuration home, the placed object an obstacle (checked as `place` checks)."""
+    kin = robot.kinematics
+    checker = collision_robot(robot, planning)
+    with checker.saved_state():
+        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin)
+        return plan_joint_motion(robot.configuration(), kin.home, lower=kin.lower, upper=kin.upper,
+                                 collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
+                                 resolution=settings.resolution)
+
+
+def _move(log: StageLog, stage: Stage, robot: Robot, path: np.ndarray, speed: float) -> None:
+    """Execute `path` at joint speed `speed` in the physics world, timed as `stage`."""
+    with log.timed(stage) as report:
+        result = execute(robot, time_parameterize(path, speed))
+        report.report(result.status, result.message)
+
+
+def _release(world: World, robot: Robot, planning: PlanningScene | None) -> int:
+    """Let go of the held object and open the hand; returns the object's body.
+
+    An object as wide as the open hand still touches the fingers, and friction would carry it
+    back up with them: the fingers let go of it (no contacts) until the caller switches them
+    back on after the retreat.
+    """
     released_body = robot.held.body
     robot.release()
     if planning is not None:  # the planning scene's copy stays where it was let go: an obstacle from now on
         planning.release(robot.configuration())
-    # An object as wide as the open hand still touches the fingers; friction would carry it
-    # back up with them. The fingers let go of it (no contacts) until the retreat is over.
     _gripper_contacts(robot, released_body, enabled=False)
     robot.set_gripper(robot.profile.gripper_open, teleport=False)
     world.step(int(0.3 / world.timestep))
-    stages.append(StageOutcome("release", MotionStatus.OK, time.perf_counter() - started))
-
-    # 5. retreat (the placed object may touch the open fingers: it is no obstacle for this stage)
-    started = time.perf_counter()
-    result = run(np.stack([robot.configuration(), poses.approach]), settings.descend_speed)
-    _gripper_contacts(robot, released_body, enabled=True)
-    stages.append(StageOutcome("retreat", result.status, time.perf_counter() - started, result.message))
-    if not result.ok:
-        return done(poses.yaw)
-
-    # 6. home
-    started = time.perf_counter()
-    checker = collision_robot(robot, planning)
-    with checker.saved_state():
-        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin)
-        plan = plan_joint_motion(robot.configuration(), kin.home, lower=kin.lower, upper=kin.upper,
-                                 collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
-                                 resolution=settings.resolution)
-    stages.append(StageOutcome("plan_home", plan.status, time.perf_counter() - started, plan.message))
-    if plan.ok:
-        started = time.perf_counter()
-        result = run(plan.path, robot.profile.max_joint_speed)
-        stages.append(StageOutcome("home", result.status, time.perf_counter() - started, result.message))
-
-    # 7. settle and measure
-    started = time.perf_counter()
-    report = world.settle(max_seconds=settings.settle_seconds)
-    position, rotation = world.pose(object_name)
-    extents = np.asarray(world.objects[object_name].extents)
-    bottom = position - rotation @ np.array([0.0, 0.0, extents[2] / 2])
-    error = float(np.hypot(bottom[0] - target[0], bottom[1] - target[1]))
-    stages.append(StageOutcome("settle", MotionStatus.OK, time.perf_counter() - started,
-                               "" if report.settled else "objects still moving"))
-    return PlaceOutcome(object_name, target, tuple(stages), tuple(float(v) for v in bottom), error, poses.yaw)
+    return released_body

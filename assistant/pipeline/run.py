@@ -15,7 +15,6 @@ do not count (up to `max_home_refusals` of them).
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -26,9 +25,12 @@ import numpy as np
 from assistant.errors import UsageError
 from assistant.language.context import SceneContext
 from assistant.language.instruction import Instruction
-from assistant.motion.place import PlaceSettings, collision_robot, place, place_poses
+from assistant.motion.place import PlaceOutcome, PlaceSettings, collision_robot, place, place_poses
 from assistant.motion.planning_scene import HeldShape, PlanningScene
-from assistant.motion.planning import MotionStatus, world_obstacles
+from assistant.motion.execution import execute, time_parameterize
+from assistant.motion.grasp import grasp_target
+from assistant.motion.pick import PickSettings, pick
+from assistant.motion.planning import get_collision_fn, plan_joint_motion, world_obstacles
 from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
@@ -36,7 +38,7 @@ from assistant.perception.boxes import Box, boxes_from_segmentation
 from assistant.perception.scene_model import CannotSeeError, PerceivedScene
 from assistant.pipeline.images import TrialImages, write_trial_images
 from assistant.pipeline.scene_knowledge import scene_model
-from assistant.pipeline.trial import StageTiming, Trial
+from assistant.pipeline.trial import Trial
 from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps, UniformHeatmaps
 from assistant.placement.sampler import (
     NoPlacementError,
@@ -51,7 +53,8 @@ from assistant.scene.relations import ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings, sense, specular_bodies
 from assistant.scene.world import World
-from assistant.scene.rating import find_disturbances, rate_placement, with_disturbances
+from assistant.scene.rating import Rating, find_disturbances, rate_placement, with_disturbances
+from assistant.stages import Stage, StageLog
 
 
 class SceneMismatchError(UsageError):
@@ -211,123 +214,261 @@ def planning_scene_for(robot: Robot, scene: PerceivedScene, held: str) -> Planni
     return planning
 
 
+class Workspace:
+    """One world with the robot standing in it, kept across instructions (`assistant session`) or for one
+    (`assistant run`), with the perceived planning scene it keeps up to date. Close it when done."""
+
+    def __init__(self, spec: SceneSpec, label: str, robot: str = "panda", gui: bool = False) -> None:
+        check_robot_clearance(spec, label)
+        self.spec = spec
+        self.label = label
+        self.profile = get_profile(robot)
+        self.world = spec.build(gui=gui)
+        try:
+            self.robot = Robot(self.world, self.profile)
+        except BaseException:
+            self.world.close()
+            raise
+        self._planning: PlanningScene | None = None
+
+    def planning(self, scene: PerceivedScene) -> PlanningScene:
+        """The planning scene, its obstacles made anew from `scene` (the held object is its exact copy)."""
+        if self._planning is None:
+            self._planning = PlanningScene(self.profile)
+        held = self.robot.held.name if self.robot.held is not None else None
+        if held != self._planning.held:
+            if held is None:
+                self._planning.release(self.robot.configuration())
+            else:
+                self._planning.hold(HeldShape(held, self.world.objects[held].otype), self.robot.configuration())
+        self._planning.update(scene, exclude=(held,) if held else ())
+        return self._planning
+
+    def on_table(self) -> list[str]:
+        """The objects in the scene, the held one left out."""
+        held = self.robot.held.name if self.robot.held is not None else None
+        return [name for name in self.world.objects if name != held]
+
+    def close(self) -> None:
+        if self._planning is not None:
+            self._planning.close()
+            self._planning = None
+        self.world.close()
+
+    def __enter__(self) -> "Workspace":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def subject_plan(instruction: Instruction, workspace: Workspace) -> str:
+    """How the subject reaches the gripper: "held" (it is there), "pick" (it stands in the scene) or
+    "hand_over" (it is handed to the robot); a SceneMismatchError saying why none fits."""
+    on_table = workspace.on_table()
+    robot = workspace.robot
+    if instruction.reference not in on_table:
+        raise SceneMismatchError(f"there is no {instruction.reference} on the table; the table has: {', '.join(on_table)}")
+    if robot.held is not None:
+        if robot.held.name != instruction.subject:
+            raise SceneMismatchError(f"the robot holds the {robot.held.name}, not the {instruction.subject}; "
+                                     f"say \"place the {robot.held.name} ...\"")
+        return "held"
+    if instruction.subject in on_table:
+        return "pick"
+    if instruction.subject not in CATALOG or not CATALOG[instruction.subject].graspable:
+        graspable = ", ".join(sorted(n for n in CATALOG if CATALOG[n].graspable and n not in on_table))
+        raise SceneMismatchError(f"the gripper cannot hold the {instruction.subject}; it can hold: {graspable}")
+    return "hand_over"
+
+
+def hand_over(world: World, robot: Robot, subject: str) -> None:
+    """Put `subject` into the gripper at the robot's current pose (the study's start: it is handed over)."""
+    tcp = robot.world_T_tcp()[:3, 3]
+    world.add_object(subject, (float(tcp[0]), float(tcp[1])), bottom_z=float(tcp[2]) + 0.05)
+    robot.hold(subject)
+
+
 def run_instruction(request: RunRequest) -> Trial:
-    """Carry out one instruction in a fresh world; expected failures raise typed errors."""
-    instruction = request.instruction
-    stages: list[StageTiming] = []
-    clock = time.perf_counter()
+    """Carry out one instruction in a fresh world and return its record; expected failures raise typed errors.
 
-    def stage(name: str, status: str = "ok", message: str = "") -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        stages.append(StageTiming(name, status, now - clock, message))
-        clock = now
-
+    The scene's `held` object starts in the gripper (`scene.held` must be the subject); a subject that
+    stands in the scene is picked (`carry_out`); any other is handed over.
+    """
     check_robot_clearance(request.scene, request.scene_label)
-    subject = held_object_for(instruction, request.scene)
-    profile = get_profile(request.robot)
-    world = request.scene.build(gui=request.gui)
-    planning: PlanningScene | None = None
-    notes: list[str] = []
-    try:
-        before = {name: world.pose(name) for name in world.objects}  # settled, before the robot is set up
-        robot = robot_holding(world, profile, subject)
-        stage("scene")
+    if request.scene.held is not None:
+        held_object_for(request.instruction, request.scene)  # the scene's rules, with their messages
+    with Workspace(request.scene, request.scene_label, request.robot, request.gui) as workspace:
+        if request.scene.held is not None:
+            hand_over(workspace.world, workspace.robot, request.scene.held)
+        return carry_out(workspace, request)
 
-        truth = world.render(request.scene.viewpoint)  # the rater's; the assistant perceives `observation`
+
+def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvider | None = None) -> Trial:
+    """Carry out one instruction in `workspace` (its world persists) and return its record.
+
+    Each stage is timed into the record (`assistant.stages.Stage`): scene, perception, heatmaps,
+    sampling, planning_scene (perceived knowledge only), for a subject on the table the pick's
+    stages (`assistant.motion.pick`: a grasp from the perceived object, approach, close, lift, the
+    grasp felt), reach (the exact check up to the first feasible candidate), then for each
+    candidate tried the place's own stages (`assistant.motion.place`) and, when another one is
+    needed, reach again; finally rating and, when other objects were knocked about, disturbance.
+    `provider`: the heatmaps to use (a session keeps one loaded), else made from `request.heatmaps`.
+    """
+    instruction = request.instruction
+    world, robot, profile = workspace.world, workspace.robot, workspace.profile
+    log = StageLog()
+    notes: list[str] = []
+    with log.timed(Stage.SCENE):
+        how = subject_plan(instruction, workspace)
+        subject = instruction.subject
+        if how == "hand_over":
+            hand_over(world, robot, subject)
+        before = {name: world.pose(name) for name in world.objects if name != subject}
+
+    with log.timed(Stage.PERCEPTION):
+        truth = world.render(workspace.spec.viewpoint)  # the rater's; the assistant perceives `observation`
         observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
         scene = scene_model(world, observation, request.scene_knowledge, own_segments=(robot.body,))
         scene.require(instruction.reference)  # "I cannot see the box from here" (exit 8), before the arm moves
         reference_box = seen_box(world, observation, instruction.reference, subject)
-        stage("perception")
-        if request.scene_knowledge == "oracle":
-            notes.append("scene knowledge: oracle (the simulator's exact geometry, an upper bound)")
+        grasp = None
+        if how == "pick":  # from the camera: "I cannot see the can", "the box is too big to grasp"
+            otype = world.objects[subject].otype
+            grasp = grasp_target(scene.require(subject), otype.shape, profile, scene.plane, graspable=otype.graspable)
+    if request.scene_knowledge == "oracle":
+        notes.append("scene knowledge: oracle (the simulator's exact geometry, an upper bound)")
 
-        provider, provider_notes = make_provider(request.heatmaps, world, request.spatial_weights)
-        notes.extend(provider_notes)
+    with log.timed(Stage.HEATMAPS):
+        if provider is None:
+            provider, provider_notes = make_provider(request.heatmaps, world, request.spatial_weights)
+            notes.extend(provider_notes)
         heatmaps = provider.predict(observation, instruction.reference, reference_box)
-        stage("heatmaps")
 
+    with log.timed(Stage.SAMPLING):
         reach = load_reach_map(robot.kinematics, notes)
-        rng = np.random.default_rng(request.seed)
         try:
             candidates, mask = draw_placements(scene, heatmaps.of(instruction.relation), instruction.reference,
                                                instruction.relation, held_radius(world.objects[subject].extents),
-                                               subject, reach, rng, request.sampler)
+                                               subject, reach, np.random.default_rng(request.seed),
+                                               request.sampler)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
-        stage("sampling")
 
-        settings = PlaceSettings()
-        if request.scene_knowledge == "perceived":
-            planning = planning_scene_for(robot, scene, subject)
-            stage("planning_scene")
-        feasible = _feasible(robot, candidates, settings, planning)
-        first = next(feasible, None)
-        if first is None:
-            stage("reach", MotionStatus.OUT_OF_REACH.value, "no drawn candidate is reachable without collision")
-            raise NothingReachableError(f"no place {_phrase(instruction)} that the {profile.name} can reach without "
-                                        f"collisions ({len(candidates)} candidates checked)")
-        stage("reach")
+    planning: PlanningScene | None = None
+    if request.scene_knowledge == "perceived":
+        with log.timed(Stage.PLANNING_SCENE):
+            planning = workspace.planning(scene)
 
-        outcome = None
-        attempts = tries = refusals = 0
-        chosen: PlacementCandidate | None = None
-        candidate: PlacementCandidate | None = first
-        while candidate is not None:
-            tries += 1
-            chosen = candidate
-            outcome = place(world, robot, subject, candidate.point, settings=settings, planning=planning)
-            for s in outcome.stages:
-                stages.append(StageTiming(s.stage, s.status.value, s.seconds, s.message))
-            clock = time.perf_counter()
-            if outcome.success or robot.held is None:  # done, or the object has left the gripper
-                break
-            if outcome.refused_for_the_way_home:  # nothing moved: another spot costs only planning time
-                refusals += 1
-                if refusals >= request.max_home_refusals:
-                    break
-            else:
-                attempts += 1
-                if attempts >= request.max_attempts:
-                    break
-            candidate = next(feasible, None)
-            stage("reach")  # the exact check of the candidates up to the next feasible one
-        assert outcome is not None and chosen is not None
+    def record(outcome_status: str, rating: Rating | None, chosen: PlacementCandidate | None, tries: int,
+               final_position=None) -> Trial:
+        return Trial(
+            instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
+            pixel=chosen.pixel if chosen else None, target=chosen.point if chosen else None, attempts=tries,
+            stages=log.outcomes, rating=rating, status=outcome_status, transcript=request.transcript,
+            final_position=final_position, notes=tuple(notes), sensor=request.sensor.to_json(),
+            scene_knowledge=request.scene_knowledge,
+        )
 
-        viewer = ViewerFrame.from_camera_pose(truth.world_T_camera)
-        verdict = judge(world.geometry(subject), world.geometry(instruction.reference), viewer)
-        _, rotation = world.pose(subject)
-        rating = rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
-        stage("rating")
+    if grasp is not None:
+        picked = pick(robot, grasp, PickSettings(), planning)
+        log.extend(picked.stages)
+        if not picked.success:
+            if picked.moved:
+                go_home(robot, planning, log)
+            return record(picked.status, None, None, 0)
+        if planning is not None:
+            planning = workspace.planning(scene)  # the picked object is a held copy now, no obstacle
+    try:
+        outcome, chosen, tries = _try_candidates(request, log, world, robot, subject, candidates, planning)
+    except NothingReachableError:
+        if grasp is not None:  # picked, and nowhere to put it: home with it rather than hover over the table
+            go_home(robot, planning, log)
+        raise
+
+    with log.timed(Stage.RATING):
+        rating = _rate(world, truth, instruction, subject)
         disturbed = find_disturbances(before, {name: world.pose(name) for name in before},
                                       {name: world.geometry(name).z_min for name in before},
                                       frozenset(n for n in before if world.objects[n].otype.shape == "sphere"))
         rating = with_disturbances(rating, disturbed)
-        if disturbed:
-            stage("disturbance", DISTURBED, "; ".join(d.describe() for d in disturbed))
+    if disturbed:  # recorded as a stage of its own, so that the record names what was knocked about
+        with log.timed(Stage.DISTURBANCE) as stage:
+            stage.report(DISTURBED, "; ".join(d.describe() for d in disturbed))
 
-        if not outcome.success:
-            rating, status = _failed_rating(rating), outcome.status.value
+    if not outcome.success:
+        rating, status = _failed_rating(rating), outcome.status.value
+    else:
+        status = DISTURBED if disturbed else "ok" if rating.success else "wrong_relation"
+    trial = record(status, rating, chosen, tries, outcome.final_position)
+    if request.out is not None:
+        after = world.render(workspace.spec.viewpoint)
+        write_trial_images(request.out, TrialImages(observation.rgb, heatmaps.of(instruction.relation),
+                                                    mask.allowed, chosen.pixel, [c.pixel for c in candidates],
+                                                    after.rgb), trial)
+    return trial
+
+
+def go_home(robot: Robot, planning: PlanningScene | None, log: StageLog, settings: PlaceSettings = PlaceSettings()) -> None:
+    """Plan and drive the arm home (after a pick that failed on the way), recorded as plan_home and home."""
+    checker = collision_robot(robot, planning)
+    with log.timed(Stage.PLAN_HOME) as stage:
+        with checker.saved_state():
+            collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin)
+            plan = plan_joint_motion(robot.configuration(), robot.kinematics.home, lower=robot.kinematics.lower,
+                                     upper=robot.kinematics.upper, collision_fn=collision, planner=settings.planner,
+                                     timeout=settings.plan_timeout, resolution=settings.resolution)
+        stage.report(plan.status, plan.message)
+    if plan.ok:
+        with log.timed(Stage.HOME) as stage:
+            result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed))
+            stage.report(result.status, result.message)
+
+
+def _try_candidates(request: RunRequest, log: StageLog, world: World, robot: Robot, subject: str,
+                    candidates: list[PlacementCandidate], planning: PlanningScene | None,
+                    ) -> tuple[PlaceOutcome, PlacementCandidate, int]:
+    """Place at the feasible candidates in draw order until one succeeds or the budgets are spent.
+
+    Returns the last place's outcome, its candidate and how many candidates were tried. A place
+    refused for the way home (nothing moved) counts against `max_home_refusals`, any other failed
+    one against `max_attempts`; the object leaving the gripper ends the run.
+    """
+    settings = PlaceSettings()
+    feasible = _feasible(robot, candidates, settings, planning)
+    with log.timed(Stage.REACH):
+        candidate = next(feasible, None)
+    if candidate is None:
+        raise NothingReachableError(f"no place {_phrase(request.instruction)} that the {robot.profile.name} can "
+                                    f"reach without collisions ({len(candidates)} candidates checked)")
+    attempts = tries = refusals = 0
+    while True:
+        tries += 1
+        outcome = place(world, robot, subject, candidate.point, settings=settings, planning=planning)
+        log.extend(outcome.stages)
+        if outcome.success or robot.held is None:  # done, or the object has left the gripper
+            return outcome, candidate, tries
+        if outcome.refused_for_the_way_home:  # nothing moved: another spot costs only planning time
+            refusals += 1
+            if refusals >= request.max_home_refusals:
+                return outcome, candidate, tries
         else:
-            status = DISTURBED if disturbed else "ok" if rating.success else "wrong_relation"
-        trial = Trial(
-            instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
-            pixel=chosen.pixel, target=chosen.point, attempts=tries, stages=tuple(stages),
-            rating=rating, status=status, transcript=request.transcript,
-            final_position=outcome.final_position, notes=tuple(notes), sensor=request.sensor.to_json(),
-            scene_knowledge=request.scene_knowledge,
-        )
-        if request.out is not None:
-            after = world.render(request.scene.viewpoint)
-            write_trial_images(request.out, TrialImages(observation.rgb, heatmaps.of(instruction.relation),
-                                                        mask.allowed, chosen.pixel, [c.pixel for c in candidates],
-                                                        after.rgb), trial)
-        return trial
-    finally:
-        if planning is not None:
-            planning.close()
-        world.close()
+            attempts += 1
+            if attempts >= request.max_attempts:
+                return outcome, candidate, tries
+        with log.timed(Stage.REACH):  # the exact check of the candidates up to the next feasible one
+            following = next(feasible, None)
+        if following is None:
+            return outcome, candidate, tries
+        candidate = following
+
+
+def _rate(world: World, truth: Observation, instruction: Instruction, subject: str) -> Rating:
+    """The simulated rater's verdict on where the subject rests, from the rendering camera's point of view."""
+    viewer = ViewerFrame.from_camera_pose(truth.world_T_camera)
+    verdict = judge(world.geometry(subject), world.geometry(instruction.reference), viewer)
+    _, rotation = world.pose(subject)
+    return rate_placement(verdict, instruction.relation, float(rotation[2, 2]), world.geometry(subject).z_min)
 
 
 def _phrase(instruction: Instruction) -> str:

@@ -6,24 +6,9 @@ from dataclasses import dataclass, field, replace
 
 from assistant.language.instruction import Instruction
 from assistant.scene.rating import Rating
+from assistant.stages import StageOutcome
 
 TRIAL_FORMAT = "assistant-trial/1"
-
-
-@dataclass(frozen=True)
-class StageTiming:
-    """One stage of the pipeline: its name, outcome and wall time."""
-
-    stage: str
-    status: str
-    seconds: float
-    message: str = ""
-
-    def to_json(self) -> dict:
-        data = {"stage": self.stage, "status": self.status, "seconds": round(self.seconds, 4)}
-        if self.message:
-            data["message"] = self.message
-        return data
 
 
 @dataclass(frozen=True)
@@ -39,7 +24,8 @@ class Trial:
     target: tuple[float, float, float] | None
     attempts: int
     """How many feasible drawn candidates were tried, those refused for the way home included."""
-    stages: tuple[StageTiming, ...]
+    stages: tuple[StageOutcome, ...]
+    """Every stage that ran, in order: the pipeline's and each attempted place's (`assistant.stages`)."""
     rating: Rating | None
     status: str = "ok"
     """How it ended: "ok", the failing stage status of the last attempt (no_path, ...), or

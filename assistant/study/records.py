@@ -12,8 +12,9 @@ per-stage outcomes and timings), and how it was judged (success, Likert 1-10, ra
 * parsing: the (typed or recognized) text is not an instruction of the grammar;
 * scene: the instruction does not fit the scene (should not happen for a made study);
 * no_reachable_place: no pixel of the map is free, on the table and reachable;
-* planning: IK or the motion planner failed (ik, plan_approach, check_home, plan_home);
-* execution: the arm did not carry the plan out (approach, descend, release, retreat, home, settle);
+* planning: IK or the motion planner failed (`assistant.stages.PLANNING_STAGES`: ik, plan_approach,
+  check_home, plan_home);
+* execution: any other stage of the arm failed (approach, descend, release, retreat, home, settle);
 * wrong_relation: the arm finished but the rater says the asked relation does not hold;
 * disturbed: the place pushed, tipped or threw off the table another object (the "disturbance"
   stage names them).
@@ -26,12 +27,11 @@ from typing import Any
 
 from assistant.errors import UsageError
 from assistant.relation import Relation
+from assistant.stages import OK, PLANNING_STAGES, REACH_STAGES, Stage
 
 RECORD_FORMAT = "assistant-study-trial/1"
 FAILURE_STAGES = ("speech", "parsing", "scene", "no_reachable_place", "planning", "execution", "wrong_relation",
                   "disturbed")
-PLANNING_STAGES = frozenset({"ik", "plan_approach", "check_home", "plan_home"})
-REACH_STAGES = frozenset({"reach", "sampling"})
 
 
 class RecordError(UsageError):
@@ -145,9 +145,9 @@ def failure_stage_of(stages: list[dict[str, Any]] | tuple[dict[str, Any], ...]) 
     one been tried); if every stage of the arm succeeded, another object was knocked about (a
     "disturbance" stage) or the rater judged the relation wrong.
     """
-    failed = [s["stage"] for s in stages if s.get("status", "ok") != "ok" and s["stage"] != "disturbance"]
+    failed = [s["stage"] for s in stages if s.get("status", OK) != OK and s["stage"] != Stage.DISTURBANCE]
     if not failed:
-        return "disturbed" if any(s["stage"] == "disturbance" for s in stages) else "wrong_relation"
+        return "disturbed" if any(s["stage"] == Stage.DISTURBANCE for s in stages) else "wrong_relation"
     last = failed[-1]
     if last in REACH_STAGES:
         return "no_reachable_place"
