@@ -357,6 +357,50 @@ class Robot:
         self.set_gripper(self.gripper_for_width(max(across - 0.004, 0.0)))
         return self.held
 
+    def grip(self, name: str, body: int) -> HeldObject:
+        """Fix `body` to the tool where the closed fingers hold it now (the pick's grip, not a hand-over).
+
+        Unlike `hold`, nothing is moved: the object's pose in the TCP frame is the one it has
+        between the fingers, and its contacts with the robot stay on (the lift check feels them);
+        `ignore_held_contacts` switches them off for the transport, as `hold` does.
+        """
+        if self.held is not None:
+            self.release()
+        position, quaternion = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        world_T_object = _pose_matrix(position, quaternion)
+        world_T_tcp = self.world_T_tcp()
+        tcp_T_object = np.linalg.inv(world_T_tcp) @ world_T_object
+        object_x = world_T_object[:3, 0]
+        tcp_x = world_T_tcp[:3, 0]
+        yaw_offset = math.atan2(object_x[1], object_x[0]) - math.atan2(tcp_x[1], tcp_x[0])
+        constraint = self._attach(body, world_T_object)
+        self.held = HeldObject(name, body, tcp_T_object, constraint, self.finger_width(),
+                               math.atan2(math.sin(yaw_offset), math.cos(yaw_offset)))
+        return self.held
+
+    def ignore_held_contacts(self) -> None:
+        """Switch off contacts between the held object and the robot (the planner checks them itself)."""
+        if self.held is None:
+            return
+        for link in [-1, *range(p.getNumJoints(self.body, physicsClientId=self.client))]:
+            p.setCollisionFilterPair(self.body, self.held.body, link, -1, 0, physicsClientId=self.client)
+
+    def finger_width(self) -> float:
+        """The opening between the fingers now, from the finger joint positions (metres; the inverse of
+        `gripper_for_width`); the profile's widest opening for a gripper without moving fingers."""
+        if not self.gripper:
+            return self.profile.gripper_max_width
+        opened, closed = np.array(self.profile.gripper_open), np.array(self.profile.gripper_closed)
+        q = np.array([s[0] for s in p.getJointStates(self.body, self.gripper, physicsClientId=self.client)])
+        span = np.where(np.abs(opened - closed) > 1e-9, opened - closed, 1.0)
+        return float(np.clip(np.mean((q - closed) / span), 0.0, 1.0) * self.profile.gripper_max_width)
+
+    def touching_links(self, body: int) -> frozenset[int]:
+        """The gripper links (fingers, palm) in contact with `body` now: the hand's sense of touch."""
+        links = self.gripper_link_ids | set(self.gripper)
+        contacts = p.getContactPoints(self.body, body, physicsClientId=self.client)
+        return frozenset(c[3] for c in contacts if c[3] in links and c[9] > 0.0)
+
     def _attach(self, body: int, world_T_object: np.ndarray) -> int:
         state = p.getLinkState(self.body, self.tool_link, computeForwardKinematics=True, physicsClientId=self.client)
         world_T_com = _pose_matrix(state[0], state[1])
