@@ -112,3 +112,27 @@ def test_replay_settings_name_the_acoustic_model_only_when_one_is_used():
     """Replays made before --acoustic-model existed keep the same settings record, so they resume."""
     assert ReplaySettings("audio").to_json() == {"speech": "audio", "robot": "panda", "heatmaps": "auto", "repeats": 2}
     assert ReplaySettings("audio", acoustic_model="/m").to_json()["acoustic_model"] == "/m"
+
+
+def test_a_reference_the_camera_cannot_see_is_a_perception_failure_and_the_replay_goes_on(tmp_path):
+    """The camera turned away from the reference: the trial fails at "perception" with the message
+    naming it (the arm does not move), and the replay records it instead of stopping on it."""
+    from dataclasses import replace
+
+    from assistant.study.report import summarize
+
+    study = make_study(MakeSettings(1, 1, 3), VOCABULARY)
+    participant = study.participants[0]
+    trial = participant.trials[0]
+    reference = next(o for o in trial.scene.objects if o.name == trial.reference)
+    side = -1.0 if reference.position[1] > 0 else 1.0  # look down at the table's other side, 40 cm from it
+    away = replace(trial.scene.viewpoint, target=(reference.position[0], reference.position[1] + side * 0.40,
+                                                   trial.scene.viewpoint.target[2]), distance=0.3, elevation=90.0)
+    hidden = replace(trial, scene=replace(trial.scene, viewpoint=away))
+    study = replace(study, participants=(replace(participant, trials=(hidden,)),))
+    result = replay_study(study, tmp_path, ReplaySettings(speech="text", heatmaps="oracle"), VOCABULARY, progress=False)
+    assert (result.ran, result.total) == (1, 1)
+    (record,) = read_log(tmp_path / "trials.jsonl").records
+    assert not record.success and record.failure_stage == "perception"
+    assert f"I cannot see the {trial.reference} from here" in record.message
+    assert summarize([record]).failures["perception"] == 1

@@ -11,6 +11,8 @@ per-stage outcomes and timings), and how it was judged (success, Likert 1-10, ra
   different, well-formed instruction (which a real robot would have carried out);
 * parsing: the (typed or recognized) text is not an instruction of the grammar;
 * scene: the instruction does not fit the scene (should not happen for a made study);
+* perception: the camera cannot see the reference, or too little of it to use ("I cannot see
+  the box from here"; the arm does not move);
 * no_reachable_place: no pixel of the map is free, on the table and reachable;
 * planning: IK or the motion planner failed (`assistant.stages.PLANNING_STAGES`: ik, plan_approach,
   check_home, plan_home);
@@ -30,7 +32,7 @@ from assistant.relation import Relation
 from assistant.stages import OK, PLANNING_STAGES, REACH_STAGES, Stage
 
 RECORD_FORMAT = "assistant-study-trial/1"
-FAILURE_STAGES = ("speech", "parsing", "scene", "no_reachable_place", "planning", "execution", "wrong_relation",
+FAILURE_STAGES = ("speech", "parsing", "scene", "perception", "no_reachable_place", "planning", "execution", "wrong_relation",
                   "disturbed")
 
 

@@ -52,6 +52,7 @@ from assistant.pipeline.run import (
     listening_context,
     run_instruction,
 )
+from assistant.perception.scene_model import CannotSeeError
 from assistant.placement.sampler import NoPlacementError
 from assistant.scene.sensing import SensorSettings
 from assistant.speech.audio import read_wav
@@ -205,6 +206,8 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
                                             scene_knowledge=settings.scene_knowledge or "perceived"))
     except SceneMismatchError as error:
         return failed("scene", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
+    except CannotSeeError as error:
+        return failed("perception", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except NoPlacementError as error:
         return failed("no_reachable_place", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except SimulationError as error:
