@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
+import sys
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import pytest
 
@@ -30,3 +33,35 @@ def ur5_holding() -> Iterator[Callable[[int], tuple[World, Robot, str]]]:
     yield make
     for world in worlds:
         world.close()
+
+
+@dataclass(frozen=True)
+class CliResult:
+    """What one `assistant ...` call left: its exit code and what it printed (like `subprocess.CompletedProcess`)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def cli(capsys, monkeypatch) -> Callable[..., CliResult]:
+    """`cli("scene", "objects", "--json", stdin=None)`: the console script run in this process.
+
+    The same `main` the `assistant` script calls, without a new interpreter's seconds of imports; `--help`
+    (argparse's exit) comes back as its exit code. `stdin` feeds the command's standard input.
+    """
+    from assistant.cli import main
+
+    def run(*argv: str, stdin: str | None = None) -> CliResult:
+        capsys.readouterr()  # what the test printed before is not the command's
+        if stdin is not None:
+            monkeypatch.setattr(sys, "stdin", io.StringIO(stdin))
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exit_:
+            code = int(exit_.code or 0)
+        out, err = capsys.readouterr()
+        return CliResult(code, out, err)
+
+    return run

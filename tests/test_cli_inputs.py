@@ -12,11 +12,11 @@ from assistant.cli.output import print_json
 
 @pytest.mark.parametrize("argv, option", [
     (["dataset", "generate", "--scenes", "1", "--seed", "-1", "--out", "OUT"], "--seed"),
-    (["run", "--text", "put the mug left of the bowl", "--sample-seed", "-1"], "--sample-seed"),
-    (["run", "--text", "put the mug left of the bowl", "--seed", "-3"], "--seed"),
-    (["eval", "placement", "--first-seed", "-1"], "--first-seed"),
-    (["scene", "show", "--seed", "-1", "--out", "OUT/x.png"], "--seed"),
-    (["study", "make", "--seed", "-2", "--out", "OUT/study.json"], "--seed"),
+    (["run", "--text", "put the mug left of the bowl", "--seed", "-1"], "--seed"),
+    (["run", "--text", "put the mug left of the bowl", "--scene-seed", "-3"], "--scene-seed"),
+    (["eval", "placement", "--first-scene", "-1"], "--first-scene"),
+    (["scene", "show", "--scene-seed", "-1", "--figure", "OUT/x.png"], "--scene-seed"),
+    (["study", "make", "--seed", "-2", "--out-file", "OUT/study.json"], "--seed"),
 ])
 def test_a_negative_seed_is_refused_by_every_command(argv, option, tmp_path, capsys):
     """NumPy refuses negative seeds deep inside the work; every command refuses them first, naming the option."""
@@ -35,8 +35,8 @@ def test_json_output_never_holds_nan(capsys):
 
 @pytest.mark.slow
 def test_bench_plan_with_no_trials_prints_valid_json(capsys):
-    """`bench plan --trials 0 --tasks 0 --json` parses as JSON (its medians are null)."""
-    assert main(["bench", "plan", "--trials", "0", "--tasks", "0", "--json"]) == 0
+    """`bench plan --repeats 0 --scenes 0 --json` parses as JSON (its medians are null)."""
+    assert main(["bench", "plan", "--repeats", "0", "--scenes", "0", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["trials"] == 0 and report["plan_ms_median"] is None
 
@@ -45,7 +45,7 @@ def test_bench_plan_with_no_trials_prints_valid_json(capsys):
     (["eval", "sampling", "--sharpness", "nan", "--scenes", "1"], "--sharpness is nan"),
     (["eval", "sampling", "--near-scale", "inf", "--scenes", "1"], "--near-scale is inf"),
     (["dataset", "generate", "--scenes", "1", "--size-jitter", "nan", "--out", "OUT"], "--size-jitter is nan"),
-    (["study", "make", "--gripper-width", "inf", "--out", "OUT/s.json"], "--gripper-width is inf"),
+    (["study", "make", "--gripper-width", "inf", "--out-file", "OUT/s.json"], "--gripper-width is inf"),
 ])
 def test_a_number_option_must_be_finite(argv, option, tmp_path, capsys):
     """argparse reads "nan" and "inf" as floats; every command refuses them before any work, naming the option."""

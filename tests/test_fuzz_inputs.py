@@ -91,7 +91,7 @@ def test_commands_on_mutated_scenes_exit_cleanly_and_write_only_into_out(tmp_pat
         scene.write_text(json.dumps(mutate(DEFAULT_SCENE, rng), allow_nan=True))
         out = work / "out"
         before = set(tmp_path.rglob("*"))
-        for argv in (["scene", "show", "--scene", str(scene), "--out", str(out / "s.png"),
+        for argv in (["scene", "show", "--scene", str(scene), "--figure", str(out / "s.png"),
                       "--save-scene", str(out / "settled.json")],
                      ["scene", "relations", "--scene", str(scene), "--json"]):
             err = io.StringIO()

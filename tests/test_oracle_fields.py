@@ -95,7 +95,7 @@ def test_cache_teacher_oracle_feeds_spatial_training(test_split, tmp_path, capsy
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--teacher", "oracle", "--checkpoint", "x.pt"], "asks no RelNet; leave out --checkpoint"),
+    (["--teacher", "oracle", "--relnet-weights", "x.pt"], "asks no RelNet; leave out --relnet-weights"),
     (["--teacher", "oracle", "--benchmark", "2"], "the oracle teacher asks no RelNet"),
     (["--teacher", "oracle", "--mask-mode", "fixed"], "belong to the implant teacher"),
     (["--teacher", "paste"], "no RelNet ships with this installation"),

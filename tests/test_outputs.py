@@ -54,10 +54,10 @@ def test_study_replay_and_dataset_generate_refuse_an_unwritable_out(case, tmp_pa
 def test_scene_show_checks_both_outputs_first(tmp_path, capsys):
     """`scene show` refuses an unwritable --save-scene before rendering, so no PNG is left half of the job."""
     png = tmp_path / "scene.png"
-    assert main(["scene", "show", "--seed", "1", "--out", str(png), "--save-scene", "/proc/x.json"]) == 2
+    assert main(["scene", "show", "--scene-seed", "1", "--figure", str(png), "--save-scene", "/proc/x.json"]) == 2
     assert "--save-scene /proc/x.json" in _one_error(capsys)
     assert not png.exists()
-    assert main(["scene", "show", "--seed", "1", "--out", str(tmp_path)]) == 2
+    assert main(["scene", "show", "--scene-seed", "1", "--figure", str(tmp_path)]) == 2
     assert "must end in .png" in _one_error(capsys)
 
 

@@ -200,7 +200,7 @@ def test_hallucinate_command_with_the_paste_teacher(tmp_path, tiny_set, checkpoi
     png = tmp_path / "paste.png"
     assert main(["hallucinate", "--data", str(tiny_set), "--image", record.image_id, "--reference",
                  record.objects[0].name, "--subject", record.objects[1].name, "--relation", "left", "--teacher",
-                 "paste", "--checkpoint", str(checkpoint), "--out", str(png), "--threads", "1", "--json"]) == 0
+                 "paste", "--relnet-weights", str(checkpoint), "--figure", str(png), "--threads", "1", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["teacher"] == "paste" and summary["grid"] == [6, 8] and png.exists()
 

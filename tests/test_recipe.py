@@ -55,8 +55,8 @@ def test_the_recipe_is_the_model_cards_chain():
     graded = stages["relnet_graded"].shell()
     assert "--graded" in graded and "--init w/relnet_full/last.pt" in graded and "--steps 1500" in graded
     assert "--channel-shuffle 0.5" in stages["relnet_shapes_graded"].shell()
-    assert "--max-images 600" in stages["cache_graded_train"].shell()
-    assert "--max-images 800" in stages["cache_shapes_train"].shell()
+    assert "--limit 600" in stages["cache_graded_train"].shell()
+    assert "--limit 800" in stages["cache_shapes_train"].shell()
     assert "--steps 6000" in stages["spatial_graded"].shell()
     shapes = stages["spatial_shapes"]
     assert "--steps 3000" in shapes.shell() and BestKept(Path("w/spatial_graded")) in shapes.args

@@ -32,7 +32,7 @@ def checkpoint(tiny, tmp_path_factory) -> Path:
 
 
 def test_eval_prints_table_one(tiny, checkpoint, capsys):
-    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--json", "--quiet"]) == 0
+    assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--json", "--quiet"]) == 0
     report = json.loads(capsys.readouterr().out)
     result = report["results"][0]
     assert result["variant"] == "full" and result["step"] == 2
@@ -45,7 +45,7 @@ def test_eval_names_the_run_when_two_models_share_a_label(tiny, checkpoint, tmp_
     twin = tmp_path / "other_run" / "last.pt"
     twin.parent.mkdir()
     twin.write_bytes(checkpoint.read_bytes())
-    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), str(twin), "--json",
+    assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), str(twin), "--json",
                  "--quiet"]) == 0
     labels = [r["label"] for r in json.loads(capsys.readouterr().out)["results"]]
     assert labels == [f"Full model ({checkpoint.parent.name})", "Full model (other_run)"]
@@ -53,7 +53,7 @@ def test_eval_names_the_run_when_two_models_share_a_label(tiny, checkpoint, tmp_
 
 def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
     """--by-reference splits the scored pairs by reference type: the groups add up to the per-relation counts."""
-    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--by-reference", "--json",
+    assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--by-reference", "--json",
                  "--quiet"]) == 0
     result = json.loads(capsys.readouterr().out)["results"][0]
     totals: dict[str, int] = {}
@@ -62,12 +62,12 @@ def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
             totals[relation] = totals.get(relation, 0) + group["pairs"]
             assert 0.0 <= group["accuracy"] <= 1.0
     assert totals == {k: v for k, v in result["counts"].items() if v}
-    assert main(["eval", "relnet", "--data", str(tiny), "--checkpoint", str(checkpoint), "--by-reference", "--quiet"]) == 0
+    assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--by-reference", "--quiet"]) == 0
     assert "by reference:" in capsys.readouterr().out
 
 
 def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
-    assert main(["cache", "teacher", "--data", str(tiny), "--checkpoint", str(checkpoint), "--out", str(tmp_path / "c"),
+    assert main(["cache", "teacher", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--out", str(tmp_path / "c"),
                  "--pairs-per-image", "2", "--quiet", "--json", "--benchmark", "2"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["images_made"] == 3
@@ -75,20 +75,20 @@ def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
     record = next(r for r in Dataset(tiny).records() if len(r.objects) >= 2)
     png = tmp_path / "h.png"
     assert main(["hallucinate", "--data", str(tiny), "--image", record.image_id, "--reference", record.objects[0].name,
-                 "--subject", record.objects[1].name, "--relation", "left", "--checkpoint", str(checkpoint),
-                 "--out", str(png), "--json"]) == 0
+                 "--subject", record.objects[1].name, "--relation", "left", "--relnet-weights", str(checkpoint),
+                 "--figure", str(png), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["grid"] == [3, 4]
     assert cv2.imread(str(png)).shape == (72, 96, 3)
 
 
 @pytest.mark.parametrize("argv,code,message", [
-    (["eval", "relnet", "--data", "{tiny}", "--checkpoint", "{tmp}/none.pt"], 2, "does not exist"),
-    (["eval", "relnet", "--data", "{tmp}/nodata", "--checkpoint", "{ckpt}"], 3, "no dataset"),
+    (["eval", "relnet", "--data", "{tiny}", "--relnet-weights", "{tmp}/none.pt"], 2, "does not exist"),
+    (["eval", "relnet", "--data", "{tmp}/nodata", "--relnet-weights", "{ckpt}"], 3, "no dataset"),
     (["hallucinate", "--data", "{tiny}", "--image", "nope", "--reference", "a", "--subject", "b", "--relation", "left",
-      "--checkpoint", "{ckpt}", "--out", "{tmp}/x.png"], 2, "not in"),
+      "--relnet-weights", "{ckpt}", "--figure", "{tmp}/x.png"], 2, "not in"),
     (["hallucinate", "--data", "{tiny}", "--image", "000000_0", "--reference", "a", "--subject", "b",
-      "--relation", "near", "--checkpoint", "{ckpt}", "--out", "{tmp}/x.png"], 2, "unknown relation"),
+      "--relation", "near", "--relnet-weights", "{ckpt}", "--figure", "{tmp}/x.png"], 2, "unknown relation"),
     (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--size", "30x20"], 2, "multiples of 8"),
     (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--base-width", "0"], 2, "8 or more channels"),
 ])
@@ -119,7 +119,7 @@ def test_imagenet_backbone_trains_resumes_and_exports(tiny, tmp_path, capsys):
     assert main(common + ["--resume", "--optimizer", "sgd"]) == 2  # a resume with other settings is refused
     capsys.readouterr()
     exported = tmp_path / "relnet.pt"
-    assert main(["export", "relnet", "--checkpoint", str(out / "last.pt"), "--out", str(exported)]) == 0
+    assert main(["export", "relnet", "--checkpoint", str(out / "last.pt"), "--out-file", str(exported)]) == 0
     model, meta = load_relnet(exported)
     assert meta["step"] == 2 and model.config.backbone == "efficientnet_lite0"
     assert all(v.dtype == torch.float32 for v in model.state_dict().values() if v.is_floating_point())
@@ -131,7 +131,7 @@ def test_a_pickle_that_would_run_code_is_refused(tmp_path, capsys):
 
     path = tmp_path / "evil.pt"
     torch.save({"format": "assistant-relnet-checkpoint/1", "config": {}, "model": Exploit(tmp_path / "ran")}, path)
-    assert main(["export", "relnet", "--checkpoint", str(path), "--out", str(tmp_path / "x.pt")]) == 2
+    assert main(["export", "relnet", "--checkpoint", str(path), "--out-file", str(tmp_path / "x.pt")]) == 2
     err = capsys.readouterr().err
     assert "not a readable checkpoint" in err and not (tmp_path / "ran").exists()
 
@@ -147,14 +147,14 @@ class Exploit:
 
 
 def test_eval_without_checkpoint_uses_the_shipped_relnet(tiny, checkpoint, tmp_path, monkeypatch, capsys):
-    """No --checkpoint: the package's RelNet file; without one, a message naming how to get one."""
+    """No --relnet-weights: the package's RelNet file; without one, a message naming how to get one."""
     import assistant.models.checkpoint as checkpoints
 
     monkeypatch.setattr(checkpoints, "SHIPPED_RELNET", tmp_path / "absent.pt")
     assert main(["eval", "relnet", "--data", str(tiny), "--quiet"]) == 2
     assert "no RelNet ships with this installation" in capsys.readouterr().err
     shipped = tmp_path / "relnet.pt"
-    assert main(["export", "relnet", "--checkpoint", str(checkpoint), "--out", str(shipped)]) == 0
+    assert main(["export", "relnet", "--checkpoint", str(checkpoint), "--out-file", str(shipped)]) == 0
     monkeypatch.setattr(checkpoints, "SHIPPED_RELNET", shipped)
     capsys.readouterr()
     assert main(["eval", "relnet", "--data", str(tiny), "--json", "--quiet"]) == 0

@@ -28,7 +28,7 @@ KINECT_TYPICAL = SensorSettings("kinect", CalibrationError.parse("typical"))
 
 
 @pytest.mark.parametrize("command", [["run", "--text", "place the mug left of the box"], ["eval", "placement"],
-                                     ["study", "make", "--out", "s.json"], ["study", "replay", "s.json", "--out", "r"]])
+                                     ["study", "make", "--out-file", "s.json"], ["study", "replay", "s.json", "--out", "r"]])
 def test_every_command_spells_the_sensor_options_alike(command):
     """The same two options, the same meaning, on every command that perceives a scene; left out, a perfect sensor."""
     parser = build_parser()
@@ -170,7 +170,7 @@ def test_study_make_and_replay_spell_scene_knowledge_like_eval_placement():
     """`--scene-knowledge` on study make and replay; left out on replay it is None (the study file's)."""
     parser = build_parser()
     assert parser.parse_args(["study", "replay", "s.json", "--out", "r"]).scene_knowledge is None
-    for command in (["study", "make", "--out", "s.json"], ["study", "replay", "s.json", "--out", "r"],
+    for command in (["study", "make", "--out-file", "s.json"], ["study", "replay", "s.json", "--out", "r"],
                     ["eval", "placement"]):
         assert parser.parse_args(command + ["--scene-knowledge", "oracle"]).scene_knowledge == "oracle"
     with pytest.raises(SystemExit):
@@ -179,11 +179,11 @@ def test_study_make_and_replay_spell_scene_knowledge_like_eval_placement():
 
 def test_study_make_writes_the_scene_knowledge(tmp_path):
     out = tmp_path / "s.json"
-    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out", str(out),
+    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out-file", str(out),
                  "--scene-knowledge", "oracle"]) == 0
     data = json.loads(out.read_text())
     assert data["scene_knowledge"] == "oracle" and "--scene-knowledge oracle" in data["made_by"]["command"]
-    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out", str(tmp_path / "p.json")]) == 0
+    assert main(["study", "make", "--participants", "1", "--trials", "2", "--out-file", str(tmp_path / "p.json")]) == 0
     assert json.loads((tmp_path / "p.json").read_text())["scene_knowledge"] == "perceived"
 
 

@@ -37,7 +37,7 @@ def tiny_checkpoint(tmp_path_factory) -> Path:
 @pytest.mark.slow
 def test_eval_spatial_scores_every_method_and_writes_table_and_figure(tmp_path, test_split, tiny_checkpoint, capsys):
     md, fig = tmp_path / "table.md", tmp_path / "fig.png"
-    code = main(["eval", "spatial", "--data", str(test_split), "--checkpoint", f"Tiny={tiny_checkpoint}", "--json",
+    code = main(["eval", "spatial", "--data", str(test_split), "--spatial-weights", f"Tiny={tiny_checkpoint}", "--json",
                  "--quiet", "--markdown", str(md), "--figure", str(fig), "--figure-rows", "1", "--threads", "1"])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
@@ -59,12 +59,12 @@ def test_eval_spatial_scores_every_method_and_writes_table_and_figure(tmp_path, 
 
 
 def test_bench_and_export(tmp_path, tiny_checkpoint, capsys):
-    assert main(["bench", "spatial", "--checkpoint", str(tiny_checkpoint), "--repeats", "3", "--threads", "1",
+    assert main(["bench", "spatial", "--spatial-weights", str(tiny_checkpoint), "--repeats", "3", "--threads", "1",
                  "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["camera_size"] == [320, 240] and report["stages"]["total"]["median_ms"] > 0
     out = tmp_path / "w.pt"
-    assert main(["export", "spatial", "--checkpoint", str(tiny_checkpoint), "--out", str(out)]) == 0
+    assert main(["export", "spatial", "--checkpoint", str(tiny_checkpoint), "--out-file", str(out)]) == 0
     assert out.stat().st_size < tiny_checkpoint.stat().st_size  # float16
 
 
@@ -72,7 +72,7 @@ def test_eval_spatial_refuses_a_split_without_ground_truth(tmp_path, tiny_checkp
     data = tmp_path / "train"
     generate_dataset(GenerationRequest(out=data, split="train", scenes=1, views=1, seed=4, workers=1, width=96,
                                        height=72), progress=False)
-    code = main(["eval", "spatial", "--data", str(data), "--checkpoint", f"T={tiny_checkpoint}", "--quiet"])
+    code = main(["eval", "spatial", "--data", str(data), "--spatial-weights", f"T={tiny_checkpoint}", "--quiet"])
     assert code == 3
     assert "has no ground truth" in capsys.readouterr().err
 

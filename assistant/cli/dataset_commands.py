@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from assistant.cli.options import add_output_options
 from assistant.cli.output import print_json
-from assistant.dataset.generate import GenerationRequest, default_workers, generate_dataset
-from assistant.outputs import check_output_folder
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     generate.add_argument("--split", choices=("train", "val", "test"), default="train", help="which split (default train)")
     generate.add_argument("--out", type=Path, required=True, help="output folder")
-    generate.add_argument("--workers", type=int, default=default_workers(), help="worker processes (default: one per core)")
+    generate.add_argument("--workers", type=int, help="worker processes (default: one per core, at most 8)")
     generate.add_argument("--width", type=int, default=320, help="image width (default 320)")
     generate.add_argument("--height", type=int, default=240, help="image height (default 240)")
     generate.add_argument("--size-jitter", type=float, default=0.0, metavar="J",
@@ -35,15 +34,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           help="with probability P per scene, draw each container and support that cannot be held "
                           "(tray, box, book...) at a random size and colour, so only its rim tells inside from "
                           "on top (default 0; train and val splits)")
-    generate.add_argument("--json", action="store_true", help="print the report as JSON")
-    generate.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(generate, "print the report as JSON")
     generate.set_defaults(handler=_generate)
 
 
 def _generate(args: argparse.Namespace) -> int:
+    from assistant.dataset.generate import GenerationRequest, default_workers, generate_dataset
+    from assistant.outputs import check_output_folder
+
     check_output_folder(args.out, "--out")
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
-                                width=args.width, height=args.height, workers=args.workers, size_jitter=args.size_jitter,
+                                width=args.width, height=args.height, workers=default_workers() if args.workers is None else args.workers, size_jitter=args.size_jitter,
                                 random_shapes=args.random_shapes)
     report = generate_dataset(request, progress=not args.quiet)
     if args.json:

@@ -20,12 +20,27 @@ def command_group(subparsers: argparse._SubParsersAction, name: str, help: str) 
 
 
 def export_command(subparsers: argparse._SubParsersAction, network: str, what: str, handler) -> None:
-    """`export NETWORK --checkpoint FILE [--out FILE] [--float32]`: one shape for every weights-only export."""
+    """`export NETWORK --checkpoint FILE [--out-file FILE] [--float32]`: one shape for every weights-only export."""
     from pathlib import Path
+
+    from assistant.cli.options import add_output_options, renamed
 
     export = command_group(subparsers, "export", "write weights-only files")
     x = export.add_parser(network, help=f"weights-only {what} file (default: the shipped one)")
     x.add_argument("--checkpoint", type=Path, required=True, help="training checkpoint")
-    x.add_argument("--out", type=Path, help=f"output file (default: the package's shipped {what})")
+    renamed(x, "--out", x.add_argument("--out-file", type=Path, metavar="FILE",
+                                       help=f"file to write (default: the package's shipped {what})"))
     x.add_argument("--float32", action="store_true", help="keep float32 (default float16, half the size)")
+    add_output_options(x, "print the written file and its size as JSON")
     x.set_defaults(handler=handler)
+
+
+def print_export(args: argparse.Namespace, written) -> None:
+    """What an export command says: the file and its size (JSON under --json)."""
+    from assistant.cli.output import print_json
+
+    megabytes = round(written.stat().st_size / 1e6, 1)
+    if args.json:
+        print_json({"out_file": str(written), "megabytes": megabytes, "float16": not args.float32})
+    else:
+        print(f"{written}: {megabytes:.1f} MB")

@@ -2,10 +2,10 @@
 
     assistant train relnet --variant full --data data/train --val data/val --out runs/relnet_full \
         --steps 12000 --batch 32 --threads 2            # progress bar; Ctrl-C, then --resume
-    assistant eval relnet --data data/test --checkpoint runs/relnet_full/last.pt runs/relnet_binary/last.pt --json
-    assistant cache teacher --data data/train --checkpoint runs/relnet_full/last.pt --out cache/teacher
+    assistant eval relnet --data data/test --relnet-weights runs/relnet_full/last.pt runs/relnet_binary/last.pt --json
+    assistant cache teacher --data data/train --relnet-weights runs/relnet_full/last.pt --out cache/teacher
     assistant hallucinate --data data/val --image 000003_1 --reference bowl --subject can --relation inside \
-        --checkpoint runs/relnet_full/last.pt --out inside.png
+        --relnet-weights runs/relnet_full/last.pt --figure inside.png
 """
 
 from __future__ import annotations
@@ -14,9 +14,8 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
-from assistant.cli.groups import command_group, export_command
+from assistant.cli.groups import command_group, export_command, print_export
+from assistant.cli.options import add_output_options, enum_values, lazy_choices, renamed
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.models.device import DEVICES, resolve_device
@@ -92,46 +91,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
     e = evaluate.add_parser("relnet", help="per-relation accuracy of RelNet checkpoints (Table I layout)")
     e.add_argument("--data", type=Path, required=True, help="dataset folder (e.g. data/test)")
-    e.add_argument("--checkpoint", type=Path, nargs="+",
-                   help="one checkpoint per variant (default: the RelNet shipped in assistant/models/weights)")
+    renamed(e, "--checkpoint", e.add_argument(
+        "--relnet-weights", type=Path, nargs="+", metavar="FILE",
+        help="RelNet weights, one file per row (a training checkpoint or an exported file; default: the RelNet "
+        "shipped in assistant/models/weights)"))
     e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     e.add_argument("--device", choices=DEVICES, default="auto", help="auto (GPU when there is one), cpu or cuda")
     e.add_argument("--limit", type=int, help="evaluate only the first N pairs")
     e.add_argument("--by-reference", action="store_true",
                    help="also split the accuracy by the reference object's type (JSON: by_reference; text: the "
                    "groups below 90 %%)")
-    e.add_argument("--json", action="store_true", help="print JSON (one object, all checkpoints)")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(e, "print JSON (one object, all weights)")
     e.set_defaults(handler=_eval)
 
     cache = subparsers.add_parser("cache", help="precomputed training signals").add_subparsers(
         dest="cache_command", metavar="WHAT", required=True)
-    from assistant.training.teacher_cache import RELNET_TEACHERS, TEACHERS
-
     c = cache.add_parser("teacher", help="RelNet's hallucination posteriors at every grid cell (resumable)")
     c.add_argument("--data", type=Path, required=True, help="dataset folder")
-    c.add_argument("--checkpoint", type=Path,
-                   help="frozen RelNet checkpoint (default: the shipped RelNet; not for the oracle teachers)")
+    renamed(c, "--checkpoint", c.add_argument(
+        "--relnet-weights", type=Path, metavar="FILE",
+        help="the frozen RelNet teacher's weights (default: the shipped RelNet; not for the oracle teachers)"))
     c.add_argument("--out", type=Path, required=True, help="cache folder")
-    c.add_argument("--teacher", choices=TEACHERS, default="implant",
+    teacher = c.add_argument("--teacher", default="implant",
                    help="implant the subject's RelNet features (the paper's method, default), paste its pixels "
                    "into the RGB image (the paper's baseline), or oracle: the relation oracle's clarity on the same "
                    "grid, what a perfect RelNet would say (a diagnostic upper bound; it uses the 3-D scene); oracle_anywhere: "
                    "the same at every pixel, not only on the free surface it sees")
-    c.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
-                   help="what the subject mask shows while hallucinating (default follow; implant only)")
-    c.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
-    c.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
-                   help="add the subject's slice to the scene's features (the paper, default), replace the cells it "
-                   "covers (what pasted pixels do to the image) or take the maximum (ablations); implant only")
+    lazy_choices(teacher, "assistant.training.teacher_cache", "TEACHERS")
+    _add_hallucination_options(c)
     c.add_argument("--pairs-per-image", type=int, help="cache at most N (reference, subject) pairs per image")
-    c.add_argument("--max-images", type=int, help="only the first N images")
+    renamed(c, "--max-images", c.add_argument("--limit", type=int, metavar="N", help="only the first N images"))
     c.add_argument("--dtype", choices=("float16", "float32"), default="float16", help="stored precision")
     c.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     c.add_argument("--benchmark", type=int, metavar="N", help="afterwards, time N cached pairs against "
                    "hallucinating 120 sampled cells of each on the fly")
-    c.add_argument("--json", action="store_true", help="print the report as JSON")
-    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(c, "print the report as JSON")
     c.set_defaults(handler=_cache)
 
     export_command(subparsers, "relnet", "RelNet", _export)
@@ -145,31 +139,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--reference", required=True, help="reference object name")
     h.add_argument("--subject", required=True, help="subject object name")
     h.add_argument("--relation", required=True, help="relation id: " + ", ".join(r.value for r in Relation))
-    h.add_argument("--checkpoint", type=Path, help="RelNet checkpoint (default: the shipped RelNet)")
-    h.add_argument("--out", type=Path, required=True, help="output PNG")
-    h.add_argument("--teacher", choices=RELNET_TEACHERS, default="implant",
-                   help="implant features (default) or paste pixels (the paper's baseline)")
-    h.add_argument("--mask-mode", choices=[m.value for m in _mask_modes()], default="follow",
-                   help="what the subject mask shows while hallucinating (default follow; implant only)")
-    h.add_argument("--slice-size", type=_slice_size, help="resample the subject slice to HxW cells")
-    h.add_argument("--implant", choices=[o.value for o in _implant_ops()], default="add",
-                   help="add the slice to the scene's features (the paper, default), replace the cells it covers or "
-                   "take the maximum")
+    renamed(h, "--checkpoint", h.add_argument("--relnet-weights", type=Path, metavar="FILE",
+                                              help="RelNet weights (default: the shipped RelNet)"))
+    renamed(h, "--out", h.add_argument("--figure", type=Path, required=True, metavar="FILE", help="PNG to write"))
+    lazy_choices(h.add_argument("--teacher", default="implant",
+                                help="implant features (default) or paste pixels (the paper's baseline)"),
+                 "assistant.training.teacher_cache", "RELNET_TEACHERS")
+    _add_hallucination_options(h)
     h.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    h.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_output_options(h, "print a JSON summary")
     h.set_defaults(handler=_hallucinate)
 
 
-def _mask_modes():
-    from assistant.models.hallucination import MaskMode
-
-    return list(MaskMode)
-
-
-def _implant_ops():
-    from assistant.models.hallucination import ImplantOp
-
-    return list(ImplantOp)
+def _add_hallucination_options(parser: argparse.ArgumentParser) -> None:
+    """--mask-mode, --slice-size and --implant: how the subject is hallucinated (cache teacher and hallucinate)."""
+    lazy_choices(parser.add_argument("--mask-mode", default="follow",
+                                     help="what the subject mask shows while hallucinating (default follow; implant "
+                                     "only)"), "assistant.models.hallucination", "MaskMode", enum_values)
+    parser.add_argument("--slice-size", type=_slice_size, help="resample subject slices to HxW cells (paper: 10x10)")
+    lazy_choices(parser.add_argument("--implant", default="add",
+                                     help="add the subject's slice to the scene's features (the paper, default), "
+                                     "replace the cells it covers (what pasted pixels do to the image) or take the "
+                                     "maximum (ablations); implant only"),
+                 "assistant.models.hallucination", "ImplantOp", enum_values)
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -234,7 +226,7 @@ def _eval(args: argparse.Namespace) -> int:
     dataset = Dataset(args.data)
     rows, results, cached = [], [], {}
     checkpoints = []
-    for path in args.checkpoint or [None]:  # None: the shipped RelNet
+    for path in args.relnet_weights or [None]:  # None: the shipped RelNet
         model, meta = load_relnet(path)
         path = Path(meta["path"])
         checkpoints.append(path)
@@ -273,12 +265,14 @@ def _cache(args: argparse.Namespace) -> int:
     from assistant.models.hallucination import ImplantOp, MaskMode
     from assistant.training.teacher_cache import RELNET_TEACHERS, CacheRequest, benchmark_cache, build_teacher_cache
 
+    if args.relnet_weights is not None and args.teacher not in RELNET_TEACHERS:
+        raise UsageError(f"--teacher {args.teacher} asks no RelNet; leave out --relnet-weights")
     if args.benchmark and args.teacher not in RELNET_TEACHERS:
         raise UsageError(f"--benchmark times a RelNet teacher against its cache; the {args.teacher} teacher asks "
                          "no RelNet")
-    request = CacheRequest(data=args.data, checkpoint=args.checkpoint, out=args.out, mask_mode=MaskMode(args.mask_mode),
+    request = CacheRequest(data=args.data, checkpoint=args.relnet_weights, out=args.out, mask_mode=MaskMode(args.mask_mode),
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
-                           max_images=args.max_images, dtype=args.dtype, threads=args.threads, teacher=args.teacher,
+                           max_images=args.limit, dtype=args.dtype, threads=args.threads, teacher=args.teacher,
                            implant_op=ImplantOp(args.implant))
     report = build_teacher_cache(request, progress=not args.quiet)
     if args.benchmark:
@@ -298,15 +292,16 @@ def _cache(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from assistant.models.checkpoint import SHIPPED_RELNET, export_weights, load_relnet
 
-    out = args.out or SHIPPED_RELNET
+    out = args.out_file or SHIPPED_RELNET
     export_weights(args.checkpoint, out, half=not args.float32)
     load_relnet(out)  # the written file must load as what it claims to be
-    print(f"{out}: {out.stat().st_size / 1e6:.1f} MB")
+    print_export(args, out)
     return 0
 
 
 def _hallucinate(args: argparse.Namespace) -> int:
     import cv2
+    import numpy as np
     import torch
 
     from assistant.dataset.format import Dataset
@@ -331,7 +326,7 @@ def _hallucinate(args: argparse.Namespace) -> int:
     if args.reference == args.subject:
         raise UsageError("--reference and --subject must be different objects")
     check_teacher(args.teacher, MaskMode(args.mask_mode), args.slice_size, ImplantOp(args.implant))
-    model, _ = load_relnet(args.checkpoint)
+    model, _ = load_relnet(args.relnet_weights)
     rgb_full = dataset.rgb(args.image)
     t0 = time.perf_counter()
     field = pair_teacher(model, dataset, record, args.reference, args.subject, args.teacher, MaskMode(args.mask_mode),
@@ -350,15 +345,15 @@ def _hallucinate(args: argparse.Namespace) -> int:
         cv2.putText(overlay, name, (box.u0, max(box.v0 - 3, 9)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, tint, 1, cv2.LINE_AA)
     cv2.putText(overlay, f"P({relation.value}) max {channel.max():.2f}", (4, height - 6), cv2.FONT_HERSHEY_SIMPLEX,
                 0.4, (255, 255, 255), 1, cv2.LINE_AA)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(args.out), overlay):
-        raise UsageError(f"could not write {args.out}; check the folder and the .png suffix")
-    summary = {"out": str(args.out), "teacher": args.teacher, "relation": relation.value, "max": float(channel.max()),
+    args.figure.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.figure), overlay):
+        raise UsageError(f"could not write {args.figure}; check the folder and the .png suffix")
+    summary = {"figure": str(args.figure), "teacher": args.teacher, "relation": relation.value, "max": float(channel.max()),
                "mean": float(channel.mean()), "argmax_cell": [int(i) for i in np.unravel_index(channel.argmax(), channel.shape)[::-1]],
                "grid": list(channel.shape), "seconds": round(seconds, 2)}
     if args.json:
         print_json(summary)
     else:
-        print(f"{args.out}: P({relation.value}) over {channel.shape[1]}x{channel.shape[0]} cells, max {summary['max']:.2f} "
+        print(f"{args.figure}: P({relation.value}) over {channel.shape[1]}x{channel.shape[0]} cells, max {summary['max']:.2f} "
               f"at cell {summary['argmax_cell']}, computed in {seconds:.1f} s")
     return 0

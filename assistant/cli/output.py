@@ -1,4 +1,8 @@
-"""Printing results: one JSON object per line for machines, short text for people."""
+"""Printing results: one JSON object per line for machines, short text for people.
+
+Under `--json` an error is a JSON object too: `{"ok": false, "message": ..., "exit_code": N}` on
+stdout (`error_json`), beside the usual one-line message on stderr.
+"""
 
 from __future__ import annotations
 
@@ -27,3 +31,14 @@ def json_safe(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [json_safe(value) for value in obj]
     return obj
+
+
+def error_json(message: str, exit_code: int) -> dict:
+    """The JSON object an error is under `--json`."""
+    return {"ok": False, "message": message, "exit_code": exit_code}
+
+
+def reported(error: BaseException) -> BaseException:
+    """Mark `error` as already printed as JSON by its command (with its record), so it is not printed twice."""
+    error.reported_as_json = True  # type: ignore[attr-defined]
+    return error

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from assistant.cli.groups import command_group
+from assistant.cli.options import add_output_options
 from assistant.cli.output import print_json
 
 
@@ -33,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--until", metavar="STAGE", help="stop after this stage (see --dry-run for the names)")
     r.add_argument("--threads", type=int, default=2, help="torch CPU threads of every stage (default 2)")
     r.add_argument("--dry-run", action="store_true", help="print the stages and their commands, run nothing")
-    r.add_argument("--json", action="store_true", help="print what each stage did as JSON")
+    add_output_options(r, "print what each stage did as JSON")
     r.set_defaults(handler=_weights)
 
 

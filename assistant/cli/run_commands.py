@@ -1,7 +1,7 @@
 """`assistant run`: say or type an instruction and watch the simulated arm carry it out.
 
     assistant run --text "place the mug to the right of the box"
-    assistant run --wav recordings/pos_006.wav --seed 4 --out runs/one --json
+    assistant run --wav recordings/pos_006.wav --scene-seed 4 --out runs/one --json
     assistant run --mic --scene my_scene.json --robot ur5 --rate
     assistant run --text "place the mug to the right of the box" --depth-noise kinect --camera-calibration-error typical
     assistant eval placement --robot ur5 --heatmaps uniform --depth-noise kinect --json
@@ -13,40 +13,15 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from assistant.cli.groups import command_group
-from assistant.cli.output import print_json
+from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options, add_robot_option,
+                                   lazy_choices, renamed)
+from assistant.cli.output import print_json, reported
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, OutputError, UsageError
-from assistant.language.grammar import load_vocabulary
-from assistant.language.parser import Parser
-from assistant.motion.benchmark import bench_plan
-from assistant.motion.profiles import DEFAULT_ROBOT, PROFILES
-from assistant.outputs import check_output_folder, make_folder, write_text
-from assistant.pipeline.evaluate import TASK_SETS, evaluate_placements, placement_task
-from assistant.pipeline.evaluate_sampling import evaluate_sampling
-from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
-from assistant.pipeline.run import (
-    HEATMAP_CHOICES,
-    RunRequest,
-    check_named_weights,
-    default_scene,
-    listening_context,
-    run_instruction,
-)
-from assistant.pipeline.trial import TRIAL_FORMAT
-from assistant.placement.sampler import SamplerSettings
-from assistant.cli.scene_views import scene_from_seed
-from assistant.scene.scene_file import SceneSpec, load_scene
-from assistant.scene.world import check_display
-from assistant.speech.audio import read_wav
-from assistant.speech.engines import ENGINES, describe_recognizer, make_recognizer
-from assistant.speech.understanding import understand
-from assistant.scene.rating import ask_human_rating
+from assistant.placement.settings import SamplerSettings
 
 
 HEATMAP_HELP = ("placement maps: Spatial-RelNet (model), the relation oracle, uniform (a flat map through the same "
@@ -73,42 +48,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--mic", action="store_true", help="listen on the microphone until you stop speaking")
     scene = run.add_mutually_exclusive_group()
     scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
-    scene.add_argument("--seed", type=int, help="a generated scene")
-    run.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES), help=f"robot profile (default {DEFAULT_ROBOT})")
-    run.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
+    scene.add_argument("--scene-seed", type=int, metavar="N",
+                       help="a generated scene (the one `assistant scene show --scene-seed N` draws)")
+    add_robot_option(run)
+    add_heatmaps_option(run, help=HEATMAP_HELP)
     run.add_argument("--spatial-weights", type=Path, metavar="FILE",
                      help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
-    run.add_argument("--sample-seed", type=int, default=0,
-                     help="seed of the placement draw and the sensor noise (default 0)")
+    renamed(run, "--sample-seed", run.add_argument("--seed", type=int, default=0,
+                                                   help="seed of the placement draw and the sensor noise (default 0)"))
     add_sensor_arguments(run)
     add_scene_knowledge_argument(run)
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
-    run.add_argument("--engine", choices=ENGINES, default="auto", help="speech engine for --wav/--mic")
+    lazy_choices(run.add_argument("--engine", default="auto", help="speech engine for --wav/--mic"),
+                 "assistant.speech.engines", "ENGINES")
     run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
     run.add_argument("--acoustic-model", type=Path, metavar="DIR",
                      help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")
     run.add_argument("--listen-any", action="store_true",
                      help="with --wav/--mic, listen for every object, not only the held one and those on the table")
-    run.add_argument("--json", action="store_true", help="print the trial record as JSON")
+    add_output_options(run, "print the trial record as JSON")
     run.set_defaults(handler=_run)
 
     evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
     placements = evaluate.add_parser("placement", help="end-to-end place success per relation over seeded scenes")
-    placements.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
-    placements.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
+    add_robot_option(placements)
+    add_heatmaps_option(placements, help=HEATMAP_HELP)
     placements.add_argument("--spatial-weights", type=Path, metavar="FILE",
                             help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
-    placements.add_argument("--first-seed", type=int, default=0)
-    placements.add_argument("--task-set", default="standard", choices=TASK_SETS,
+    add_first_scene_option(placements, 0)
+    lazy_choices(placements.add_argument("--task-set", default="standard",
                             help="standard: the generated scenes; cluttered: the same tasks among 5-8 objects with "
                             "test-only distractors, a held-out tablecloth and the camera turned 8-25 degrees and "
-                            "raised to 32-62 degrees (default standard)")
+                            "raised to 32-62 degrees (default standard)"), "assistant.pipeline.evaluate", "TASK_SETS")
     add_sensor_arguments(placements)
     add_scene_knowledge_argument(placements)
-    placements.add_argument("--json", action="store_true")
+    add_output_options(placements, "print the report as JSON")
     placements.set_defaults(handler=_eval_placement)
 
     sampling = evaluate.add_parser(
@@ -116,12 +93,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="For each placement task (the tasks of `eval placement`), draw the candidates the arm would "
         "get and rate the first one (and the first four) with the simulated rater; fast, for comparing heatmaps "
         "and sampler settings. Use other seeds than the end-to-end evaluation's when choosing settings.")
-    sampling.add_argument("--heatmaps", default="auto", choices=HEATMAP_CHOICES)
+    add_heatmaps_option(sampling, help=HEATMAP_HELP)
     sampling.add_argument("--spatial-weights", type=Path, metavar="FILE",
                           help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
-    sampling.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES), help="whose reach map masks")
+    add_robot_option(sampling, help="whose reach map masks")
     sampling.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
-    sampling.add_argument("--first-seed", type=int, default=100, help="first task (default 100)")
+    add_first_scene_option(sampling, 100)
     defaults = SamplerSettings()
     sampling.add_argument("--sharpness", type=float, default=defaults.sharpness,
                           help=f"weight = map ** sharpness (default {defaults.sharpness})")
@@ -130,7 +107,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sampling.add_argument("--no-nearness", action="store_true", help="the map alone: no nearness weight, no 35 cm limit")
     sampling.add_argument("--draw-order", action="store_true", help="hand candidates on in draw order, not best first")
     add_scene_knowledge_argument(sampling)
-    sampling.add_argument("--json", action="store_true")
+    add_output_options(sampling, "print the report as JSON")
     sampling.set_defaults(handler=_eval_sampling)
 
     distractors = evaluate.add_parser(
@@ -138,30 +115,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Generated scenes with a distractor painted in the reference's colour 20-26 cm away; for each "
         "relation the reference affords, is the map's mode nearer the distractor than the reference? Compare "
         "--heatmaps model against --heatmaps oracle (whose rate is what the geometry alone gives).")
-    distractors.add_argument("--heatmaps", default="model", choices=HEATMAP_CHOICES, help=HEATMAP_HELP)
+    add_heatmaps_option(distractors, default="model", help=HEATMAP_HELP)
     distractors.add_argument("--scenes", type=int, default=60, help="number of cases (default 60)")
-    distractors.add_argument("--first-seed", type=int, default=0, help="first case (default 0)")
-    distractors.add_argument("--json", action="store_true")
+    add_first_scene_option(distractors, 0)
+    add_output_options(distractors, "print the report as JSON")
     distractors.set_defaults(handler=_eval_distractors)
 
     bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
     plan = bench.add_parser("plan", help="IK, planning and end-to-end (text to release) times, medians")
-    plan.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES))
-    plan.add_argument("--trials", type=int, default=20, help="random places for IK/planning (default 20)")
-    plan.add_argument("--tasks", type=int, default=12, help="seeded instructions run end to end (default 12)")
-    plan.add_argument("--seed", type=int, default=0)
-    plan.add_argument("--json", action="store_true")
+    add_robot_option(plan)
+    renamed(plan, "--trials", plan.add_argument("--repeats", type=int, default=20,
+                                                help="random places timed through IK and planning (default 20)"))
+    renamed(plan, "--tasks", plan.add_argument("--scenes", type=int, default=12,
+                                               help="placement tasks run end to end, text to release (default 12)"))
+    add_first_scene_option(plan, 0)
+    plan.add_argument("--seed", type=int, default=0, help="seed of the random places (default 0)")
+    add_output_options(plan, "print the report as JSON")
     plan.set_defaults(handler=_bench_plan)
 
 
 def add_scene_knowledge_argument(parser: argparse.ArgumentParser) -> None:
     """`--scene-knowledge`: what the decisions know of the scene (one meaning on every command)."""
-    parser.add_argument("--scene-knowledge", default="perceived", choices=SCENE_KNOWLEDGE_CHOICES,
-                        help="perceived (default): decide from the camera's scene model and plan in a collision "
-                        "world built from it; oracle: the simulator's exact geometry, an upper bound only")
+    lazy_choices(parser.add_argument("--scene-knowledge", default="perceived",
+                                     help="perceived (default): decide from the camera's scene model and plan in a "
+                                     "collision world built from it; oracle: the simulator's exact geometry, an upper "
+                                     "bound only"), "assistant.pipeline.scene_knowledge", "SCENE_KNOWLEDGE_CHOICES")
 
 
-def _instruction(args: argparse.Namespace, spec: SceneSpec):
+
+def _instruction(args: argparse.Namespace, spec):
+    from assistant.language.grammar import load_vocabulary
+    from assistant.language.parser import Parser
+    from assistant.pipeline.run import listening_context
+    from assistant.speech.audio import read_wav
+    from assistant.speech.engines import describe_recognizer, make_recognizer
+    from assistant.speech.understanding import understand
+
     vocabulary = load_vocabulary()
     parser = Parser(vocabulary)
     if args.text is not None:
@@ -184,23 +173,30 @@ def _instruction(args: argparse.Namespace, spec: SceneSpec):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from assistant.cli.scene_views import scene_from_seed
+    from assistant.outputs import check_output_folder, write_text
+    from assistant.pipeline.run import RunRequest, check_named_weights, default_scene, run_instruction
+    from assistant.scene.rating import ask_human_rating
+    from assistant.scene.scene_file import load_scene
+    from assistant.scene.world import check_display
+
+    if args.rate and args.quiet:
+        raise UsageError("--rate asks for the score on stderr, which --quiet silences; drop one of them")
     if args.out is not None:
         check_output_folder(args.out, "--out")  # before the arm moves, so no result is lost to a bad path
     if args.gui:
         check_display()  # in seconds, before any work: PyBullet would wait forever for a missing display
-    if args.seed is not None and args.seed < 0:
-        raise UsageError("--seed must be zero or positive")
     if args.scene is not None:
         spec, label = load_scene(args.scene), str(args.scene)
-    elif args.seed is not None:
-        spec, label = scene_from_seed(args.seed), f"seed {args.seed}"
+    elif args.scene_seed is not None:
+        spec, label = scene_from_seed(args.scene_seed), f"seed {args.scene_seed}"
     else:
         spec, label = default_scene(), "default"
     sensor = sensor_from_args(args)
     check_named_weights(args.heatmaps, args.spatial_weights)
     instruction, transcript = _instruction(args, spec)
     request = RunRequest(instruction, spec, label, robot=args.robot, heatmaps=args.heatmaps,
-                         spatial_weights=args.spatial_weights, seed=args.sample_seed, out=args.out, transcript=transcript,
+                         spatial_weights=args.spatial_weights, seed=args.seed, out=args.out, transcript=transcript,
                          gui=args.gui, sensor=sensor, scene_knowledge=args.scene_knowledge)
     try:
         trial = run_instruction(request)
@@ -216,21 +212,28 @@ def _run(args: argparse.Namespace) -> int:
             write_text(args.out / "trial.json", json.dumps(trial.to_json(), indent=1) + "\n", "--out")
     for note in trial.notes:
         print(f"assistant: note: {note}", file=sys.stderr)
-    if args.json:
-        print_json(trial.to_json())
+    failure = None if trial.success else PlacementFailed(
+        f"the placement failed ({trial.status}; likert {trial.to_json()['likert']}"
+        + "".join(f"; {d.describe()}" for d in (trial.rating.disturbed if trial.rating else ())) + ")")
+    if args.json:  # a failed place is its record, with the error's fields
+        print_json(trial.to_json() if failure is None else
+                   {**trial.to_json(), "ok": False, "message": str(failure), "exit_code": failure.exit_code})
     else:
         _print_summary(trial.to_json())
     if args.out is not None:
         print(f"assistant: wrote {args.out}/before.png, heatmap.png, after.png, trial.json", file=sys.stderr)
-    if not trial.success:
-        disturbed = "".join(f"; {d.describe()}" for d in trial.rating.disturbed) if trial.rating else ""
-        raise PlacementFailed(f"the placement failed ({trial.status}; likert {trial.to_json()['likert']}{disturbed})")
+    if failure is not None:
+        raise reported(failure) if args.json else failure
     return 0
 
 
-def _record_failure(args: argparse.Namespace, request: RunRequest, error: AssistantError) -> None:
+def _record_failure(args: argparse.Namespace, request, error: AssistantError) -> None:
     """A run that stopped before a place (no reachable place, the scene does not fit...) still leaves its
-    record: printed with --json, trial.json in --out (the images need a place, so there are none)."""
+    record: printed with --json (with the error's fields, so it is the error's JSON object too), trial.json in
+    --out (the images need a place, so there are none)."""
+    from assistant.outputs import make_folder, write_text
+    from assistant.pipeline.trial import TRIAL_FORMAT
+
     if not args.json and args.out is None or isinstance(error, OutputError):
         return
     name = type(error).__name__.removesuffix("Error")
@@ -243,14 +246,18 @@ def _record_failure(args: argparse.Namespace, request: RunRequest, error: Assist
         make_folder(args.out, "--out")
         write_text(args.out / "trial.json", json.dumps(record, indent=1) + "\n", "--out")
     if args.json:
-        print_json(record)
+        print_json({**record, "ok": False, "message": str(error)})
+        reported(error)
 
 
 def _eval_placement(args: argparse.Namespace) -> int:
+    from assistant.pipeline.evaluate import evaluate_placements
+    from assistant.pipeline.run import check_named_weights
+
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
     check_named_weights(args.heatmaps, args.spatial_weights)
-    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_seed, progress=not args.json,
+    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_scene, progress=not args.json,
                                  spatial_weights=args.spatial_weights, sensor=sensor_from_args(args),
                                  scene_knowledge=args.scene_knowledge, task_set=args.task_set).to_json()
     if args.json:
@@ -275,7 +282,7 @@ def _eval_distractors(args: argparse.Namespace) -> int:
 
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
-    report = evaluate_distractors(args.heatmaps, args.scenes, args.first_seed, progress=not args.json).to_json()
+    report = evaluate_distractors(args.heatmaps, args.scenes, args.first_scene, progress=not args.json).to_json()
     if args.json:
         print_json(report)
         return 0
@@ -288,6 +295,11 @@ def _eval_distractors(args: argparse.Namespace) -> int:
 
 
 def _eval_sampling(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from assistant.pipeline.evaluate_sampling import evaluate_sampling
+    from assistant.pipeline.run import check_named_weights
+
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
     check_named_weights(args.heatmaps, args.spatial_weights)
@@ -295,7 +307,7 @@ def _eval_sampling(args: argparse.Namespace) -> int:
         raise UsageError("--sharpness and --near-scale must be positive")
     settings = replace(SamplerSettings(), sharpness=args.sharpness, best_first=not args.draw_order,
                        near_scale=None if args.no_nearness else args.near_scale)
-    report = evaluate_sampling(args.heatmaps, args.scenes, args.first_seed, settings, robot=args.robot,
+    report = evaluate_sampling(args.heatmaps, args.scenes, args.first_scene, settings, robot=args.robot,
                                spatial_weights=args.spatial_weights, progress=not args.json,
                                scene_knowledge=args.scene_knowledge).to_json()
     if args.json:
@@ -311,10 +323,20 @@ def _eval_sampling(args: argparse.Namespace) -> int:
 
 
 def _bench_plan(args: argparse.Namespace) -> int:
-    motion = bench_plan(args.robot, args.trials, args.seed).to_json()
+    import numpy as np
+
+    from assistant.language.grammar import load_vocabulary
+    from assistant.language.parser import Parser
+    from assistant.motion.benchmark import bench_plan
+    from assistant.pipeline.evaluate import placement_task
+    from assistant.pipeline.run import RunRequest, run_instruction
+
+    if args.repeats < 0 or args.scenes < 0:
+        raise UsageError("--repeats and --scenes must be zero or more")
+    motion = bench_plan(args.robot, args.repeats, args.seed).to_json()
     end_to_end = []
     parser = Parser(load_vocabulary())
-    for seed in range(args.seed, args.seed + args.tasks):
+    for seed in range(args.first_scene, args.first_scene + args.scenes):
         instruction, spec = placement_task(seed)
         started = time.perf_counter()
         instruction = parser.parse(instruction.text)  # from the text, as a user would type it

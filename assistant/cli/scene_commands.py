@@ -1,4 +1,9 @@
-"""`assistant scene objects | show | relations`: the catalog and scenes, for people to look at."""
+"""`assistant scene objects | show | relations`: the catalog and scenes, for people to look at.
+
+    assistant scene objects --json
+    assistant scene show --scene-seed 7 --figure scene.png --save-scene scene.json
+    assistant scene relations --scene scene.json --json
+"""
 
 from __future__ import annotations
 
@@ -6,12 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from assistant.cli.options import add_output_options, renamed
 from assistant.cli.output import print_json
-from assistant.errors import UsageError
-from assistant.outputs import check_output_file, make_parent_folder, write_image
-from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
-from assistant.cli.scene_views import all_relations, draw_boxes, labelled_view, scene_from_seed
-from assistant.scene.scene_file import SceneSpec, load_scene, save_scene, settled_scene
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,27 +20,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     commands = scene.add_subparsers(dest="scene_command", metavar="COMMAND", required=True)
 
     objects = commands.add_parser("objects", help="list the object catalog with its properties")
-    objects.add_argument("--json", action="store_true", help="one JSON object per line")
+    add_output_options(objects, "one JSON object per line")
     objects.set_defaults(handler=_objects)
 
     show = commands.add_parser("show", help="render a scene with boxes and names to a PNG")
     source = show.add_mutually_exclusive_group(required=True)
-    source.add_argument("--seed", type=int, help="a generated scene")
-    source.add_argument("--scene", type=Path, help="a scene file (JSON; see docs in assistant/scene/scene_file.py)")
-    show.add_argument("--out", type=Path, required=True, help="PNG to write")
+    add_scene_seed_option(source)
+    source.add_argument("--scene", type=Path, help="a scene file (JSON; docs/scene_files.md)")
+    renamed(show, "--out", show.add_argument("--figure", type=Path, required=True, metavar="FILE",
+                                             help="PNG to write"))
     show.add_argument("--save-scene", type=Path, help="also write the (settled) scene file, to edit by hand")
+    add_output_options(show, "print what was written as JSON")
     show.set_defaults(handler=_show)
 
     relations = commands.add_parser("relations", help="every pairwise relation the oracle finds in a scene")
     rsource = relations.add_mutually_exclusive_group(required=True)
     rsource.add_argument("--scene", type=Path, help="a scene file")
-    rsource.add_argument("--seed", type=int, help="a generated scene")
+    add_scene_seed_option(rsource)
     relations.add_argument("--all", action="store_true", help="also list pairs that form no relation")
-    relations.add_argument("--json", action="store_true", help="one JSON object per pair")
+    add_output_options(relations, "one JSON object per pair")
     relations.set_defaults(handler=_relations)
 
 
+def add_scene_seed_option(group: argparse._ActionsContainer) -> None:
+    """`--scene-seed N`: the generated scene N (`--seed`, the old name, still works here)."""
+    renamed(group, "--seed", group.add_argument("--scene-seed", type=int, metavar="N",
+                                                help="a generated scene (its primary relation cycles with N)"))
+
+
 def _objects(args: argparse.Namespace) -> int:
+    from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
+
     for otype in CATALOG.values():
         row = {"name": otype.name, "size": list(otype.size), "container": otype.container, "support": otype.support,
                "graspable": otype.graspable, "nameable": otype.name in GRAMMAR_OBJECTS, "held_out": otype.held_out}
@@ -52,16 +63,21 @@ def _objects(args: argparse.Namespace) -> int:
     return 0
 
 
-def _spec(args: argparse.Namespace) -> SceneSpec:
+def _spec(args: argparse.Namespace):
+    from assistant.cli.scene_views import scene_from_seed
+    from assistant.scene.scene_file import load_scene
+
     if args.scene is not None:
         return load_scene(args.scene)
-    if args.seed < 0:
-        raise UsageError("--seed must be zero or positive")
-    return scene_from_seed(args.seed)
+    return scene_from_seed(args.scene_seed)  # main() refused a negative seed
 
 
 def _show(args: argparse.Namespace) -> int:
-    check_output_file(args.out, "--out", (".png",))
+    from assistant.cli.scene_views import draw_boxes, labelled_view
+    from assistant.outputs import check_output_file, make_parent_folder, write_image
+    from assistant.scene.scene_file import save_scene, settled_scene
+
+    check_output_file(args.figure, "--figure", (".png",))
     if args.save_scene:
         check_output_file(args.save_scene, "--save-scene")
     spec = _spec(args)
@@ -69,18 +85,24 @@ def _show(args: argparse.Namespace) -> int:
         view = labelled_view(world, spec)
         settled, notes = settled_scene(world, spec)
     image = draw_boxes(view.observation.rgb, view.boxes)
-    make_parent_folder(args.out, "--out")
-    write_image(args.out, image)
+    make_parent_folder(args.figure, "--figure")
+    write_image(args.figure, image)
     if args.save_scene:
         make_parent_folder(args.save_scene, "--save-scene")
         save_scene(settled, args.save_scene)
         for note in notes:
             print(f"assistant: note: {note}", file=sys.stderr)
-    print(f"wrote {args.out} ({', '.join(sorted(view.boxes))})")
+    if args.json:
+        print_json({"figure": str(args.figure), "scene_file": str(args.save_scene) if args.save_scene else None,
+                    "objects": sorted(view.boxes), "notes": notes if args.save_scene else []})
+    else:
+        print(f"wrote {args.figure} ({', '.join(sorted(view.boxes))})")
     return 0
 
 
 def _relations(args: argparse.Namespace) -> int:
+    from assistant.cli.scene_views import all_relations
+
     spec = _spec(args)
     with spec.build() as world:
         observation = world.render(spec.viewpoint)

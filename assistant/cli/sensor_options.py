@@ -10,24 +10,33 @@ See `assistant.scene.sensing` and docs/depth_sensor.md.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
-from assistant.scene.camera_calibration import CalibrationError
-from assistant.scene.sensing import DEPTH_NOISE_CHOICES, SensorSettings
+from assistant.cli.options import lazy_choices
+
+if TYPE_CHECKING:
+    from assistant.scene.sensing import SensorSettings
 
 
 def add_sensor_arguments(parser: argparse.ArgumentParser, default_help: str = "none") -> None:
     """Add --depth-noise and --camera-calibration-error; `default_help` says what leaving them out means."""
-    parser.add_argument("--depth-noise", choices=DEPTH_NOISE_CHOICES, default=None,
-                        help="depth the assistant perceives: none (the perfect render) or kinect (Kinect v1 noise, "
-                        f"quantisation and missing pixels; docs/depth_sensor.md) (default {default_help})")
+    lazy_choices(parser.add_argument(
+        "--depth-noise", default=None,
+        help="depth the assistant perceives: none (the perfect render) or kinect (Kinect v1 noise, quantisation and "
+        f"missing pixels; docs/depth_sensor.md) (default {default_help})"), "assistant.scene.sensing",
+        "DEPTH_NOISE_CHOICES")
     parser.add_argument("--camera-calibration-error", metavar="none|typical|MM,DEG", default=None,
                         help="error of the camera pose the assistant believes: none, typical (4 mm, 0.3 degrees) or "
                         f"MM,DEG, in random directions seeded like the run (default {default_help})")
 
 
-def sensor_from_args(args: argparse.Namespace, default: SensorSettings = SensorSettings()) -> SensorSettings:
-    """The SensorSettings the options ask for; an option left out keeps `default`'s part."""
+def sensor_from_args(args: argparse.Namespace, default: SensorSettings | None = None) -> SensorSettings:
+    """The SensorSettings the options ask for; an option left out keeps `default`'s part (default: a perfect
+    sensor)."""
+    from assistant.scene.camera_calibration import CalibrationError
+    from assistant.scene.sensing import SensorSettings
+
+    default = SensorSettings() if default is None else default
     noise = args.depth_noise if args.depth_noise is not None else default.depth_noise
     calibration = (CalibrationError.parse(args.camera_calibration_error) if args.camera_calibration_error is not None
                    else default.calibration)
@@ -36,6 +45,8 @@ def sensor_from_args(args: argparse.Namespace, default: SensorSettings = SensorS
 
 def add_scene_knowledge_option(parser: argparse.ArgumentParser, default_help: str) -> None:
     """`--scene-knowledge` left out as None, so `study replay` can fall back on the study file's."""
-    parser.add_argument("--scene-knowledge", default=None, choices=SCENE_KNOWLEDGE_CHOICES,
-                        help="what the decisions know of the scene: perceived (the camera's scene model) or oracle "
-                        f"(the simulator's exact geometry, an upper bound; docs/perception.md) (default {default_help})")
+    lazy_choices(parser.add_argument(
+        "--scene-knowledge", default=None,
+        help="what the decisions know of the scene: perceived (the camera's scene model) or oracle (the simulator's "
+        f"exact geometry, an upper bound; docs/perception.md) (default {default_help})"),
+        "assistant.pipeline.scene_knowledge", "SCENE_KNOWLEDGE_CHOICES")

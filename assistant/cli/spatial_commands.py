@@ -1,10 +1,10 @@
 """Spatial-RelNet commands: `train spatial`, `eval spatial`, `bench spatial`, `export spatial`.
 
-    assistant cache teacher --data data/train --checkpoint runs/relnet_full/last.pt --out cache/implant \
-        --pairs-per-image 1 --max-images 1500
+    assistant cache teacher --data data/train --relnet-weights runs/relnet_full/last.pt --out cache/implant \
+        --pairs-per-image 1 --limit 1500
     assistant train spatial --data data/train --cache cache/implant --val data/val --val-cache cache/val_implant \
         --out runs/spatial --steps 3000
-    assistant eval spatial --data data/test --checkpoint Ours=runs/spatial/last.pt --json --markdown table.md \
+    assistant eval spatial --data data/test --spatial-weights Ours=runs/spatial/last.pt --json --markdown table.md \
         --figure fig5.png
     assistant bench spatial --json
     assistant export spatial --checkpoint runs/spatial/last.pt      # -> the shipped weights
@@ -16,16 +16,21 @@ import argparse
 import time
 from pathlib import Path
 
-from assistant.cli.groups import command_group, export_command
+from assistant.cli.groups import command_group, export_command, print_export
+from assistant.cli.options import add_output_options, renamed
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.models.device import DEVICES
 
 
 def _labelled(text: str) -> tuple[str, Path]:
+    """`LABEL=PATH`, or a bare `PATH` (labelled by its folder's name, or its own when it has none)."""
     label, sep, path = text.partition("=")
-    if not sep or not label or not path:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected LABEL=PATH, e.g. Ours=runs/spatial/last.pt")
+    if not sep:
+        bare = Path(text)
+        return bare.parent.name or bare.stem, bare
+    if not label or not path:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected [LABEL=]PATH, e.g. Ours=runs/spatial/last.pt")
     return label, Path(path)
 
 
@@ -80,8 +85,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             description="Compare each method's maps with the synthetic annotators' distributions of "
                             "a test split: IoU at 0.25/0.5/0.75, mode and centroid distance, KL, JS, Kruskal-Wallis.")
     e.add_argument("--data", type=Path, required=True, help="test dataset folder (with ground truth)")
-    e.add_argument("--checkpoint", type=_labelled, action="append", metavar="LABEL=PATH",
-                   help="a Spatial-RelNet checkpoint to evaluate (repeatable); default: the shipped weights")
+    renamed(e, "--checkpoint", e.add_argument(
+        "--spatial-weights", type=_labelled, action="append", metavar="[LABEL=]FILE",
+        help="Spatial-RelNet weights to evaluate, a training checkpoint or an exported file, named LABEL in the "
+        "tables (repeatable; default: the shipped weights)"))
     e.add_argument("--no-uniform", action="store_true", help="leave out the uniform-map reference")
     e.add_argument("--no-oracle", action="store_true",
                    help="leave out the oracle region and the annotators sprayed again (the ceilings)")
@@ -96,17 +103,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="write a Fig. 5 style grid of the first checkpoint's maps (PNG; JPEG for a .jpg name)")
     e.add_argument("--figure-rows", type=int, default=6, help="scenes in the figure (default 6)")
     e.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    e.add_argument("--json", action="store_true", help="print the results as JSON")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(e, "print the results as JSON")
     e.set_defaults(handler=_eval)
 
     bench = command_group(subparsers, "bench", "measure speed and accuracy of a stage")
     b = bench.add_parser("spatial", help="Spatial-RelNet latency and throughput on CPU",
                          description="Time camera image + reference box -> six camera-resolution maps, by stage.")
-    b.add_argument("--checkpoint", type=Path, help="weights to time (default: the shipped weights)")
+    renamed(b, "--checkpoint", b.add_argument("--spatial-weights", type=Path, metavar="FILE",
+                                              help="Spatial-RelNet weights to time (default: the shipped weights)"))
     b.add_argument("--repeats", type=int, default=50, help="timed runs (default 50)")
     b.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    b.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_output_options(b, "print the report as JSON")
     b.set_defaults(handler=_bench)
 
     export_command(subparsers, "spatial", "Spatial-RelNet", _export)
@@ -158,7 +165,7 @@ def _eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     dataset = Dataset(args.data)
     sources, loaded = [], []
-    for label, path in args.checkpoint or [("Spatial-RelNet (shipped)", None)]:
+    for label, path in args.spatial_weights or [("Spatial-RelNet (shipped)", None)]:
         model, meta = load_spatial_relnet(path)
         sources.append(ModelMaps(label, model))
         loaded.append({"label": label, "path": meta["path"], "step": meta.get("step"),
@@ -222,7 +229,7 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.repeats <= 0:
         raise UsageError("--repeats must be positive")
-    model, meta = load_spatial_relnet(args.checkpoint)
+    model, meta = load_spatial_relnet(args.spatial_weights)
     report = {"weights": meta["path"], **bench_spatial(model, repeats=args.repeats, threads=args.threads)}
     if args.json:
         print_json(report)
@@ -235,6 +242,6 @@ def _bench(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from assistant.models.spatial_weights import SHIPPED_WEIGHTS, export_spatial
 
-    out = export_spatial(args.checkpoint, args.out or SHIPPED_WEIGHTS, half=not args.float32)
-    print(f"{out}: {out.stat().st_size / 1e6:.1f} MB")
+    out = export_spatial(args.checkpoint, args.out_file or SHIPPED_WEIGHTS, half=not args.float32)
+    print_export(args, out)
     return 0

@@ -20,15 +20,12 @@ import sys
 from pathlib import Path
 
 from assistant.cli.groups import command_group
+from assistant.cli.options import add_output_options
 from assistant.cli.output import print_json
 from assistant.errors import AssistantError, UsageError
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
-from assistant.speech.adaptation import INSTALL_HINT
-from assistant.speech.enrolment import EnrolmentSettings
-from assistant.speech.errors import MicrophoneUnavailableError
-from assistant.speech.audio import read_wav
 from assistant.speech.engines import (
     ACOUSTIC_MODEL_ENV,
     ENGINES,
@@ -37,7 +34,7 @@ from assistant.speech.engines import (
     describe_recognizer,
     make_recognizer,
 )
-from assistant.speech.understanding import Heard, understand
+from assistant.speech.prompts import EnrolmentSettings
 
 NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
 
@@ -47,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source = parse.add_mutually_exclusive_group(required=True)
     source.add_argument("text", nargs="?", help='e.g. "put the mug to the left of the box"')
     source.add_argument("--file", type=Path, help="a text file with one instruction per line")
-    parse.add_argument("--json", action="store_true", help="one JSON object per instruction")
+    add_output_options(parse, "one JSON object per instruction")
     parse.set_defaults(handler=run_parse)
 
     listen = subparsers.add_parser("listen", help="recognize spoken instructions from WAV files or the microphone")
@@ -56,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     audio.add_argument("--mic", action="store_true", help="listen on the default microphone until you stop speaking")
     _add_engine_arguments(listen)
     listen.add_argument("--timeout", type=float, default=8.0, help="--mic: seconds to wait for speech (default 8)")
-    listen.add_argument("--json", action="store_true", help="one JSON object per utterance")
+    add_output_options(listen, "one JSON object per utterance")
     listen.set_defaults(handler=run_listen)
 
     add_asr_bench(command_group(subparsers, "bench", "measure speed and accuracy of a stage"))
@@ -73,18 +70,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help=f"off-topic prompts, for the rejection threshold (default {enrol_defaults.negatives})")
     enrol.add_argument("--seed", type=int, default=enrol_defaults.seed, help="which prompts (default 0)")
     enrol.add_argument("--timeout", type=float, default=8.0, help="seconds to wait for speech (default 8)")
+    add_output_options(enrol, "print what was recorded as JSON", quiet=False)  # its prompts are its work
     enrol.set_defaults(handler=run_enrol)
 
     train = command_group(subparsers, "train", help="train networks")
     adapt = train.add_parser("asr", help="adapt PocketSphinx's acoustic model to recorded voices (MAP, SphinxTrain)",
                              description="Adapt the acoustic model to the speakers of a recordings folder "
                              "(manifest.jsonl: file, text, subject/reference/relation; rows without a relation "
-                             "calibrate the rejection threshold). Needs: " + INSTALL_HINT)
+                             "calibrate the rejection threshold). Needs SphinxTrain and sphinxbase's tools; "
+                             "without them it says what to install.")
     adapt.add_argument("--recordings", type=Path, required=True, metavar="DIR",
                        help="folder with manifest.jsonl, e.g. recordings/adaptation "
                        "(python scripts/make_recordings.py --adaptation)")
     adapt.add_argument("--out", type=Path, required=True, metavar="DIR", help="model directory to write")
-    adapt.add_argument("--json", action="store_true", help="print the model card as JSON")
+    add_output_options(adapt, "print the model card as JSON")
     adapt.set_defaults(handler=run_train_asr)
 
 
@@ -95,7 +94,7 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr.add_argument("--scene-objects", type=int, metavar="N",
                      help="hear each file in a simulated scene: the subject held, the reference among N objects on "
                      "the table (as `run --wav` and study replays listen); default: every object")
-    asr.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    add_output_options(asr, "print the summary as one JSON object")
     asr.set_defaults(handler=run_bench_asr)
 
 
@@ -146,7 +145,7 @@ def _report(result: dict, as_json: bool) -> None:
 # --- listen ----------------------------------------------------------------------------------
 
 
-def _heard_json(heard: Heard, source: str) -> dict:
+def _heard_json(heard, source: str) -> dict:
     r = heard.recognition
     i = heard.instruction
     return {
@@ -164,6 +163,9 @@ def _heard_json(heard: Heard, source: str) -> dict:
 
 
 def run_listen(args: argparse.Namespace) -> int:
+    from assistant.speech.audio import read_wav
+    from assistant.speech.understanding import understand
+
     vocabulary = load_vocabulary()
     recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
     print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
@@ -198,6 +200,7 @@ def run_listen(args: argparse.Namespace) -> int:
 
 def run_enrol(args: argparse.Namespace) -> int:
     from assistant.speech.enrolment import enrol
+    from assistant.speech.errors import MicrophoneUnavailableError
     from assistant.speech.microphone import input_devices, record_utterance
 
     if not input_devices(instead=""):  # before any file is written: no microphone, no enrolment
@@ -211,6 +214,9 @@ def run_enrol(args: argparse.Namespace) -> int:
     print(f"assistant: {result.recorded_before + result.recorded_now} of {result.total} prompts recorded in "
           f"{result.manifest}; next: assistant train asr --recordings {args.out} --out {args.out}/model",
           file=sys.stderr)
+    if args.json:
+        print_json({"manifest": str(result.manifest), "total": result.total, "recorded_before": result.recorded_before,
+                    "recorded_now": result.recorded_now})
     return 0
 
 

@@ -24,11 +24,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from assistant.errors import UsageError
-
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
-"""The folder of robot profiles (one `<name>.toml` each)."""
-
-DEFAULT_ROBOT = "panda"
+from assistant.motion.profile_files import DEFAULT_ROBOT, PROFILES, ROBOTS_DIR, profile_paths
 
 
 class UnknownRobotError(UsageError):
@@ -198,15 +194,6 @@ def load_profile(path: Path) -> RobotProfile:
     if profile.camera.kind not in ("scene", "head"):
         raise ProfileError(f"{path}: camera.kind must be 'scene' or 'head', not {profile.camera.kind!r}")
     return profile
-
-
-def profile_paths(robots_dir: Path = ROBOTS_DIR) -> dict[str, Path]:
-    """Robot name -> profile file, for every `*.toml` in the robots folder."""
-    return {path.stem: path for path in sorted(robots_dir.glob("*.toml"))}
-
-
-PROFILES: Mapping[str, Path] = MappingProxyType(profile_paths())
-"""Every known robot, by name (built once from the files in `robots/`)."""
 
 
 def get_profile(name: str = DEFAULT_ROBOT, profiles: Mapping[str, Path] = PROFILES) -> RobotProfile:

@@ -22,10 +22,8 @@ from assistant.perception.polygons import points_in_polygon_by
 from assistant.perception.scene_model import PerceivedScene
 from assistant.relation import Relation
 from assistant.scene.geometry import signed_distance_to_polygon
+from assistant.placement.settings import NEAR_SCALE, SamplerSettings
 from assistant.scene.relations import OracleConfig
-
-NEAR_SCALE = 0.05
-"""Metres: the nearness weight's scale (see `sample_candidates`); chosen on held-out tasks."""
 
 Reachability = Callable[[np.ndarray], np.ndarray]
 """Maps world points (N, 3) to a boolean array (N,): can the arm place there?"""
@@ -166,20 +164,6 @@ def sample_candidates(
         x, y, z = points[v, u]
         candidates.append(PlacementCandidate((u, v), (float(x), float(y), float(z)), float(weight[index] / total)))
     return sorted(candidates, key=lambda c: -c.probability) if best_first else candidates
-
-
-@dataclass(frozen=True)
-class SamplerSettings:
-    """How `draw_placements` turns a map into candidates (see `sample_candidates`)."""
-
-    count: int = 40
-    """Pixels drawn from the map before the exact reach check."""
-    sharpness: float = 3.0
-    """Sampling weight = heatmap ** sharpness: prefer the clearest spots."""
-    near_scale: float | None = NEAR_SCALE
-    """Metres: weight x exp(-distance to the reference / near_scale), and the directions kept within
-    `OracleConfig.far_gap` of the reference (None: the map alone)."""
-    best_first: bool = True
 
 
 def held_radius(extents: tuple[float, float, float]) -> float:

@@ -5,12 +5,13 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from assistant.language.grammar import Vocabulary
 from assistant.speech.errors import EngineUnavailableError
-from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
-from assistant.speech.recognizer import Recognizer
-from assistant.speech.vosk_engine import MODEL_HINT, VoskRecognizer
+
+if TYPE_CHECKING:  # the engines themselves are imported by `make_recognizer`, when one is built
+    from assistant.language.grammar import Vocabulary
+    from assistant.speech.recognizer import Recognizer
 
 ENGINES = ("auto", "pocketsphinx", "vosk")
 VOSK_MODEL_ENV = "VOSK_MODEL_PATH"
@@ -53,6 +54,9 @@ def make_recognizer(
     `acoustic_model` (or $ASSISTANT_ACOUSTIC_MODEL): an adapted PocketSphinx model, decoded with
     the warp and threshold its card records.
     """
+    from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
+    from assistant.speech.vosk_engine import MODEL_HINT, VoskRecognizer
+
     model = find_vosk_model(vosk_model, environ)
     adapted = find_acoustic_model(acoustic_model, environ)
     if engine == "auto":

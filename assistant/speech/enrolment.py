@@ -23,7 +23,7 @@ from assistant.errors import UsageError
 from assistant.language.grammar import Vocabulary
 from assistant.speech.audio import SAMPLE_RATE, Audio
 from assistant.speech.errors import NoSpeechError
-from assistant.speech.prompts import instruction_sentences
+from assistant.speech.prompts import EnrolmentSettings, instruction_sentences
 
 SETTINGS_FILE = "enrolment.json"
 OFF_TOPIC_PROMPTS = (
@@ -51,16 +51,6 @@ class Prompt:
     subject: str | None = None
     reference: str | None = None
     relation: str | None = None
-
-
-@dataclass(frozen=True)
-class EnrolmentSettings:
-    sentences: int = 200
-    negatives: int = 12
-    seed: int = 0
-
-    def to_json(self) -> dict:
-        return {"sentences": self.sentences, "negatives": self.negatives, "seed": self.seed}
 
 
 @dataclass(frozen=True)

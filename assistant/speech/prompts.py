@@ -8,11 +8,26 @@ with the politeness openings and closings a speaker adds.
 from __future__ import annotations
 
 import random
+from dataclasses import dataclass
 
 from assistant.language.grammar import Vocabulary
 
 OPENINGS = ("", "", "", "please", "robot", "could you", "can you", "would you", "robot please")
 CLOSINGS = ("", "", "", "please", "for me", "for me please")
+
+
+
+@dataclass(frozen=True)
+class EnrolmentSettings:
+    """Which prompts an enrolment asks for: `sentences` instructions and `negatives` off-topic lines, drawn with
+    `seed` (`speech.enrolment.enrol` records them, so a resumed enrolment asks the same ones)."""
+
+    sentences: int = 200
+    negatives: int = 12
+    seed: int = 0
+
+    def to_json(self) -> dict:
+        return {"sentences": self.sentences, "negatives": self.negatives, "seed": self.seed}
 
 
 def instruction_sentences(vocabulary: Vocabulary, count: int, rng: random.Random) -> list[dict]:

@@ -135,8 +135,8 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
 
     def cache(name: str, source: Path, teacher: Path, out: Path, images: int) -> Stage:
         return Stage(name, f"teacher fields of {images} images of {source.name} (implanted features)",
-                     ("cache", "teacher", "--data", str(source), "--checkpoint", str(teacher / "last.pt"),
-                      "--out", str(out), "--pairs-per-image", "1", "--max-images", str(images), "--threads", t))
+                     ("cache", "teacher", "--data", str(source), "--relnet-weights", str(teacher / "last.pt"),
+                      "--out", str(out), "--pairs-per-image", "1", "--limit", str(images), "--threads", t))
 
     def spatial(name: str, summary: str, source: Path, caches: str, out: Path, steps: int,
                 *extra: Arg) -> Stage:
@@ -168,7 +168,7 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
         spatial("spatial_shapes", "carried on to the random-shapes images and teacher", shapes, "shapes",
                 spatial_shapes, s.shapes_spatial_steps, "--init", BestKept(spatial_graded)),
         Stage("export", "weights-only float16 file", ("export", "spatial", "--checkpoint", BestKept(spatial_shapes),
-                                                      "--out", str(exported))),
+                                                      "--out-file", str(exported))),
         *(relnet(name, summary, shapes, out, s.imagenet_relnet_steps, s.imagenet_relnet_warmup, "0.01",
                  "--backbone", backbone, "--pretrained-lr-scale", "0.1", "--channel-shuffle", "0.25")
           for name, summary, out, backbone in (
@@ -177,15 +177,15 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
               ("relnet_no_imagenet", "its control: the same schedule without the ImageNet stream", relnet_scratch,
                "resnet18"))),
         Stage("export_relnet", "the shipped RelNet as a weights-only float16 file",
-              ("export", "relnet", "--checkpoint", str(relnet_imagenet / "last.pt"), "--out", str(exported_relnet))),
+              ("export", "relnet", "--checkpoint", str(relnet_imagenet / "last.pt"), "--out-file", str(exported_relnet))),
         Stage("eval_relnet", "Table I: the RelNets on the test split (unseen objects)",
-              ("eval", "relnet", "--data", str(test), "--checkpoint", *(str(run / "last.pt") for run in
+              ("eval", "relnet", "--data", str(test), "--relnet-weights", *(str(run / "last.pt") for run in
                                                                         (relnet_full, relnet_graded, relnet_shapes,
                                                                          relnet_imagenet, relnet_scratch)),
                "--threads", t, "--quiet")),
         Stage("eval_spatial", "Table II: the result next to the shipped weights",
-              ("eval", "spatial", "--data", str(test), "--checkpoint", f"reproduced={exported}",
-               "--checkpoint", f"shipped={shipped}", "--no-oracle", "--markdown", str(work / "spatial_eval.md"),
+              ("eval", "spatial", "--data", str(test), "--spatial-weights", f"reproduced={exported}",
+               "--spatial-weights", f"shipped={shipped}", "--no-oracle", "--markdown", str(work / "spatial_eval.md"),
                "--threads", t, "--quiet")),
     ]
 

@@ -1,0 +1,124 @@
+"""Options every command spells the same way, and the two tools that keep building the parser cheap.
+
+The vocabulary (one meaning per flag, docs/cli.md):
+
+    --json              stdout carries JSON only, one object per line; an error is {"ok": false, ...}
+    --quiet             nothing on stderr but errors: no progress bars, no notes
+    --seed N            the seed of the command's random draws
+    --scene-seed N      one generated scene (the scene `scene show --scene-seed N` draws)
+    --scenes N          how many generated scenes (tasks, cases) a command goes through
+    --first-scene K     the first of them: scenes K .. K+N-1
+    --limit N           only the first N items of the input (pairs, images, examples)
+    --repeats N         how many times a measurement is repeated
+    --out DIR           the folder a command writes into; --out-file FILE, --figure FILE for one file
+    --spatial-weights   a Spatial-RelNet weights file; --relnet-weights a RelNet one (default: shipped)
+
+`lazy_choices` gives an option its choices when they are first needed, so that a module holding
+them (and torch, OpenCV or PyBullet beside them) is imported only by the command that uses it,
+not by `assistant --help`. `renamed` keeps an old flag name working, hidden, with a note.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+
+def add_output_options(parser: argparse.ArgumentParser, json_help: str = "print the result as JSON",
+                       quiet: bool = True) -> None:
+    """`--json` (and `--quiet`, unless the command's prompts are its work) with their one meaning."""
+    parser.add_argument("--json", action="store_true",
+                        help=f"{json_help}; an error is a JSON object too ({{\"ok\": false, \"message\", \"exit_code\"}})")
+    if quiet:
+        parser.add_argument("--quiet", action="store_true",
+                            help="nothing on stderr but errors (no progress bars, no notes)")
+
+
+def add_robot_option(parser: argparse.ArgumentParser, help: str = "robot profile") -> argparse.Action:
+    """`--robot NAME`: one of the profiles in robots/ (default the package's default robot)."""
+    from assistant.motion.profile_files import DEFAULT_ROBOT, PROFILES
+
+    return parser.add_argument("--robot", default=DEFAULT_ROBOT, choices=sorted(PROFILES),
+                               help=f"{help} (default {DEFAULT_ROBOT})")
+
+
+def add_heatmaps_option(parser: argparse.ArgumentParser, default: str = "auto", help: str = "placement maps"
+                        ) -> argparse.Action:
+    """`--heatmaps KIND`: which placement maps (`assistant.pipeline.run.HEATMAP_CHOICES`)."""
+    return lazy_choices(parser.add_argument("--heatmaps", default=default, help=f"{help} (default {default})"),
+                        "assistant.pipeline.run", "HEATMAP_CHOICES")
+
+
+def add_first_scene_option(parser: argparse.ArgumentParser, default: int) -> argparse.Action:
+    """`--first-scene K`: the command's tasks are K .. K+N-1 for `--scenes N` (`--first-seed`, the old name, still
+    works)."""
+    action = parser.add_argument("--first-scene", type=int, default=default, metavar="K",
+                                 help=f"the first task: tasks K .. K+N-1 for --scenes N (default {default})")
+    renamed(parser, "--first-seed", action)
+    return action
+
+
+class LazyChoices(Sequence):
+    """The values an option accepts, read from `module.attribute` on first use (membership, listing)."""
+
+    def __init__(self, module: str, attribute: str, convert: Callable[[Any], Sequence[str]] = tuple) -> None:
+        self._where = (module, attribute)
+        self._convert = convert
+        self._values: Sequence[str] | None = None
+
+    def _load(self) -> Sequence[str]:
+        if self._values is None:
+            module, attribute = self._where
+            self._values = tuple(self._convert(getattr(importlib.import_module(module), attribute)))
+        return self._values
+
+    def __getitem__(self, index):  # type: ignore[override]
+        return self._load()[index]
+
+    def __len__(self) -> int:
+        return len(self._load())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._load())
+
+    def __contains__(self, value: object) -> bool:
+        return value in self._load()
+
+
+def lazy_choices(action: argparse.Action, module: str, attribute: str,
+                 convert: Callable[[Any], Sequence[str]] = tuple) -> argparse.Action:
+    """Give an added option the choices `module.attribute` (an enum's values: `convert=enum_values`).
+
+    Set after `add_argument`, which would otherwise list the choices (and so import the module)
+    while the parser is built; the help and the parsing still list and check them.
+    """
+    action.choices = LazyChoices(module, attribute, convert)
+    return action
+
+
+def enum_values(enum: Any) -> list[str]:
+    return [member.value for member in enum]
+
+
+class _Renamed(argparse.Action):
+    """An old flag name: stores into the new option's destination and says the new name."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", append: bool = False, **kwargs: Any) -> None:
+        self.new, self.append = new, append
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"assistant: note: {option_string} is now {self.new}; the old name will go", file=sys.stderr)
+        if self.append:  # a repeatable option: each use adds one value
+            values = [*(getattr(namespace, self.dest, None) or []), values]
+        setattr(namespace, self.dest, values)
+
+
+def renamed(parser: argparse.ArgumentParser | argparse._ActionsContainer, old: str, new: argparse.Action) -> None:
+    """Accept `old` (hidden from --help) as a deprecated spelling of the already added option `new`."""
+    parser.add_argument(old, dest=new.dest, action=_Renamed, new=new.option_strings[0], type=new.type,
+                        nargs=new.nargs, metavar=new.metavar, append=isinstance(new, argparse._AppendAction),
+                        default=argparse.SUPPRESS, help=argparse.SUPPRESS)
