@@ -37,6 +37,7 @@ from assistant.motion.robot import Robot
 from assistant.perception.boxes import Box, boxes_from_segmentation
 from assistant.perception.scene_model import CannotSeeError, PerceivedScene
 from assistant.pipeline.images import TrialImages, write_trial_images
+from assistant.pipeline.referring import resolve_slots
 from assistant.pipeline.scene_knowledge import scene_model
 from assistant.pipeline.trial import Trial
 from assistant.placement.heatmaps import HeatmapProvider, OracleHeatmaps, UniformHeatmaps
@@ -98,6 +99,11 @@ class RunRequest:
     scene_knowledge: str = "perceived"
     """Where the decisions' scene model comes from: the camera ("perceived") or the simulator's exact
     geometry ("oracle", an upper bound); see `assistant.pipeline.scene_knowledge`."""
+    reference_id: str | None = None
+    """The scene object the reference means, when a question already settled it; None: resolved from the
+    camera (`assistant.pipeline.referring`), and words that fit several objects or none stop the run."""
+    subject_id: str | None = None
+    """The same for a subject picked from the table."""
 
 
 def default_scene() -> SceneSpec:
@@ -267,14 +273,16 @@ def subject_plan(instruction: Instruction, workspace: Workspace) -> str:
     "hand_over" (it is handed to the robot); a SceneMismatchError saying why none fits."""
     on_table = workspace.on_table()
     robot = workspace.robot
-    if instruction.reference not in on_table:
+    kinds = {workspace.world.objects[name].otype.name for name in on_table}  # "mug" for "mug_1" and "mug_2"
+    if instruction.reference not in kinds:
         raise SceneMismatchError(f"there is no {instruction.reference} on the table; the table has: {', '.join(on_table)}")
     if robot.held is not None:
-        if robot.held.name != instruction.subject:
-            raise SceneMismatchError(f"the robot holds the {robot.held.name}, not the {instruction.subject}; "
-                                     f"say \"place the {robot.held.name} ...\"")
+        held = robot.held.otype.name
+        if held != instruction.subject:
+            raise SceneMismatchError(f"the robot holds the {held}, not the {instruction.subject}; "
+                                     f"say \"place the {held} ...\"")
         return "held"
-    if instruction.subject in on_table:
+    if instruction.subject in kinds:
         return "pick"
     if instruction.subject not in CATALOG or not CATALOG[instruction.subject].graspable:
         graspable = ", ".join(sorted(n for n in CATALOG if CATALOG[n].graspable and n not in on_table))
@@ -330,6 +338,15 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
         truth = world.render(workspace.spec.viewpoint)  # the rater's; the assistant perceives `observation`
         observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
         scene = scene_model(world, observation, request.scene_knowledge, own_segments=(robot.body,))
+        # which mug: object ids from the words and the camera, or a question (exit 8) before the arm moves
+        subject, reference = resolve_slots(instruction, scene, observation, held=robot.held.name if robot.held else None,
+                                           pick=how == "pick", reference_id=request.reference_id,
+                                           subject_id=request.subject_id)
+        before.pop(subject, None)
+        for slot, meant in (("subject", subject), ("reference", reference)):
+            if meant != getattr(instruction, slot):
+                notes.append(f"{instruction.described(slot).phrase()}: {meant}")
+        instruction = replace(instruction, subject=subject, reference=reference)
         scene.require(instruction.reference)  # "I cannot see the box from here" (exit 8), before the arm moves
         reference_box = seen_box(world, observation, instruction.reference, subject)
         grasp = None
@@ -363,7 +380,7 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
     def record(outcome_status: str, rating: Rating | None, chosen: PlacementCandidate | None, tries: int,
                final_position=None) -> Trial:
         return Trial(
-            instruction=instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
+            instruction=request.instruction, robot=profile.name, heatmaps=heatmaps.source, scene=request.scene_label,
             pixel=chosen.pixel if chosen else None, target=chosen.point if chosen else None, attempts=tries,
             stages=log.outcomes, rating=rating, status=outcome_status, transcript=request.transcript,
             final_position=final_position, notes=tuple(notes), sensor=request.sensor.to_json(),
