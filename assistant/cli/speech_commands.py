@@ -53,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     audio.add_argument("--mic", action="store_true", help="listen on the default microphone until you stop speaking")
     _add_engine_arguments(listen)
     listen.add_argument("--timeout", type=float, default=8.0, help="--mic: seconds to wait for speech (default 8)")
+    _add_wake_argument(listen)
     add_output_options(listen, "one JSON object per utterance")
     listen.set_defaults(handler=run_listen)
 
@@ -94,8 +95,20 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr.add_argument("--scene-objects", type=int, metavar="N",
                      help="hear each file in a simulated scene: the subject held, the reference among N objects on "
                      "the table (as `run --wav` and study replays listen); default: every object")
+    asr.add_argument("--hold-out", nargs="+", metavar="FAMILY",
+                     help="leave-one-family-out: decode the voice corpus once (default --recordings "
+                     "recordings/voices, python scripts/make_voice_corpus.py), then for each FAMILY calibrate "
+                     "the rejection thresholds on the other families and report FAMILY; 'each' holds out every "
+                     "family in turn")
+    _add_wake_argument(asr)
     add_output_options(asr, "print the summary as one JSON object")
     asr.set_defaults(handler=run_bench_asr)
+
+
+def _add_wake_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--wake", metavar="WORD",
+                        help="act only on instructions that start with this address (e.g. robot: "
+                        "'robot put the mug in the box'); PocketSphinx only")
 
 
 def _add_engine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -167,7 +180,7 @@ def run_listen(args: argparse.Namespace) -> int:
     from assistant.speech.understanding import understand
 
     vocabulary = load_vocabulary()
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
+    recognizer = _recognizer(args, vocabulary)
     print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
     parser = Parser(vocabulary)
     failures = 0
@@ -242,14 +255,32 @@ def run_train_asr(args: argparse.Namespace) -> int:
 # --- bench asr -------------------------------------------------------------------------------
 
 
+def _recognizer(args: argparse.Namespace, vocabulary, **thresholds):
+    """The engine the flags name; --wake and `thresholds` replace the PocketSphinx settings."""
+    from dataclasses import replace
+
+    from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
+
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
+    changes = {**thresholds, **({"wake": args.wake} if getattr(args, "wake", None) else {})}
+    if not changes:
+        return recognizer
+    if not isinstance(recognizer, PocketSphinxRecognizer):
+        raise UsageError(f"--wake and --hold-out need the pocketsphinx engine, not {recognizer.name} "
+                         "(use --engine pocketsphinx)")
+    return PocketSphinxRecognizer(vocabulary, replace(recognizer.config, **changes))
+
+
 def run_bench_asr(args: argparse.Namespace) -> int:
     from assistant.speech.evaluation import evaluate
-    from assistant.speech.manifest import load_manifest
+    from assistant.speech.manifest import default_recordings_dir, load_manifest
 
     vocabulary = load_vocabulary()
     if args.scene_objects is not None and not 1 <= args.scene_objects < len(vocabulary.objects):
         raise UsageError(f"--scene-objects must be 1..{len(vocabulary.objects) - 1}")
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
+    if args.hold_out:
+        return _bench_hold_out(args, vocabulary, load_manifest(args.recordings or default_recordings_dir() / "voices"))
+    recognizer = _recognizer(args, vocabulary)
     recordings = load_manifest(args.recordings)
     evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects)
     model = acoustic_model_of(recognizer)
@@ -261,4 +292,41 @@ def run_bench_asr(args: argparse.Namespace) -> int:
         width = max(len(k) for k in summary)
         for key, value in summary.items():
             print(f"{key:<{width}}  {value}")
+    return 0
+
+
+def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
+    from assistant.speech.evaluation import evaluate
+    from assistant.speech.holdout import MEASURING, decode_rows, hold_out
+
+    families = sorted({r.family for r in recordings if r.family})
+    wanted = families if args.hold_out == ["each"] else args.hold_out
+    unknown = [f for f in wanted if f not in families]
+    if unknown or len(families) < 2:
+        where = args.recordings or "recordings/voices"
+        raise UsageError(f"--hold-out {' '.join(unknown) or wanted[0]}: {where} has the families "
+                         f"{', '.join(families) or 'none'}; hold out one of them or 'each' "
+                         "(regenerate with: python scripts/make_voice_corpus.py)")
+    recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,
+                             max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
+                             min_runner_up_margin=MEASURING.min_runner_up_margin)
+    parser = Parser(vocabulary)
+    evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects)
+    outcomes = list(evaluation.outcomes)
+    summary = {"engine": recognizer.name, "acoustic_model": None if recognizer.config.acoustic_model is None
+               else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects,
+               "wake": args.wake, "families": families,
+               "results": [hold_out(outcomes, family, parser) for family in wanted],
+               "decodes": decode_rows(outcomes)}
+    if args.json:
+        print_json(summary)
+    else:
+        for result in summary["results"]:
+            f = result["held_out_figures"]
+            print(f"held out {result['held_out']} (calibrated on {', '.join(result['calibrated_on'])}: "
+                  f"{result['thresholds']}): right {f['accepted_right']}/{f['positives']}, wrong "
+                  f"{f['accepted_wrong']}, refused {f['refused']} ({f['refused_ambiguous']} ambiguous), "
+                  f"decoded full {f['full_accuracy_decoded']:.1%}, negatives refused "
+                  f"{f['negatives_refused']}/{f['negatives']}, RTF {f['median_rtf']:.3f}, latency "
+                  f"{f['median_latency_s']:.2f} s (max {f['max_latency_s']:.2f})")
     return 0

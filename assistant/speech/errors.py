@@ -18,6 +18,17 @@ class RejectedSpeechError(NotUnderstoodError):
     """Speech was heard but does not match the grammar well enough to act on: please repeat."""
 
 
+class AmbiguousSpeechError(RejectedSpeechError):
+    """The two best readings differ in an object word: ask which one instead of acting.
+
+    `ambiguity` (assistant.speech.recognizer.Ambiguity) names both objects, for a clarifying question.
+    """
+
+    def __init__(self, message: str, ambiguity) -> None:
+        super().__init__(message)
+        self.ambiguity = ambiguity
+
+
 class DeviceError(AssistantError):
     """A recognizer engine or audio device this machine lacks (exit 6)."""
 

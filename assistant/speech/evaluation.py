@@ -26,6 +26,7 @@ class Outcome:
     recording: Recording
     heard: Heard
     decoded: tuple[str, str, str] | None  # (subject, reference, relation) parsed from the transcript
+    audio_seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,14 @@ class Evaluation:
             groups.setdefault(o.recording.subset or "original", []).append(o)
         return {name: f"{sum(not o.heard.ok for o in group)}/{len(group)}" for name, group in groups.items()}
 
+    def false_accepts(self) -> dict[str, float]:
+        """Negatives acted on, and per hour of negative audio (a microphone left on)."""
+        negatives = self._negatives()
+        hours = sum(o.audio_seconds for o in negatives) / 3600.0
+        accepted = sum(o.heard.ok for o in negatives)
+        return {"negative_audio_seconds": round(hours * 3600.0, 1), "false_accepts": accepted,
+                "false_accepts_per_hour": round(accepted / hours, 2) if hours > 0 else 0.0}
+
     def timing(self) -> dict[str, float]:
         """Median real-time factor and end-of-speech latency (decode + parse) over decoded files."""
         decoded = [o.heard for o in self.outcomes if o.heard.recognition is not None]
@@ -91,6 +100,7 @@ class Evaluation:
             **{f"{k}_accuracy": round(v, 4) for k, v in self.slot_accuracy().items()},
             **{k: round(v, 4) for k, v in self.accepted_rates().items()},
             "negatives_rejected_by_set": self.negatives_rejected_by_set(),
+            **self.false_accepts(),
             **{k: round(v, 4) for k, v in self.timing().items()},
         }
 
@@ -121,7 +131,8 @@ def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser
     objects = sorted(parser.vocabulary.objects)
     for index, recording in enumerate(recordings):
         context = simulated_scene(index, recording, objects, table_size) if table_size else None
-        heard = understand(read_wav(recording.path), recognizer, parser, context)
+        audio = read_wav(recording.path)
+        heard = understand(audio, recognizer, parser, context)
         decoded = None
         if heard.recognition is not None and heard.recognition.transcript:
             try:
@@ -129,5 +140,5 @@ def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser
                 decoded = (i.subject, i.reference, i.relation.value)
             except NotUnderstoodError:
                 pass
-        outcomes.append(Outcome(recording, heard, decoded))
+        outcomes.append(Outcome(recording, heard, decoded, audio.seconds))
     return Evaluation(tuple(outcomes))

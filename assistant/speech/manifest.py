@@ -29,6 +29,8 @@ class Recording:
     snr_db: float | None
     subset: str | None = None
     """The manifest's "set" (e.g. "near_miss": negatives added after the original ones)."""
+    family: str | None = None
+    """The synthesizer family (recordings/voices/: espeak, festival-ked, festival-slt; "human")."""
 
 
 def load_manifest(directory: Path | str | None = None) -> list[Recording]:
@@ -50,7 +52,8 @@ def load_manifest(directory: Path | str | None = None) -> list[Recording]:
                     row["subject"], row["reference"], Relation.parse(row["relation"]), row["text"]
                 )
             rows.append(Recording(directory / row["file"], row.get("text", ""), expected,
-                                  row.get("voice"), row.get("noise"), row.get("snr_db"), row.get("set")))
+                                  row.get("voice"), row.get("noise"), row.get("snr_db"), row.get("set"),
+                                  row.get("family")))
         except (KeyError, ValueError, TypeError) as error:
             raise AudioInputError(f"{path}:{number}: malformed manifest row ({error})") from None
     return rows

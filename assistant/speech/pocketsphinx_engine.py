@@ -9,6 +9,16 @@ clearly worse. The per-frame score margin is mapped to `confidence = 1 / (1 + ex
 and utterances below `min_confidence` are rejected. The default is calibrated on the
 even-indexed negatives of recordings/manifest.jsonl; the odd-indexed half is held out.
 
+Three more checks stand between a decode and an action, each measured on synthesizer families
+it was not tuned on (`assistant bench asr --hold-out FAMILY`, docs/speech.md):
+- *inner pause*: an instruction is said in one breath; when the grammar decode has to place a long
+  stretch of silence or filler between its first and last word, the speech was something else
+  (a reading, a conversation) that only a few grammar words were fitted into;
+- *runner-up reading*: the utterance is decoded again with the heard subject (then the heard
+  reference) left out; when that best other reading scores almost as well, the two readings differ
+  in an object word and the recognizer reports the ambiguity instead of acting on either;
+- an optional *wake phrase* ("robot"): the grammar's optional first word becomes obligatory.
+
 Neither N-best rescoring nor lattice word posteriors replace the phone loop: under a JSGF search
 `nbest()` offers no alternatives, and word posteriors separate negatives worse (the measurements,
 and those of every default below, are in docs/speech.md, "Speech accuracy").
@@ -26,15 +36,42 @@ from pathlib import Path
 import numpy as np
 
 from assistant.language.context import SceneContext
-from assistant.language.errors import GrammarError
+from assistant.language.errors import GrammarError, NotUnderstoodError
 from assistant.language.grammar import Vocabulary, compile_jsgf
+from assistant.language.parser import Parser
 from assistant.speech.audio import SAMPLE_RATE, Audio
-from assistant.speech.recognizer import Recognition
+from assistant.speech.recognizer import Ambiguity, Recognition
 
 GRAMMAR_SEARCH = "instruction"
 PHONE_SEARCH = "phones"
-CONTEXT_SEARCHES_KEPT = 8
-"""Scene grammars kept compiled (a repeated instruction is heard in the same scene again)."""
+CONTEXT_SEARCHES_KEPT = 64
+"""Scene grammars kept compiled (a repeated instruction is heard in the same scene again; the
+runner-up decodes add one grammar per object left out)."""
+FILLER_PREFIXES = ("<", "[", "+")
+"""PocketSphinx's silence and noise words (<sil>, [NOISE], ++...++): no grammar word starts so."""
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """When a decode is refused; one function (`rejection_reason`) applies them at run time and in
+    the held-out calibration, which re-decides recorded decodes under other thresholds."""
+
+    min_confidence: float = 0.80
+    max_inner_pause_seconds: float = 1.2
+    min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
+
+
+def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None,
+                     transcript: str, thresholds: Thresholds) -> str | None:
+    """Why a grammar decode must not be acted on (None: accept)."""
+    if confidence < thresholds.min_confidence:
+        return f"low confidence {confidence:.2f} < {thresholds.min_confidence:.2f} (heard {transcript!r})"
+    if inner_pause is not None and inner_pause > thresholds.max_inner_pause_seconds:
+        return (f"{inner_pause:.1f} s of the speech fit no instruction word (heard {transcript!r}): "
+                "not an instruction, or not for me")
+    if runner_up is not None and runner_up.margin < thresholds.min_runner_up_margin:
+        return runner_up.describe() + f" (heard {transcript!r})"
+    return None
 
 
 @dataclass(frozen=True)
@@ -48,6 +85,10 @@ class PocketSphinxConfig:
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
     warp: float = 0.92
     min_confidence: float = 0.80  # the lowest that rejects every even-indexed (calibration) negative
+    max_inner_pause_seconds: float = 1.2
+    min_runner_up_margin: float = 0.0
+    wake: str | None = None
+    """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
     acoustic_model: Path | None = None
     """A model directory in place of the wheel's en-us one: one that `assistant train asr` adapted
@@ -109,23 +150,41 @@ class PocketSphinxRecognizer:
         if config.acoustic_model is not None:
             common.update(hmm=str(config.acoustic_model))
         # Two decoders, because -lw is per decoder: the grammar decode and the phone loop.
+        self._vocabulary = vocabulary
+        self._parser = Parser(vocabulary)
         self._grammar = Decoder(lw=config.language_weight, **common)
-        self._grammar.add_jsgf_string(GRAMMAR_SEARCH, compile_jsgf(vocabulary))
+        self._grammar.add_jsgf_string(GRAMMAR_SEARCH, self._jsgf(None))
         self._grammar.activate_search(GRAMMAR_SEARCH)
         self._phones = Decoder(lw=config.phone_language_weight, **common)
         self._phones.add_allphone_file(
             PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
         )
         self._phones.activate_search(PHONE_SEARCH)
-        self._vocabulary = vocabulary
         self._context_searches: OrderedDict[str, None] = OrderedDict()
+
+    @property
+    def thresholds(self) -> Thresholds:
+        c = self.config
+        return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin)
+
+    def _jsgf(self, context: SceneContext | None) -> str:
+        """The grammar for `context`; with a wake phrase, its optional first address slot made obligatory."""
+        jsgf = compile_jsgf(self._vocabulary, context)
+        if self.config.wake is None:
+            return jsgf
+        slot = f"public <instruction> = [{self.config.wake}]"
+        if slot not in jsgf:
+            raise GrammarError(
+                f"wake phrase {self.config.wake!r} is not the first optional address slot of "
+                f"grammar/vocabulary.toml ([fillers] before = [[{self.config.wake!r}], ...]); use one that is")
+        return jsgf.replace(slot, f"public <instruction> = {self.config.wake}", 1)
 
     def _activate(self, context: SceneContext | None) -> None:
         """Switch the grammar decoder to the search for `context` (compiled once, the last few kept)."""
         if context is None or context.is_open:
             self._grammar.activate_search(GRAMMAR_SEARCH)
             return
-        jsgf = compile_jsgf(self._vocabulary, context)
+        jsgf = self._jsgf(context)
         name = "scene_" + hashlib.sha1(jsgf.encode()).hexdigest()[:12]
         if name not in self._context_searches:
             self._grammar.add_jsgf_string(name, jsgf)
@@ -149,6 +208,46 @@ class PocketSphinxRecognizer:
             return "", -math.inf
         return hyp.hypstr, math.log(hyp.score)
 
+    def _inner_pause(self) -> float:
+        """Seconds of silence/filler the last grammar decode placed between its first and last word."""
+        segments = [(s.word, s.start_frame, s.end_frame) for s in self._grammar.seg()]
+        words = [i for i, (w, _, _) in enumerate(segments) if not w.startswith(FILLER_PREFIXES)]
+        if not words:
+            return 0.0
+        inner = segments[words[0]:words[-1] + 1]
+        return sum(e - b + 1 for w, b, e in inner if w.startswith(FILLER_PREFIXES)) / 100.0
+
+    def _runner_up(self, pcm: bytes, transcript: str, score: float, frames: int,
+                   context: SceneContext | None) -> Ambiguity | None:
+        """The closest reading that names another subject or reference, decoded with the heard one left out."""
+        try:
+            heard = self._parser.parse(transcript)
+        except NotUnderstoodError:
+            return None
+        every = frozenset(self._vocabulary.objects)
+        base = context or SceneContext()
+        best: Ambiguity | None = None
+        for slot, name in (("subject", heard.subject), ("reference", heard.reference)):
+            allowed = (base.subjects if slot == "subject" else base.references) or every
+            others = frozenset(allowed) - {name}
+            if not others & every:
+                continue
+            narrowed = (SceneContext(others, base.references) if slot == "subject"
+                        else SceneContext(base.subjects, others))
+            self._activate(narrowed)
+            other_text, other_score = self._decode(self._grammar, pcm)
+            if not other_text:
+                continue
+            try:
+                other = self._parser.parse(other_text)
+            except NotUnderstoodError:
+                continue
+            alternative = other.subject if slot == "subject" else other.reference
+            margin = (score - other_score) * 1000.0 / frames
+            if alternative != name and (best is None or margin < best.margin):
+                best = Ambiguity(slot, name, alternative, round(margin, 4))
+        return best
+
     def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
         self._activate(context)
@@ -157,17 +256,19 @@ class PocketSphinxRecognizer:
         frames = max(self._grammar.n_frames(), 1)
         rejection = None
         confidence = 0.0
+        inner_pause = runner_up = None
         if not transcript:
             rejection = "no instruction recognised (silence or noise?)"
         else:
+            inner_pause = self._inner_pause()
             _, phone_score = self._decode(self._phones, pcm)
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
-            if confidence < self.config.min_confidence:
-                rejection = (
-                    f"low confidence {confidence:.2f} < {self.config.min_confidence:.2f} "
-                    f"(heard {transcript!r})"
-                )
+            thresholds = self.thresholds
+            rejection = rejection_reason(confidence, inner_pause, None, transcript, thresholds)
+            if rejection is None and thresholds.min_runner_up_margin > 0:
+                runner_up = self._runner_up(pcm, transcript, grammar_score, frames, context)
+                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds)
         return Recognition(
             transcript=transcript,
             confidence=round(confidence, 4),
@@ -175,4 +276,8 @@ class PocketSphinxRecognizer:
             seconds=time.perf_counter() - start,
             audio_seconds=audio.seconds,
             rejection=rejection,
+            ambiguity=runner_up if rejection is not None and runner_up is not None
+            and runner_up.margin < self.config.min_runner_up_margin else None,
+            inner_pause_seconds=inner_pause,
+            runner_up=runner_up,
         )

@@ -10,6 +10,25 @@ from assistant.speech.audio import Audio
 
 
 @dataclass(frozen=True)
+class Ambiguity:
+    """The two best readings of an utterance differ in one object word: ask, do not act.
+
+    slot: "subject" or "reference"; heard: the canonical object of the best reading; alternative:
+    that of the best reading with `heard` left out of the slot; margin: how much better the best
+    reading scores, per 10 ms frame (natural log; 0: a tie). Only objects the recognizer listened
+    for compete, so in a scene both are objects of that scene.
+    """
+
+    slot: str
+    heard: str
+    alternative: str
+    margin: float
+
+    def describe(self) -> str:
+        return f"ambiguous between {self.heard} and {self.alternative} ({self.slot}, margin {self.margin:.3f})"
+
+
+@dataclass(frozen=True)
 class Recognition:
     """One decoded utterance.
 
@@ -24,6 +43,13 @@ class Recognition:
     seconds: float
     audio_seconds: float
     rejection: str | None = None
+    ambiguity: Ambiguity | None = None
+    """Set when the runner-up reading names another object and scores almost as well (then rejected too)."""
+    runner_up: Ambiguity | None = None
+    """The closest reading naming another object, when it was decoded (its margin may be large)."""
+    inner_pause_seconds: float | None = None
+    """Silence and filler the grammar decode placed between its first and last word: an instruction is
+    said in one breath, a longer stretch is speech the grammar could not explain."""
 
     @property
     def accepted(self) -> bool:

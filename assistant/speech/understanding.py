@@ -10,9 +10,22 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.speech.audio import Audio
-from assistant.speech.errors import NoSpeechError, RejectedSpeechError
-from assistant.speech.recognizer import Recognition, Recognizer
-from assistant.speech.vad import contains_speech
+from assistant.speech.errors import AmbiguousSpeechError, NoSpeechError, RejectedSpeechError
+from assistant.speech.recognizer import Ambiguity, Recognition, Recognizer
+from assistant.speech.vad import contains_speech, speech_seconds
+
+
+@dataclass(frozen=True)
+class UtteranceLimits:
+    """How long an instruction can be: shorter is a cough or a click, longer is not for the robot.
+
+    The longest instruction of the voice corpus (recordings/voices/, slow voices included) is about
+    7 s of speech; a reading, a radio or a conversation goes on for longer and is refused without
+    being decoded at all.
+    """
+
+    min_speech_seconds: float = 0.4
+    max_speech_seconds: float = 9.0
 
 
 @dataclass(frozen=True)
@@ -20,8 +33,9 @@ class Heard:
     """What the assistant made of one utterance.
 
     Exactly one of `instruction` and `error` is set; `error` is the "please repeat" reason.
-    `recognition` is None when no decoding happened (silence). `seconds` is the time from having
-    the whole utterance to the parsed instruction (decode + parse): the end-of-speech latency.
+    `recognition` is None when no decoding happened (silence, or speech too short or too long).
+    `seconds` is the time from having the whole utterance to the parsed instruction (every check,
+    decode and parse): the end-of-speech latency.
     """
 
     recognition: Recognition | None
@@ -33,6 +47,11 @@ class Heard:
     def ok(self) -> bool:
         return self.instruction is not None
 
+    @property
+    def ambiguity(self) -> Ambiguity | None:
+        """The two objects to ask about, when that is why nothing was understood."""
+        return self.error.ambiguity if isinstance(self.error, AmbiguousSpeechError) else None
+
     def instruction_or_raise(self) -> Instruction:
         if self.error is not None:
             raise self.error
@@ -40,7 +59,8 @@ class Heard:
         return self.instruction
 
 
-def understand(audio: Audio, recognizer: Recognizer, parser: Parser, context: SceneContext | None = None) -> Heard:
+def understand(audio: Audio, recognizer: Recognizer, parser: Parser, context: SceneContext | None = None,
+               limits: UtteranceLimits = UtteranceLimits()) -> Heard:
     """Recognize and parse one utterance; not-understood cases come back as `Heard.error`.
 
     `context`: listen only for the objects of the scene (`assistant.language.context`).
@@ -49,7 +69,17 @@ def understand(audio: Audio, recognizer: Recognizer, parser: Parser, context: Sc
     if not contains_speech(audio):
         error = NoSpeechError(f"no speech in {audio.source or 'the audio'} (silence); please repeat")
         return Heard(None, None, error, time.perf_counter() - start)
+    spoken = speech_seconds(audio)
+    if not limits.min_speech_seconds <= spoken <= limits.max_speech_seconds:
+        error = RejectedSpeechError(
+            f"did not understand: {spoken:.1f} s of speech, an instruction takes "
+            f"{limits.min_speech_seconds:g}-{limits.max_speech_seconds:g} s; please repeat")
+        return Heard(None, None, error, time.perf_counter() - start)
     recognition = recognizer.recognize(audio, context)
+    if recognition.ambiguity is not None:
+        error = AmbiguousSpeechError(
+            f"did not understand: {recognition.ambiguity.describe()}; which one?", recognition.ambiguity)
+        return Heard(recognition, None, error, time.perf_counter() - start)
     if not recognition.accepted:
         error = RejectedSpeechError(f"did not understand: {recognition.rejection}; please repeat")
         return Heard(recognition, None, error, time.perf_counter() - start)

@@ -37,6 +37,13 @@ def contains_speech(audio: Audio, config: VadConfig = VadConfig()) -> bool:
     return loud.sum() * config.frame_seconds >= config.min_speech_seconds
 
 
+def speech_seconds(audio: Audio, config: VadConfig = VadConfig()) -> float:
+    """Seconds from the first to the last frame above the threshold (0 when none is)."""
+    frame = int(config.frame_seconds * audio.sample_rate)
+    loud = np.flatnonzero(frame_levels(audio.samples, frame) > config.threshold_dbfs)
+    return 0.0 if len(loud) == 0 else (loud[-1] - loud[0] + 1) * config.frame_seconds
+
+
 class Endpointer:
     """Feed frames as they arrive; `done` turns true once speech started and then stopped."""
 

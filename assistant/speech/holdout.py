@@ -1,0 +1,149 @@
+"""Leave-one-family-out evaluation: calibrate on some synthesizer families, report one never used.
+
+Every check that refuses a decode (confidence against the phone loop, the inner pause, the
+runner-up reading) has a threshold, and a threshold chosen on the voices it is then scored on
+says how well it fits them, not how it does for a stranger. So the corpus (recordings/voices/,
+`scripts/make_voice_corpus.py`) is decoded once with every check measured and none applied; the
+thresholds are then chosen on all families but the held-out one (`calibrate`), and the held-out
+family is scored under them (`decide`, the same `rejection_reason` the recognizer applies).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from functools import lru_cache
+from dataclasses import dataclass
+
+from assistant.language.errors import NotUnderstoodError
+from assistant.language.parser import Parser
+from assistant.speech.evaluation import Evaluation, Outcome
+from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
+
+CONFIDENCES = tuple(round(0.6 + 0.01 * i, 2) for i in range(40))
+INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
+RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
+MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=math.inf, min_runner_up_margin=1e-9)
+"""Decode with every check measured and none refusing that any threshold of the grid would accept (the
+runner-up decodes are skipped below the lowest confidence of the grid; a margin of 0 would skip them all)."""
+MAX_WRONG = 0.01  # accepted-and-wrong share of the calibration positives allowed
+MIN_NEGATIVES_REFUSED = 1.0  # share of the calibration negatives that must be refused
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the assistant does with one recording under some thresholds."""
+
+    accepted: bool
+    right: bool  # accepted and the instruction is the expected one
+    ambiguous: bool  # refused because the runner-up reading names another object
+
+
+@lru_cache(maxsize=4096)
+def _parsed(parser: Parser, transcript: str) -> tuple[str, str, object] | None:
+    try:
+        i = parser.parse(transcript)
+    except NotUnderstoodError:
+        return None
+    return i.subject, i.reference, i.relation
+
+
+def decide(outcome: Outcome, thresholds: Thresholds, parser: Parser) -> Decision:
+    """Re-decide a recorded (measuring) decode under `thresholds`."""
+    r = outcome.heard.recognition
+    if r is None or not r.transcript:
+        return Decision(False, False, False)
+    reason = rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds)
+    if reason is not None:
+        ambiguous = (r.runner_up is not None and r.runner_up.margin < thresholds.min_runner_up_margin
+                     and rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, None, r.transcript,
+                                          thresholds) is None)
+        return Decision(False, False, ambiguous)
+    parsed = _parsed(parser, r.transcript)
+    if parsed is None:
+        return Decision(False, False, False)
+    e = outcome.recording.expected
+    right = e is not None and parsed == (e.subject, e.reference, e.relation)
+    return Decision(True, right, False)
+
+
+def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> dict[str, object]:
+    """Accepted-and-right, accepted-and-wrong, refused (of them: ambiguous), negatives refused."""
+    positives = [o for o in outcomes if o.recording.expected is not None]
+    negatives = [o for o in outcomes if o.recording.expected is None]
+    p = [decide(o, thresholds, parser) for o in positives]
+    n = [decide(o, thresholds, parser) for o in negatives]
+    accepted_right = sum(d.right for d in p)
+    accepted_wrong = sum(d.accepted and not d.right for d in p)
+    return {
+        "positives": len(positives),
+        "accepted_right": accepted_right,
+        "accepted_wrong": accepted_wrong,
+        "refused": len(p) - accepted_right - accepted_wrong,
+        "refused_ambiguous": sum(d.ambiguous for d in p),
+        "accepted_right_rate": round(accepted_right / max(len(p), 1), 4),
+        "accepted_wrong_rate": round(accepted_wrong / max(len(p), 1), 4),
+        "negatives": len(negatives),
+        "negatives_refused": sum(not d.accepted for d in n),
+        "negatives_refused_rate": round(sum(not d.accepted for d in n) / max(len(n), 1), 4),
+        "negatives_accepted": [o.recording.text for o, d in zip(negatives, n) if d.accepted],
+    }
+
+
+def calibrate(outcomes: list[Outcome], parser: Parser) -> Thresholds:
+    """The thresholds that accept the most calibration instructions rightly while refusing every
+    calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
+    stricter thresholds). With no such thresholds: the strictest of the grid."""
+    best_key, best = None, Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], RUNNER_UP_MARGINS[-1])
+    for c, pause, margin in itertools.product(CONFIDENCES, INNER_PAUSES, RUNNER_UP_MARGINS):
+        t = Thresholds(c, pause, margin)
+        f = figures(outcomes, t, parser)
+        if f["accepted_wrong_rate"] > MAX_WRONG or f["negatives_refused_rate"] < MIN_NEGATIVES_REFUSED:
+            continue
+        key = (f["accepted_right"], -f["accepted_wrong"], c, -pause, margin)
+        if best_key is None or key > best_key:
+            best_key, best = key, t
+    return best
+
+
+def timing(outcomes: list[Outcome]) -> dict[str, float]:
+    """RTF and end-of-speech-to-decision latency, every check (runner-up decodes included) run."""
+    return {k: round(v, 4) for k, v in Evaluation(tuple(outcomes)).timing().items()}
+
+
+def decoded_accuracy(outcomes: list[Outcome]) -> float:
+    """Full-instruction accuracy of the decodes (before any refusal), over the positives."""
+    return round(Evaluation(tuple(outcomes)).slot_accuracy()["full"], 4)
+
+
+def decode_rows(outcomes: list[Outcome]) -> list[dict[str, object]]:
+    """One row per file: what was decoded and measured (to re-decide without decoding again)."""
+    rows = []
+    for o in outcomes:
+        r = o.heard.recognition
+        rows.append({"file": o.recording.path.name, "family": o.recording.family, "text": o.recording.text,
+                     "transcript": r.transcript if r else None, "confidence": r.confidence if r else None,
+                     "inner_pause_seconds": r.inner_pause_seconds if r else None,
+                     "runner_up": None if r is None or r.runner_up is None else vars(r.runner_up),
+                     "refused_before_decoding": None if r else str(o.heard.error),
+                     "seconds": round(o.heard.seconds, 4), "audio_seconds": round(o.audio_seconds, 3)})
+    return rows
+
+
+def hold_out(outcomes: list[Outcome], family: str, parser: Parser) -> dict[str, object]:
+    """Calibrate on every family but `family`; score `family` (held out) and, marked, the others."""
+    held = [o for o in outcomes if o.recording.family == family]
+    rest = [o for o in outcomes if o.recording.family != family]
+    thresholds = calibrate(rest, parser)
+    return {
+        "held_out": family,
+        "calibrated_on": sorted({o.recording.family or "?" for o in rest}),
+        "thresholds": {"min_confidence": thresholds.min_confidence,
+                       "max_inner_pause_seconds": None if math.isinf(thresholds.max_inner_pause_seconds)
+                       else thresholds.max_inner_pause_seconds,
+                       "min_runner_up_margin": thresholds.min_runner_up_margin},
+        "held_out_figures": {"files": len(held), "full_accuracy_decoded": decoded_accuracy(held),
+                             **figures(held, thresholds, parser), **timing(held)},
+        "in_family_figures": {"files": len(rest), **figures(rest, thresholds, parser)},
+    }
+
