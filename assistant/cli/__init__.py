@@ -19,13 +19,14 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from assistant import __version__
-from assistant.cli import (dataset_commands, model_commands, perception_commands, reproduce_commands, run_commands,
-                          scene_commands, spatial_commands, speech_commands, study_commands)
+from assistant.cli import (dataset_commands, model_commands, perception_commands, referring_commands,
+                          reproduce_commands, run_commands, scene_commands, spatial_commands, speech_commands,
+                          study_commands)
 from assistant.cli.output import error_json, print_json
 from assistant.errors import AssistantError, UsageError
 
 COMMAND_MODULES = (run_commands, scene_commands, dataset_commands, model_commands, spatial_commands, speech_commands,
-                   study_commands, reproduce_commands, perception_commands)
+                   study_commands, reproduce_commands, perception_commands, referring_commands)
 
 
 class CommandLineError(UsageError):

@@ -22,7 +22,7 @@ The rules, in the order they are applied to the objects of the named type:
   directions within the oracle's `near_gap`; of several, the nearest to its landmark (by
   `PLACE_MARGIN`), as a person means the mug nearest the plate.
 * size ("the big box", "the smaller bowl"): the largest (smallest) of those left, by volume
-  (footprint area times height), if it is at least `SIZE_RATIO` times the next.
+  (seen footprint area times height), if it is at least `SIZE_RATIO` times the next.
 * place ("the mug on the left", "the leftmost mug", "the front one", "the middle one"): the
   extreme of those left along the viewer's axis, at least `PLACE_MARGIN` ahead of the next.
 
@@ -99,7 +99,8 @@ class ObjectFacts:
     colors: dict[str, float]
     """Basic colour term -> distance from the object's colour, nearest first."""
     volume: float
-    """Footprint area times height (m^3): for comparing sizes, not a measurement."""
+    """Seen footprint area times height (m^3): for comparing sizes, not a measurement (the conservative
+    footprint adds a margin and a shadow of about the same width to every object, which evens out sizes)."""
     right: float
     """Centre along the viewer's right (m)."""
     forward: float
@@ -199,7 +200,7 @@ def scene_facts(scene: PerceivedScene, image: Observation, exclude: Collection[s
         centre = polygon_centroid(obj.footprint)
         pixels = rgb[obj.pixels] if len(obj.pixels) else rgb[:1] * 0
         facts[name] = ObjectFacts(name, obj.type_name, color_distances(pixels),
-                                  float(polygon_area(obj.footprint) * max(obj.height, 1e-3)),
+                                  float(polygon_area(obj.seen_footprint) * max(obj.height, 1e-3)),
                                   float(centre @ viewer.right), float(centre @ viewer.forward))
         interior = None
         if obj.interior is not None and len(obj.interior.opening) >= 3:
