@@ -15,98 +15,40 @@ Determinism: the batch and the augmentation of step t depend only on (seed, t), 
 initialised from `seed`, and a checkpoint stores model, optimizer, scheduler, step and all RNG
 states, so `resume=True` continues exactly as an uninterrupted run would (same thread count).
 
-Checkpoints (format in `assistant.models.checkpoint`) go to `out/step_NNNNNN.pt` every
-`checkpoint_every` steps and at the end, `out/last.pt` always points at the newest one; only the
-newest `keep` step files are kept. Each checkpoint is evaluated on `val` (when given) and the
-result appended to `out/metrics.jsonl`; `out/train_log.jsonl` holds the loss, learning rate and
-images/s every `log_every` steps.
+The steps, the log, validation and checkpoints are the shared loop's (`assistant.training.loop`,
+which also runs the training data-parallel under `torchrun`). Checkpoints (format in
+`assistant.models.checkpoint`) go to `out/step_NNNNNN.pt` every `checkpoint_every` steps and at
+the end, `out/last.pt` always points at the newest one; only the newest `keep` step files are
+kept. Each checkpoint is evaluated on `val` (when given) and the result appended to
+`out/metrics.jsonl`; `out/train_log.jsonl` holds the loss, learning rate and images/s every
+`log_every` steps. The configuration (`TrainConfig`) and its checks are in
+`assistant.training.configs`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import random
-import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
-from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
 from assistant.models.checkpoint import CHECKPOINT_FORMAT, RELNET_RETRAIN, safe_load
-from assistant.models.device import resolve_device
 from assistant.models.efficientnet_lite import ImageNetWeightsMissing
-from assistant.models.relnet import PRETRAINED_RELNETS, RelNetConfig, build_relnet, load_torchvision_init
-from assistant.models.variants import OPTIMIZERS
+from assistant.models.relnet import PRETRAINED_RELNETS, build_relnet, load_torchvision_init
+from assistant.training.configs import RELNET_RESUME_MUST_MATCH, TrainConfig
+from assistant.training.loop import CheckpointKind, TrainingJob, run_training, seed_everything, training_processes
 from assistant.training.pairs import BalancedSampler, PairDataset
 from assistant.training.relnet_eval import evaluate
-from assistant.training.run_state import rng_state, save_step, start_or_resume
 
+__all__ = ["TrainConfig", "TrainResult", "init_state", "lr_factor", "make_optimizer", "train_relnet"]
 
-@dataclass(frozen=True)
-class TrainConfig:
-    data: str
-    out: str
-    val: str | None = None
-    variant: str = "full"
-    width: int = 128
-    height: int = 96
-    base_width: int = 64
-    steps: int = 20000
-    batch: int = 32
-    lr: float = 1e-3
-    momentum: float = 0.9
-    weight_decay: float = 1e-4
-    warmup: int = 200
-    checkpoint_every: int = 500
-    log_every: int = 25
-    keep: int = 3
-    seed: int = 0
-    threads: int = 2
-    augment: bool = True
-    init: str | None = None
-    none_class: bool = False
-    graded: bool = False
-    """Sigmoid outputs trained to the oracle's clarity per relation (`models/relnet.py`)."""
-    channel_shuffle: float = 0.0
-    """Probability of permuting the RGB channels of a training example (`pairs.py`)."""
-    object_recolour: float = 0.0
-    """Probability of recolouring every segment of a training example on its own (`pairs.py`)."""
-    val_limit: int | None = None
-    max_images: int | None = None
-    """Use only the first N images of `data` (smoke runs and tests)."""
-    backbone: str = "resnet18"
-    """"resnet18" from random weights, or "efficientnet_lite0" from ImageNet (`models/relnet.py`)."""
-    optimizer: str = "sgd"
-    """"sgd" (momentum `momentum`) or "adamw" (decoupled weight decay `weight_decay`)."""
-    pretrained_lr_scale: float = 1.0
-    """Learning rate of the ImageNet-initialised parameters as a fraction of `lr` (new layers get `lr`)."""
-    device: str = "cpu"
-    """`--device auto|cpu|cuda` (`models/device.py`); not part of the run's identity, so a resume may move."""
-
-    def __post_init__(self) -> None:
-        if self.optimizer not in OPTIMIZERS:
-            raise UsageError(f"unknown optimizer {self.optimizer!r}: choose one of {', '.join(OPTIMIZERS)}")
-        if not 0 < self.pretrained_lr_scale <= 10:
-            raise UsageError(f"pretrained learning-rate scale {self.pretrained_lr_scale} must lie in (0, 10]")
-
-    @property
-    def model_config(self) -> RelNetConfig:
-        return RelNetConfig(variant=self.variant, width=self.width, height=self.height, base_width=self.base_width,
-                            none_class=self.none_class, graded=self.graded, backbone=self.backbone)
-
-    def to_json(self) -> dict:
-        return asdict(self)
-
-
-RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_class", "graded", "batch", "seed", "augment",
-                     "channel_shuffle", "object_recolour", "data", "backbone", "optimizer", "pretrained_lr_scale")
+RESUME_MUST_MATCH = RELNET_RESUME_MUST_MATCH
+CHECKPOINTS = CheckpointKind(CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN, RELNET_RESUME_MUST_MATCH)
 
 
 @dataclass
@@ -170,95 +112,52 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
     schedule, which stays tied to `config.steps`: a later `resume=True` run continues it.
     `pairs` / `val_pairs` may be passed in (tests, or to share one preloaded dataset).
     """
-    torch.set_num_threads(max(1, config.threads))
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    model_config = config.model_config
-    if pairs is None:
-        pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images,
-                            segmentation=config.object_recolour > 0)
-    if val_pairs is None and config.val:
-        val_pairs = PairDataset(Dataset(Path(config.val)), model_config)
-    sampler = BalancedSampler(pairs.labels, config.seed, pairs.num_label_classes)
+    with training_processes(config.device, config.threads) as processes:
+        model_config = config.model_config
+        if pairs is None:
+            pairs = PairDataset(Dataset(Path(config.data)), model_config, max_images=config.max_images,
+                                segmentation=config.object_recolour > 0)
+        if val_pairs is None and config.val:
+            val_pairs = PairDataset(Dataset(Path(config.val)), model_config)
+        sampler = BalancedSampler(pairs.labels, config.seed, pairs.num_label_classes)
 
-    random.seed(config.seed)
-    np.random.seed(config.seed)
-    torch.manual_seed(config.seed)
-    model = build_relnet(model_config)
-    if config.init:
-        try:
-            load_torchvision_init(model, init_state(Path(config.init)))
-        except ValueError as error:
-            raise UsageError(f"--init {config.init}: {error}") from None
-    elif isinstance(model, PRETRAINED_RELNETS):
-        try:
-            model.load_imagenet()
-        except ImageNetWeightsMissing as error:
-            raise UsageError(str(error)) from None
-    device = resolve_device(config.device)
-    model.to(device)  # before the optimizer, whose state then lives on the device too
-    optimizer = make_optimizer(model, config)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
-    step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, scheduler,
-                                    CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN)
+        seed_everything(config.seed)
+        model = build_relnet(model_config)
+        if config.init:
+            try:
+                load_torchvision_init(model, init_state(Path(config.init)))
+            except ValueError as error:
+                raise UsageError(f"--init {config.init}: {error}") from None
+        elif isinstance(model, PRETRAINED_RELNETS):
+            try:
+                model.load_imagenet()
+            except ImageNetWeightsMissing as error:
+                raise UsageError(str(error)) from None
+        device = processes.device
+        model.to(device)  # before the optimizer, whose state then lives on the device too
+        optimizer = make_optimizer(model, config)
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.warmup, config.steps))
+        # Six-way / none-class: cross-entropy on the label. Graded: binary cross-entropy of each
+        # relation's sigmoid against its clarity (a soft target in [0, 1]).
+        criterion = nn.BCEWithLogitsLoss() if model_config.graded else nn.CrossEntropyLoss()
 
-    # Six-way / none-class: cross-entropy on the label. Graded: binary cross-entropy of each
-    # relation's sigmoid against its clarity (a soft target in [0, 1]).
-    criterion = nn.BCEWithLogitsLoss() if model_config.graded else nn.CrossEntropyLoss()
-    model.train()
-    log = open(out / "train_log.jsonl", "a")
-    t_start, images, losses, window_t, window_images = time.perf_counter(), 0, [], time.perf_counter(), 0
-    last_loss = float("nan")
-    bar = tqdm(total=config.steps, initial=step, desc=f"train relnet/{config.variant}", unit="step",
-               disable=not progress, dynamic_ncols=True)
-    try:
-        end = config.steps if stop_at is None else min(stop_at, config.steps)
-        while step < end:
-            indices, rng = sampler.indices(step, config.batch)
-            x, y, clarity = pairs.batch_with_clarity(indices, rng if config.augment else None, config.channel_shuffle,
-                                                     config.object_recolour)
+        def batch_loss(net: nn.Module, indices: np.ndarray, rng: np.random.Generator):
+            x, y, clarity = pairs.batch_with_clarity(indices, rng if config.augment else None,
+                                                     config.channel_shuffle, config.object_recolour)
             target = clarity if model_config.graded else y
-            loss = criterion(model(x.to(device)), target.to(device))
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            step += 1
-            images += len(y)
-            window_images += len(y)
-            last_loss = float(loss.detach())
-            losses.append(last_loss)
-            bar.update(1)
-            if step % config.log_every == 0 or step == end:
-                now = time.perf_counter()
-                rate = window_images / max(now - window_t, 1e-9)
-                entry = {"step": step, "loss": float(np.mean(losses)), "lr": scheduler.get_last_lr()[0],
-                         "images_per_second": round(rate, 2), "time": round(now - t_start, 1)}
-                log.write(json.dumps(entry) + "\n")
-                log.flush()
-                bar.set_postfix(loss=f"{entry['loss']:.3f}", img_s=f"{rate:.1f}")
-                losses, window_t, window_images = [], now, 0
-            if step % config.checkpoint_every == 0 or step == end:
-                if val_pairs is not None:
-                    s = evaluate(model, val_pairs, limit=config.val_limit)
-                    metrics.append({"step": step, "split": str(config.val), **s.to_json()})
-                    with open(out / "metrics.jsonl", "a") as f:
-                        f.write(json.dumps(metrics[-1]) + "\n")
-                    bar.write(f"step {step}: val mean accuracy {100 * s.mean:.1f} % "
-                              + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None)
-                              + (f" (no relation {100 * s.none:.0f})" if s.none is not None else ""),
-                              file=sys.stderr)
-                _save(out, step, model, optimizer, scheduler, config, metrics)
-    finally:
-        bar.close()
-        log.close()
-    seconds = time.perf_counter() - t_start
-    return TrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9), last_loss=last_loss,
-                       checkpoint=str(out / "last.pt"), metrics=metrics, class_counts=pairs.class_counts())
+            return criterion(net(x.to(device)), target.to(device)), {}
 
+        def validate(net: nn.Module) -> tuple[dict, str]:
+            s = evaluate(net, val_pairs, limit=config.val_limit)
+            line = (f"val mean accuracy {100 * s.mean:.1f} % "
+                    + " ".join(f"{k} {100 * v:.0f}" for k, v in s.per_relation.items() if v is not None)
+                    + (f" (no relation {100 * s.none:.0f})" if s.none is not None else ""))
+            return {"split": str(config.val), **s.to_json()}, line
 
-def _save(out: Path, step: int, model, optimizer, scheduler, config: TrainConfig, metrics: list[dict]) -> None:
-    save_step(out, step, {"config": config.model_config.to_json(), "model": model.state_dict(), "step": step,
-                          "train": config.to_json(), "optimizer": optimizer.state_dict(),
-                          "scheduler": scheduler.state_dict(), "rng": rng_state(), "metrics": metrics},
-              CHECKPOINT_FORMAT, config.keep)
+        job = TrainingJob(f"relnet/{config.variant}", config, model, optimizer, scheduler, CHECKPOINTS,
+                          draw=lambda step: sampler.indices(step, config.batch), loss=batch_loss,
+                          validate=validate if val_pairs is not None else None)
+        result = run_training(job, processes, resume, progress, stop_at)
+    return TrainResult(step=result.step, seconds=result.seconds, images_per_second=result.images_per_second,
+                       last_loss=result.last_loss, checkpoint=result.checkpoint, metrics=result.metrics,
+                       class_counts=pairs.class_counts())

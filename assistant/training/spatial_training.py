@@ -11,6 +11,9 @@ depend only on (seed, t), as in RelNet's loop), predicts the six maps and takes 
 The teacher is whatever the cache holds: implanted features (the paper's method) or pasted pixels
 (the paste baseline), so all three trainings share this loop and its budget.
 
+The steps, the log, validation and checkpoints are the shared loop's (`assistant.training.loop`,
+which also runs the training data-parallel under `torchrun`); the configuration and its checks
+are `assistant.training.configs.SpatialTrainConfig`.
 Checkpoints (format "assistant-spatial-relnet-checkpoint/1": config, model, step, train, optimizer,
 rng, metrics) go to `out/step_NNNNNN.pt` every `checkpoint_every` steps and at the end, `last.pt`
 is the newest, `resume=True` continues exactly. With a validation cache, every checkpoint records
@@ -20,76 +23,27 @@ sampling seed) in `out/metrics.jsonl`; the loss every `log_every` steps goes to 
 
 from __future__ import annotations
 
-import json
-import random
-import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
-from assistant.models.device import model_device, resolve_device
+from assistant.models.device import model_device
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
 from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN, load_spatial_relnet
+from assistant.training.configs import LOSSES, SPATIAL_RESUME_MUST_MATCH, SpatialTrainConfig
+from assistant.training.loop import CheckpointKind, TrainingJob, run_training, seed_everything, training_processes
 from assistant.training.spatial_examples import SpatialExamples
 from assistant.training.spatial_loss import dense_loss, sampled_loss, sobel_penalty, teacher_targets
-from assistant.training.run_state import rng_state, save_step, start_or_resume
 from assistant.training.teacher_cache import TeacherCache
 
-LOSSES = ("sampled", "dense")
-RESUME_MUST_MATCH = ("data", "cache", "loss", "width", "height", "width_multiplier", "batch", "seed",
-                     "samples_per_map", "sobel_weight", "uniform_mix", "augment", "init")
+__all__ = ["LOSSES", "SpatialTrainConfig", "SpatialTrainResult", "step_loss", "train_spatial", "validate"]
 
-
-@dataclass(frozen=True)
-class SpatialTrainConfig:
-    data: str
-    cache: str
-    out: str
-    val: str | None = None
-    val_cache: str | None = None
-    loss: str = "sampled"
-    width: int = 128
-    height: int = 96
-    width_multiplier: float = 1.0
-    steps: int = 3000
-    batch: int = 16
-    lr: float = 1e-3
-    samples_per_map: int = 20
-    sobel_weight: float = 0.01
-    uniform_mix: float = 0.0
-    checkpoint_every: int = 250
-    log_every: int = 25
-    keep: int = 3
-    seed: int = 0
-    threads: int = 2
-    device: str = "cpu"
-    """`--device auto|cpu|cuda` (`models/device.py`); not part of the run's identity, so a resume may move."""
-    augment: bool = True
-    max_examples: int | None = None
-    val_limit: int | None = 200
-    init: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.loss not in LOSSES:
-            raise UsageError(f"--loss {self.loss}: use one of {', '.join(LOSSES)}")
-        for name in ("steps", "batch", "samples_per_map", "checkpoint_every", "log_every"):
-            if getattr(self, name) <= 0:
-                raise UsageError(f"--{name.replace('_', '-')} must be positive (got {getattr(self, name)})")
-        if not 0.0 <= self.uniform_mix <= 1.0:
-            raise UsageError(f"--uniform-mix {self.uniform_mix}: must lie in [0, 1]")
-
-    @property
-    def model_config(self) -> SpatialRelNetConfig:
-        return SpatialRelNetConfig(width=self.width, height=self.height, width_multiplier=self.width_multiplier)
-
-    def to_json(self) -> dict:
-        return asdict(self)
+RESUME_MUST_MATCH = SPATIAL_RESUME_MUST_MATCH
+CHECKPOINTS = CheckpointKind(SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN, SPATIAL_RESUME_MUST_MATCH)
 
 
 @dataclass
@@ -145,75 +99,41 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
                   examples: SpatialExamples | None = None, val_examples: SpatialExamples | None = None,
                   stop_at: int | None = None) -> SpatialTrainResult:
     """Train (or continue) a Spatial-RelNet from a teacher cache; returns where it got."""
-    torch.set_num_threads(max(1, config.threads))
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    model_config = config.model_config
-    init = _read_init(Path(config.init), model_config) if config.init else None  # refuse a bad file before loading data
-    if examples is None:
-        examples = load_examples(config.data, config.cache, model_config, config.max_examples)
-    if val_examples is None and config.val and config.val_cache:
-        val_examples = load_examples(config.val, config.val_cache, model_config)
+    with training_processes(config.device, config.threads) as processes:
+        model_config = config.model_config
+        init = _read_init(Path(config.init), model_config) if config.init else None  # refuse a bad file first
+        if examples is None:
+            examples = load_examples(config.data, config.cache, model_config, config.max_examples)
+        if val_examples is None and config.val and config.val_cache:
+            val_examples = load_examples(config.val, config.val_cache, model_config)
 
-    random.seed(config.seed)
-    np.random.seed(config.seed)
-    torch.manual_seed(config.seed)
-    model = SpatialRelNet(model_config)
-    if init is not None:
-        model.load_state_dict(init)
-    device = resolve_device(config.device)
-    model.to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    step, metrics = start_or_resume(out, resume, config, RESUME_MUST_MATCH, model, optimizer, None,
-                                    SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIAL_RETRAIN)
+        seed_everything(config.seed)
+        model = SpatialRelNet(model_config)
+        if init is not None:
+            model.load_state_dict(init)
+        device = processes.device
+        model.to(device)
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
 
-    model.train()
-    log = open(out / "train_log.jsonl", "a")
-    t_start, images, window_t, window_images = time.perf_counter(), 0, time.perf_counter(), 0
-    parts: list[dict[str, float]] = []
-    last_loss = float("nan")
-    bar = tqdm(total=config.steps, initial=step, desc=f"train spatial/{config.loss}", unit="step",
-               disable=not progress, dynamic_ncols=True)
-    try:
-        end = config.steps if stop_at is None else min(stop_at, config.steps)
-        while step < end:
+        def draw(step: int) -> tuple[np.ndarray, np.random.Generator]:
             rng = np.random.default_rng([config.seed, step])
-            indices = rng.integers(0, len(examples), size=config.batch)
+            return rng.integers(0, len(examples), size=config.batch), rng
+
+        def batch_loss(net, indices: np.ndarray, rng: np.random.Generator):
             x, fields = examples.batch(indices, rng if config.augment else None)
             generator = torch.Generator(device=device).manual_seed(int(rng.integers(2**62)))
-            loss, part = step_loss(model, x.to(device), fields.to(device), config, generator)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            step += 1
-            images += len(x)
-            window_images += len(x)
-            last_loss = float(loss.detach())
-            parts.append({"loss": last_loss, **part})
-            bar.update(1)
-            if step % config.log_every == 0 or step == end:
-                now = time.perf_counter()
-                rate = window_images / max(now - window_t, 1e-9)
-                entry = {"step": step, **{k: float(np.mean([p[k] for p in parts])) for k in parts[0]},
-                         "images_per_second": round(rate, 2), "time": round(now - t_start, 1)}
-                log.write(json.dumps(entry) + "\n")
-                log.flush()
-                bar.set_postfix(loss=f"{entry['loss']:.4f}", img_s=f"{rate:.1f}")
-                parts, window_t, window_images = [], now, 0
-            if step % config.checkpoint_every == 0 or step == end:
-                if val_examples is not None:
-                    metrics.append({"step": step, **validate(model, val_examples, config, config.val_limit)})
-                    with open(out / "metrics.jsonl", "a") as f:
-                        f.write(json.dumps(metrics[-1]) + "\n")
-                    bar.write(f"step {step}: val dense mse {metrics[-1]['val_dense_mse']:.4f}, "
-                              f"sampled {metrics[-1]['val_sampled_loss']:.4f}", file=sys.stderr)
-                _save(out, step, model, optimizer, config, metrics)
-    finally:
-        bar.close()
-        log.close()
-    seconds = time.perf_counter() - t_start
-    return SpatialTrainResult(step=step, seconds=seconds, images_per_second=images / max(seconds, 1e-9),
-                              last_loss=last_loss, checkpoint=str(out / "last.pt"), examples=len(examples), metrics=metrics)
+            return step_loss(net, x.to(device), fields.to(device), config, generator)
+
+        def validation(net) -> tuple[dict, str]:
+            entry = validate(net, val_examples, config, config.val_limit)
+            return entry, f"val dense mse {entry['val_dense_mse']:.4f}, sampled {entry['val_sampled_loss']:.4f}"
+
+        job = TrainingJob(f"spatial/{config.loss}", config, model, optimizer, None, CHECKPOINTS, draw=draw,
+                          loss=batch_loss, validate=validation if val_examples is not None else None)
+        result = run_training(job, processes, resume, progress, stop_at)
+    return SpatialTrainResult(step=result.step, seconds=result.seconds, images_per_second=result.images_per_second,
+                              last_loss=result.last_loss, checkpoint=result.checkpoint, examples=len(examples),
+                              metrics=result.metrics)
 
 
 def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch.Tensor]:
@@ -226,9 +146,3 @@ def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch
         raise UsageError(f"--init {path}: a Spatial-RelNet of config {source.config.to_json()}, but this run builds "
                          f"{model_config.to_json()}; start from a network of the same shape or from scratch")
     return source.state_dict()
-
-
-def _save(out: Path, step: int, model, optimizer, config: SpatialTrainConfig, metrics: list[dict]) -> None:
-    save_step(out, step, {"config": config.model_config.to_json(), "model": model.state_dict(), "step": step,
-                          "train": config.to_json(), "optimizer": optimizer.state_dict(), "rng": rng_state(),
-                          "metrics": metrics}, SPATIAL_CHECKPOINT_FORMAT, config.keep)
