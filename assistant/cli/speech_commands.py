@@ -62,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     enrol = subparsers.add_parser("enrol", help="read prompted sentences into the microphone: your own adaptation set",
                                   description="Shows sentences to read aloud and records each one (16 kHz WAV + "
                                   "manifest.jsonl in --out); rerun the same command to resume. Then adapt with: "
-                                  "assistant train asr --recordings OUT --out MODEL")
+                                  "assistant train asr --recordings OUT --out MODEL. The model is speaker-specific: "
+                                  "it is for the person who enrolled, not a default for others")
     enrol.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the takes and manifest.jsonl")
     enrol_defaults = EnrolmentSettings()
     enrol.add_argument("--sentences", type=int, default=enrol_defaults.sentences,
@@ -78,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     adapt = train.add_parser("asr", help="adapt PocketSphinx's acoustic model to recorded voices (MAP, SphinxTrain)",
                              description="Adapt the acoustic model to the speakers of a recordings folder "
                              "(manifest.jsonl: file, text, subject/reference/relation; rows without a relation "
-                             "calibrate the rejection threshold). Needs SphinxTrain and sphinxbase's tools; "
+                             "calibrate the rejection threshold). The model is speaker-specific (its card says so): for the "
+                             "voices recorded, not a default for other speakers. Needs SphinxTrain and sphinxbase's tools; "
                              "without them it says what to install.")
     adapt.add_argument("--recordings", type=Path, required=True, metavar="DIR",
                        help="folder with manifest.jsonl, e.g. recordings/adaptation "

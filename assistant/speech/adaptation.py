@@ -72,6 +72,11 @@ class AcousticModelError(UsageError):
     """A directory given as an adapted acoustic model that is not one (exit 2)."""
 
 
+SPEAKER_SPECIFIC = ("speaker-specific: adapted to the voices of its recordings only; for anyone else the "
+                    "default model does better (adapted on one synthesizer, it refused or misheard most of "
+                    "another's instructions: docs/speech.md)")
+
+
 @dataclass(frozen=True)
 class AdaptedModel:
     """An adapted acoustic model directory and its card: how it was made, how to decode with it."""
@@ -85,6 +90,8 @@ class AdaptedModel:
     calibration_negatives: int
     created: str
     source: str
+    scope: str = SPEAKER_SPECIFIC
+    """Whom the model is for: the voices it was adapted on, no one else (the card says so)."""
 
     def recognizer_config(self, base: PocketSphinxConfig = PocketSphinxConfig()) -> PocketSphinxConfig:
         """Decoder settings for this model: its features' warp and its calibrated threshold."""
@@ -108,7 +115,8 @@ class AdaptedModel:
             if card.get("version") != CARD_VERSION:
                 raise AcousticModelError(
                     f"{path / CARD} is version {card.get('version')!r}, this assistant reads {CARD_VERSION}; {hint}")
-            fields = {k: card[k] for k in cls.__dataclass_fields__ if k != "path"}
+            fields = {k: card[k] for k in cls.__dataclass_fields__ if k not in ("path", "scope")}
+            fields["scope"] = card.get("scope", SPEAKER_SPECIFIC)
         except (json.JSONDecodeError, KeyError, AttributeError) as error:
             raise AcousticModelError(f"{path / CARD} is malformed ({error}); {hint}") from None
         return cls(path=path, **fields)
@@ -235,6 +243,7 @@ def adapt_acoustic_model(
             "speech_seconds": round(seconds, 1), "warp": config.warp,
             "min_confidence": config.min_confidence, "calibration_negatives": 0,
             "created": datetime.date.today().isoformat(), "source": source, "base": str(base),
+            "scope": SPEAKER_SPECIFIC,
         }
         (model / CARD).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
         if negatives:
