@@ -119,3 +119,19 @@ def test_assistant_run_stops_with_the_question_and_moves_nothing(cli, tmp_path):
     assert result.returncode == 8
     assert "Which mug: the red one or the blue one?" in result.stderr and "Nothing was moved" in result.stderr
     assert not (tmp_path / "out" / "after.png").exists()
+
+
+def test_scene_show_numbers_the_candidates_of_an_instruction(cli, tmp_path):
+    """`scene show --text`: the question, and the candidates numbered in its order (the image in docs/referring.md)."""
+    scene = tmp_path / "mugs.json"
+    scene.write_text(json.dumps(THREE_MUGS))
+    result = cli("scene", "show", "--scene", scene, "--text", "put the ball left of the mug", "--figure",
+                 tmp_path / "which.png", "--json")
+    assert result.returncode == 0, result.stderr
+    referring = json.loads(result.stdout)["referring"]
+    assert referring["said"] == "Which mug: the red one, the blue one or the white one?"
+    assert [c["object"] for c in referring["candidates"]] == ["cup_a", "cup_b", "cup_c"]
+    assert (tmp_path / "which.png").stat().st_size > 0
+    chosen = cli("scene", "show", "--scene", scene, "--text", "put the ball left of the white cup", "--figure",
+                 tmp_path / "white.png", "--json")
+    assert json.loads(chosen.stdout)["referring"]["said"] == "the white mug: cup_c"

@@ -30,6 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     renamed(show, "--out", show.add_argument("--figure", type=Path, required=True, metavar="FILE",
                                              help="PNG to write"))
     show.add_argument("--save-scene", type=Path, help="also write the (settled) scene file, to edit by hand")
+    show.add_argument("--text", metavar="TEXT",
+                      help="an instruction, e.g. \"put the ball left of the mug\": draw only the objects its words "
+                      "may mean, numbered in the order the clarification question names them (resolved from the "
+                      "camera, as `assistant run` does), and print the question or the object chosen")
     add_output_options(show, "print what was written as JSON")
     show.set_defaults(handler=_show)
 
@@ -73,18 +77,31 @@ def _spec(args: argparse.Namespace):
 
 
 def _show(args: argparse.Namespace) -> int:
-    from assistant.cli.scene_views import draw_boxes, labelled_view
+    from assistant.cli.scene_views import draw_boxes, labelled_view, resolved_view
     from assistant.outputs import check_output_file, make_parent_folder, write_image
     from assistant.scene.scene_file import save_scene, settled_scene
 
     check_output_file(args.figure, "--figure", (".png",))
     if args.save_scene:
         check_output_file(args.save_scene, "--save-scene")
+    instruction = None
+    if args.text is not None:
+        from assistant.language import Parser, load_vocabulary
+
+        instruction = Parser(load_vocabulary()).parse(args.text)  # before the scene is built: a typo costs nothing
     spec = _spec(args)
+    resolved = None
     with spec.build() as world:
         view = labelled_view(world, spec)
         settled, notes = settled_scene(world, spec)
-    image = draw_boxes(view.observation.rgb, view.boxes)
+        if instruction is not None:
+            resolved = resolved_view(world, view.observation, instruction)
+    if resolved is None:
+        image = draw_boxes(view.observation.rgb, view.boxes)
+    else:
+        image = draw_boxes(view.observation.rgb, {str(i + 1): view.boxes[name] for i, name in
+                                                  enumerate(resolved.candidates) if name in view.boxes},
+                           caption=resolved.said)
     make_parent_folder(args.figure, "--figure")
     write_image(args.figure, image)
     if args.save_scene:
@@ -93,9 +110,16 @@ def _show(args: argparse.Namespace) -> int:
         for note in notes:
             print(f"assistant: note: {note}", file=sys.stderr)
     if args.json:
-        print_json({"figure": str(args.figure), "scene_file": str(args.save_scene) if args.save_scene else None,
-                    "objects": sorted(view.boxes), "notes": notes if args.save_scene else []})
+        report = {"figure": str(args.figure), "scene_file": str(args.save_scene) if args.save_scene else None,
+                  "objects": sorted(view.boxes), "notes": notes if args.save_scene else []}
+        if resolved is not None:
+            report["referring"] = resolved.to_json()
+        print_json(report)
     else:
+        if resolved is not None:
+            print(resolved.said)
+            for i, (name, label) in enumerate(zip(resolved.candidates, resolved.labels)):
+                print(f"  {i + 1}. {label} ({name})")
         print(f"wrote {args.figure} ({', '.join(sorted(view.boxes))})")
     return 0
 
