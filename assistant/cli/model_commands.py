@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from assistant.cli.groups import command_group, export_command, print_export
-from assistant.cli.options import add_output_options, enum_values, lazy_choices, renamed
+from assistant.cli.options import add_output_options, add_required_renamed, enum_values, lazy_choices, renamed
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
 from assistant.models.device import DEVICES, resolve_device
@@ -141,7 +141,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     h.add_argument("--relation", required=True, help="relation id: " + ", ".join(r.value for r in Relation))
     renamed(h, "--checkpoint", h.add_argument("--relnet-weights", type=Path, metavar="FILE",
                                               help="RelNet weights (default: the shipped RelNet)"))
-    renamed(h, "--out", h.add_argument("--figure", type=Path, required=True, metavar="FILE", help="PNG to write"))
+    add_required_renamed(h, "--out", "--figure", type=Path, metavar="FILE", help="PNG to write")
     lazy_choices(h.add_argument("--teacher", default="implant",
                                 help="implant features (default) or paste pixels (the paper's baseline)"),
                  "assistant.training.teacher_cache", "RELNET_TEACHERS")

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -103,6 +102,10 @@ def enum_values(enum: Any) -> list[str]:
     return [member.value for member in enum]
 
 
+RENAMED_NOTES = "_renamed_notes"
+"""Where parsing leaves the notes about old flag names, for `main` to print unless `--quiet`."""
+
+
 class _Renamed(argparse.Action):
     """An old flag name: stores into the new option's destination and says the new name."""
 
@@ -111,10 +114,20 @@ class _Renamed(argparse.Action):
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None) -> None:
-        print(f"assistant: note: {option_string} is now {self.new}; the old name will go", file=sys.stderr)
+        notes = getattr(namespace, RENAMED_NOTES, None) or []
+        setattr(namespace, RENAMED_NOTES, [*notes, f"{option_string} is now {self.new}; the old name will go"])
         if self.append:  # a repeatable option: each use adds one value
             values = [*(getattr(namespace, self.dest, None) or []), values]
         setattr(namespace, self.dest, values)
+
+
+def add_required_renamed(parser: argparse.ArgumentParser, old: str, *flags: str, **kwargs: Any) -> argparse.Action:
+    """A required option that replaces `old`: either spelling satisfies it (argparse would otherwise ask for the
+    new one when the old one is given)."""
+    group = parser.add_mutually_exclusive_group(required=True)
+    action = group.add_argument(*flags, **kwargs)
+    renamed(group, old, action)
+    return action
 
 
 def renamed(parser: argparse.ArgumentParser | argparse._ActionsContainer, old: str, new: argparse.Action) -> None:

@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from assistant.cli.options import add_output_options, renamed
+from assistant.cli.options import add_output_options, add_required_renamed, renamed
 from assistant.cli.output import print_json
 
 
@@ -27,8 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source = show.add_mutually_exclusive_group(required=True)
     add_scene_seed_option(source)
     source.add_argument("--scene", type=Path, help="a scene file (JSON; docs/scene_files.md)")
-    renamed(show, "--out", show.add_argument("--figure", type=Path, required=True, metavar="FILE",
-                                             help="PNG to write"))
+    add_required_renamed(show, "--out", "--figure", type=Path, metavar="FILE", help="PNG to write")
     show.add_argument("--save-scene", type=Path, help="also write the (settled) scene file, to edit by hand")
     show.add_argument("--text", metavar="TEXT",
                       help="an instruction, e.g. \"put the ball left of the mug\": draw only the objects its words "

@@ -15,7 +15,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from assistant.cli.options import add_heatmaps_option, add_output_options, add_robot_option, lazy_choices, renamed
+from assistant.cli.options import (add_heatmaps_option, add_output_options, add_required_renamed, add_robot_option,
+                                   lazy_choices, renamed)
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
@@ -30,8 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     make.add_argument("--trials", type=int, default=20, help="trials per participant (default 20)")
     make.add_argument("--seed", type=int, default=0, help="seed of the drawn scenes and phrasings (default 0)")
     make.add_argument("--gripper-width", type=float, default=0.08, help="metres (default 0.08)")
-    renamed(make, "--out", make.add_argument("--out-file", type=Path, required=True, metavar="FILE",
-                                             help="study file to write (JSON)"))
+    add_required_renamed(make, "--out", "--out-file", type=Path, metavar="FILE", help="study file to write (JSON)")
     add_sensor_arguments(make)  # written into the study file's `sensor`
     add_scene_knowledge_option(make, "perceived")  # written into the study file's `scene_knowledge`
     add_output_options(make, "print what was written as JSON")
