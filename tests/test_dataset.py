@@ -166,13 +166,12 @@ def test_refuses_other_settings_and_foreign_folders(train_set: Path, tmp_path: P
     assert (foreign / "notes.txt").read_text() == "mine"
 
 
-def test_cli_reports_errors_without_traceback(tmp_path: Path):
+def test_cli_reports_errors_without_traceback(tmp_path: Path, cli):
     """`assistant dataset generate` into a folder of another version exits non-zero with one clear line."""
     out = tmp_path / "old"
     out.mkdir()
     (out / "manifest.json").write_text(json.dumps({"format": "assistant-dataset/0"}))
-    result = subprocess.run([sys.executable, "-m", "assistant", "dataset", "generate", "--scenes", "1", "--out", str(out)],
-                            capture_output=True, text=True)
+    result = cli("dataset", "generate", "--scenes", "1", "--out", out)
     assert result.returncode == DatasetError.exit_code
     assert "Traceback" not in result.stderr
     assert "assistant-dataset/0" in result.stderr

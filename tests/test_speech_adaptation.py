@@ -136,9 +136,8 @@ def test_acoustic_model_option_is_refused_for_vosk(tmp_path):
         make_recognizer("vosk", load_vocabulary(), vosk_model=tmp_path, acoustic_model=tmp_path)
 
 
-def test_cli_train_asr_without_a_manifest_says_how_to_make_one(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "assistant", "train", "asr", "--recordings", str(tmp_path),
-                           "--out", str(tmp_path / "model")], capture_output=True, text=True)
+def test_cli_train_asr_without_a_manifest_says_how_to_make_one(tmp_path, cli):
+    done = cli("train", "asr", "--recordings", tmp_path, "--out", tmp_path / "model")
     assert done.returncode != 0 and "Traceback" not in done.stderr
     assert "manifest" in done.stderr
 

@@ -114,7 +114,7 @@ def test_silence_is_asked_again_then_reported(tmp_path, vocabulary, takes):
     assert load_manifest(tmp_path / "b") == []
 
 
-def test_cli_enrol_without_a_microphone_writes_nothing(tmp_path):
+def test_cli_enrol_without_a_microphone_writes_nothing(tmp_path, cli):
     from assistant.speech.errors import MicrophoneUnavailableError
     from assistant.speech.microphone import input_devices
 
@@ -123,8 +123,7 @@ def test_cli_enrol_without_a_microphone_writes_nothing(tmp_path):
             pytest.skip("this machine has a microphone")
     except MicrophoneUnavailableError:
         pass
-    done = subprocess.run([sys.executable, "-m", "assistant", "enrol", "--out", str(tmp_path / "me")],
-                          capture_output=True, text=True)
+    done = cli("enrol", "--out", tmp_path / "me")
     assert done.returncode == 6 and "Traceback" not in done.stderr
     assert "microphone" in done.stderr and not (tmp_path / "me").exists()
 
