@@ -21,6 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "from the camera as `assistant run` resolves them; the arm is not driven. See docs/referring.md.")
     referring.add_argument("--scenes", type=int, default=60, help="number of scenes (default 60)")
     add_first_scene_option(referring, 0)
+    referring.add_argument("--speech", choices=("text", "audio"), default="text",
+                           help="text (default): the instructions as typed; audio: said by espeak-ng and heard by "
+                           "PocketSphinx with the scene's grammar (needs espeak-ng and sox)")
     add_sensor_arguments(referring)
     add_output_options(referring, "print the report as JSON")
     referring.set_defaults(handler=_eval_referring)
@@ -33,14 +36,16 @@ def _eval_referring(args: argparse.Namespace) -> int:
         raise UsageError("--scenes must be at least 1")
     if args.first_scene < 0:
         raise UsageError("--first-scene must be zero or positive")
-    report = evaluate_referring(args.scenes, args.first_scene, sensor_from_args(args), progress=not args.json).to_json()
+    report = evaluate_referring(args.scenes, args.first_scene, sensor_from_args(args), progress=not args.json,
+                                speech=args.speech).to_json()
     if args.json:
         print_json(report)
         return 0
-    print(f"{report['scenes']} scenes ({report['skipped_scenes']} skipped), {report['all']['instructions']} typed "
-          f"instructions, {report['seconds']:.0f} s")
+    print(f"{report['scenes']} scenes ({report['skipped_scenes']} skipped), {report['all']['instructions']} "
+          f"instructions ({report['input']}), {report['seconds']:.0f} s")
     print("| words | instructions | referent accuracy | questions / instruction | wrong moves |\n|---|---|---|---|---|")
     for name, row in {**report["by_category"], **report["by_attribute"]}.items():
-        print(f"| {name} | {row['instructions']} | {row['referent_accuracy']:.3f} | "
+        accuracy = "-" if row["referent_accuracy"] is None else f"{row['referent_accuracy']:.3f}"
+        print(f"| {name} | {row['instructions']} | {accuracy} | "
               f"{row['questions_per_instruction']:.3f} | {row['wrong_moves']} |")
     return 0

@@ -19,7 +19,10 @@ simulator's ground truth (the colour term it was painted in, its true size and p
 
 The target type is the reference ("put the ball left of the red mug", the subject in the
 gripper) or, for a type the gripper can pick, the subject ("put the red mug left of the plate").
-The words are resolved exactly as `assistant run` resolves them, from the camera frame and the
+With `speech="audio"` each instruction is said by espeak-ng and heard by PocketSphinx with the
+scene's grammar first (`Listener`); a recognizer's own question ("the book or the brick?") counts
+as a question, a "please repeat" as not understood (nothing moves either way). The words are
+resolved exactly as `assistant run` resolves them, from the camera frame and the
 perceived scene (`assistant.pipeline.referring.resolve_slots`); the arm is not driven (how well
 it then places is `eval placement`'s measure). A *wrong move* is an object chosen that was not
 meant: any object at all for `ambiguous` and `no_fit`, another instance for `unique`.
@@ -31,6 +34,7 @@ import math
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -95,9 +99,10 @@ class Tally:
         self.instructions += 1
         setattr(self, outcome, getattr(self, outcome) + 1)
 
-    def to_json(self) -> dict:
+    def to_json(self, meant: bool = True) -> dict:
+        """`meant`: the words fit one object, so accuracy means something (else a question is the right outcome)."""
         n = max(self.instructions, 1)
-        return {"instructions": self.instructions, "referent_accuracy": round(self.correct / n, 4),
+        return {"instructions": self.instructions, "referent_accuracy": round(self.correct / n, 4) if meant else None,
                 "questions_per_instruction": round(self.questions / n, 4), "wrong_moves": self.wrong,
                 "wrong_move_rate": round(self.wrong / n, 4), "not_understood": self.not_understood}
 
@@ -105,24 +110,34 @@ class Tally:
 @dataclass
 class ReferringReport:
     scenes: int
+    speech: str = "text"
     seconds: float = 0.0
     skipped: int = 0
     by_category: dict[str, Tally] = field(default_factory=lambda: defaultdict(Tally))
     by_attribute: dict[str, Tally] = field(default_factory=lambda: defaultdict(Tally))
     by_slot: dict[str, Tally] = field(default_factory=lambda: defaultdict(Tally))
     failures: list[dict] = field(default_factory=list)
+    decode_seconds: list[float] = field(default_factory=list)
+    """Per spoken instruction, the end-of-speech latency (checks, decode, parse)."""
 
     def to_json(self) -> dict:
         total = Tally()
         for tally in self.by_category.values():
             for name in ("instructions", "correct", "questions", "wrong", "not_understood"):
                 setattr(total, name, getattr(total, name) + getattr(tally, name))
-        return {"input": "text", "scenes": self.scenes, "skipped_scenes": self.skipped,
-                "seconds": round(self.seconds, 1), "all": total.to_json(),
-                "by_category": {k: v.to_json() for k, v in sorted(self.by_category.items())},
-                "by_attribute": {k: v.to_json() for k, v in sorted(self.by_attribute.items())},
-                "by_slot": {k: v.to_json() for k, v in sorted(self.by_slot.items())},
+        def meant(key: str) -> bool:
+            return key.startswith("unique")
+
+        data = {"input": "typed text" if self.speech == "text" else "synthesized speech (espeak-ng, PocketSphinx)",
+                "scenes": self.scenes, "skipped_scenes": self.skipped,
+                "seconds": round(self.seconds, 1), "all": total.to_json(meant=False),
+                "by_category": {k: v.to_json(meant(k)) for k, v in sorted(self.by_category.items())},
+                "by_attribute": {k: v.to_json(meant(k)) for k, v in sorted(self.by_attribute.items())},
+                "by_slot": {k: v.to_json(meant(k)) for k, v in sorted(self.by_slot.items())},
                 "failures": self.failures[:30]}
+        if self.decode_seconds:
+            data["decode_seconds_median"] = round(float(np.median(self.decode_seconds)), 3)
+        return data
 
 
 def make_case(seed: int, draws: int = 5) -> Case | None:
@@ -239,13 +254,49 @@ def instructions_for(case: Case, world, viewer: ViewerFrame, rng: np.random.Gene
     return out
 
 
+class Listener:
+    """Spoken instructions: espeak-ng says the text (`assistant.study.synthesis`), PocketSphinx hears it with
+    the scene's grammar (the objects on the table and the subject), and the parser reads the transcript."""
+
+    def __init__(self, folder: Path, engine: str = "pocketsphinx") -> None:
+        from assistant.speech.engines import make_recognizer
+        from assistant.study.synthesis import check_tools
+
+        check_tools()
+        self.vocabulary = load_vocabulary()
+        self.recognizer = make_recognizer(engine, self.vocabulary)
+        self.folder = folder
+        self.count = 0
+
+    def hear(self, text: str, parser: Parser, case: Case):
+        """The instruction heard, or the NotUnderstoodError (an AmbiguousSpeechError is the recognizer's question)."""
+        from assistant.language.context import SceneContext
+        from assistant.speech.audio import read_wav
+        from assistant.speech.understanding import understand
+        from assistant.study.replay import DEFAULT_VOICE
+        from assistant.study.synthesis import synthesize
+
+        on_table = sorted({o.name for o in case.spec.objects})
+        subjects = [case.held] if case.held else [n for n, t in CATALOG.items() if t.graspable]
+        self.count += 1
+        wav = synthesize(text, DEFAULT_VOICE, DEFAULT_VOICE.speed, self.folder / f"{self.count:05d}.wav")
+        heard = understand(read_wav(wav), self.recognizer, parser, SceneContext.restricted(subjects, on_table))
+        wav.unlink(missing_ok=True)
+        return heard
+
+
 def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings = SensorSettings(),
-                       progress: bool = False) -> ReferringReport:
-    """Run the cases `first_scene` .. `first_scene + scenes - 1` (see the module docstring)."""
+                       progress: bool = False, speech: str = "text") -> ReferringReport:
+    """Run the cases `first_scene` .. `first_scene + scenes - 1` (see the module docstring); `speech` "audio"
+    says each instruction through espeak-ng and PocketSphinx (`Listener`) instead of typing it."""
+    import tempfile
+
     from tqdm import tqdm
 
     parser = Parser(load_vocabulary())
-    report = ReferringReport(scenes)
+    report = ReferringReport(scenes, speech=speech)
+    folder = tempfile.TemporaryDirectory(prefix="assistant-referring-")
+    listener = Listener(Path(folder.name)) if speech == "audio" else None
     start = time.perf_counter()
     for seed in tqdm(range(first_scene, first_scene + scenes), disable=not progress, desc="scenes"):
         case = make_case(seed)
@@ -264,7 +315,7 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
             viewer = ViewerFrame.from_camera_pose(truth.world_T_camera)
             rng = np.random.default_rng(20_000 + seed)
             for item in instructions_for(case, world, viewer, rng):
-                outcome, got = _judge_one(parser, item, case, scene, observation)
+                outcome, got = _judge_one(parser, item, case, scene, observation, listener, report.decode_seconds)
                 for tally in (report.by_category[item["category"]],
                               report.by_attribute[f"{item['category']}:{item['attribute']}"],
                               report.by_slot[f"{item['category']}:{case.slot}"]):
@@ -272,15 +323,29 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
                 if outcome != "correct" and not (outcome == "questions" and item["meant"] is None):
                     report.failures.append({"seed": seed, **item, "outcome": outcome, "got": got})
     report.seconds = time.perf_counter() - start
+    folder.cleanup()
     return report
 
 
-def _judge_one(parser: Parser, item: dict, case: Case, scene, observation) -> tuple[str, str | None]:
-    """"correct", "questions", "wrong" or "not_understood", and what was chosen (or asked)."""
-    try:
-        instruction = parser.parse(item["text"])
-    except NotUnderstoodError as error:
-        return "not_understood", str(error)
+def _judge_one(parser: Parser, item: dict, case: Case, scene, observation,
+               listener: Listener | None = None, latencies: list[float] | None = None) -> tuple[str, str | None]:
+    """"correct", "questions", "wrong" or "not_understood" (asked to repeat), and what was chosen (or asked)."""
+    if listener is None:
+        try:
+            instruction = parser.parse(item["text"])
+        except NotUnderstoodError as error:
+            return "not_understood", str(error)
+    else:
+        from assistant.speech.errors import AmbiguousSpeechError
+
+        heard = listener.hear(item["text"], parser, case)
+        if latencies is not None:
+            latencies.append(heard.seconds)
+        if isinstance(heard.error, AmbiguousSpeechError):
+            return "questions", str(heard.error)
+        if heard.error is not None:
+            return "not_understood", str(heard.error)
+        instruction = heard.instruction
     try:
         subject, reference = resolve_slots(instruction, scene, observation, held=case.held,
                                            pick=case.slot == "subject")
@@ -289,4 +354,4 @@ def _judge_one(parser: Parser, item: dict, case: Case, scene, observation) -> tu
     chosen = reference if case.slot == "reference" else subject
     if item["meant"] is not None and chosen == item["meant"]:
         return "correct", chosen
-    return "wrong", chosen
+    return "wrong", f"{chosen} (heard {instruction.text!r})" if listener is not None else chosen
