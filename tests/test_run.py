@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -82,15 +80,10 @@ def test_one_place_per_relation_with_the_oracle_heatmaps(relation: Relation, tmp
     assert json.loads((tmp_path / "trial.json").read_text()) == record
 
 
-def _cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "assistant", "run", *args], capture_output=True, text=True,
-                          input=stdin, timeout=300)
-
-
 @pytest.mark.slow
-def test_readme_instruction_works_from_the_command_line(tmp_path: Path):
+def test_readme_instruction_works_from_the_command_line(tmp_path: Path, cli):
     """`assistant run --text "place the mug to the right of the box" --json` succeeds on the default scene."""
-    result = _cli("--text", "place the mug to the right of the box", "--json", "--out", str(tmp_path))
+    result = cli("run", "--text", "place the mug to the right of the box", "--json", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     record = json.loads(result.stdout)
     assert (record["subject"], record["reference"], record["relation"]) == ("mug", "box", "right")
@@ -111,9 +104,9 @@ def test_readme_instruction_works_from_the_command_line(tmp_path: Path):
          "Spatial-RelNet checkpoint none.pt does not exist; train one with: assistant train spatial"),
     ],
 )
-def test_expected_failures_print_one_line_and_exit_non_zero(args, code, message):
+def test_expected_failures_print_one_line_and_exit_non_zero(args, code, message, cli):
     """Not understood, object not in the scene, impossible relation, bad files: one line, a distinct exit code."""
-    result = _cli(*args)
+    result = cli("run", *args)
     assert result.returncode == code, result.stderr
     assert message in result.stderr
     assert "Traceback" not in result.stderr
@@ -122,9 +115,9 @@ def test_expected_failures_print_one_line_and_exit_non_zero(args, code, message)
 
 
 @pytest.mark.slow
-def test_a_person_can_rate_the_placement(tmp_path: Path):
+def test_a_person_can_rate_the_placement(tmp_path: Path, cli):
     """With --rate the person's Likert score and success verdict replace the simulated rater's."""
-    result = _cli("--text", "put the duck into the bowl", "--rate", "--json", stdin="11\n4\nn\n")
+    result = cli("run", "--text", "put the duck into the bowl", "--rate", "--json", stdin="11\n4\nn\n")
     record = json.loads(result.stdout)
     assert record["rating"]["rater"] == "human"
     assert record["likert"] == 4 and record["success"] is False
@@ -133,9 +126,9 @@ def test_a_person_can_rate_the_placement(tmp_path: Path):
 
 
 @pytest.mark.slow
-def test_a_spoken_instruction_from_the_readme_is_carried_out():
+def test_a_spoken_instruction_from_the_readme_is_carried_out(cli):
     """`assistant run --wav recordings/pos_033.wav` hears "bunny on top of the plate" and places it."""
-    result = _cli("--wav", "recordings/pos_033.wav", "--json")
+    result = cli("run", "--wav", "recordings/pos_033.wav", "--json")
     assert result.returncode == 0, result.stderr
     record = json.loads(result.stdout)
     assert (record["subject"], record["relation"], record["reference"]) == ("bunny", "on_top", "plate")
@@ -144,16 +137,14 @@ def test_a_spoken_instruction_from_the_readme_is_carried_out():
 
 
 @pytest.mark.slow
-def test_eval_placement_and_bench_plan_report_json():
+def test_eval_placement_and_bench_plan_report_json(cli):
     """`eval placement` scores seeded tasks per relation; `bench plan` reports IK, planning and text-to-release medians."""
-    result = subprocess.run([sys.executable, "-m", "assistant", "eval", "placement", "--scenes", "2", "--heatmaps",
-                             "oracle", "--json"], capture_output=True, text=True, timeout=300)
+    result = cli("eval", "placement", "--scenes", "2", "--heatmaps", "oracle", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["trials"] == 2 and set(report["per_relation"]) == {"inside", "left"}
     assert [r["seed"] for r in report["results"]] == [0, 1]
-    bench = subprocess.run([sys.executable, "-m", "assistant", "bench", "plan", "--trials", "2", "--tasks", "1", "--json"],
-                           capture_output=True, text=True, timeout=300)
+    bench = cli("bench", "plan", "--repeats", "2", "--scenes", "1", "--json")
     assert bench.returncode == 0, bench.stderr
     numbers = json.loads(bench.stdout)
     assert numbers["trials"] == 2 and numbers["ik_solve_ms_median"] > 0

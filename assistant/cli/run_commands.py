@@ -241,12 +241,13 @@ def _record_failure(args: argparse.Namespace, request, error: AssistantError) ->
               "subject": request.instruction.subject, "reference": request.instruction.reference,
               "relation": request.instruction.relation.value, "robot": request.robot, "heatmaps": request.heatmaps,
               "scene": request.scene_label, "status": "".join(f"_{c.lower()}" if c.isupper() else c for c in name)[1:],
-              "success": False, "likert": None, "error": str(error), "exit_code": error.exit_code}
+              "success": False, "likert": None, "error": str(error), "exit_code": error.exit_code,
+              "ok": False, "message": str(error)}
     if args.out is not None:
         make_folder(args.out, "--out")
         write_text(args.out / "trial.json", json.dumps(record, indent=1) + "\n", "--out")
     if args.json:
-        print_json({**record, "ok": False, "message": str(error)})
+        print_json(record)
         reported(error)
 
 
