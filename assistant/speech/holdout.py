@@ -20,7 +20,7 @@ from assistant.language.parser import Parser
 from assistant.speech.evaluation import Evaluation, Outcome
 from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
 
-CONFIDENCES = tuple(round(0.6 + 0.01 * i, 2) for i in range(40))
+CONFIDENCES = tuple(round(0.7 + 0.01 * i, 2) for i in range(30))
 INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
 RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
 MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=math.inf, min_runner_up_margin=1e-9)
@@ -111,6 +111,15 @@ def timing(outcomes: list[Outcome]) -> dict[str, float]:
     return {k: round(v, 4) for k, v in Evaluation(tuple(outcomes)).timing().items()}
 
 
+def false_accepts(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> dict[str, float]:
+    """Negatives acted on per hour of negative audio (a microphone left on beside a radio)."""
+    negatives = [o for o in outcomes if o.recording.expected is None]
+    hours = sum(o.audio_seconds for o in negatives) / 3600.0
+    accepted = sum(decide(o, thresholds, parser).accepted for o in negatives)
+    return {"negative_audio_seconds": round(hours * 3600.0, 1),
+            "false_accepts_per_hour": round(accepted / hours, 2) if hours > 0 else 0.0}
+
+
 def decoded_accuracy(outcomes: list[Outcome]) -> float:
     """Full-instruction accuracy of the decodes (before any refusal), over the positives."""
     return round(Evaluation(tuple(outcomes)).slot_accuracy()["full"], 4)
@@ -130,10 +139,17 @@ def decode_rows(outcomes: list[Outcome]) -> list[dict[str, object]]:
     return rows
 
 
+def calibration_families(outcomes: list[Outcome]) -> set[str]:
+    """Families with instructions: a set of negatives only (real human speech) is only ever scored."""
+    return {o.recording.family for o in outcomes if o.recording.expected is not None and o.recording.family}
+
+
 def hold_out(outcomes: list[Outcome], family: str, parser: Parser) -> dict[str, object]:
-    """Calibrate on every family but `family`; score `family` (held out) and, marked, the others."""
+    """Calibrate on every family but `family` (and but negatives-only ones); score `family` (held out)
+    and, marked as in-family, the families calibrated on."""
     held = [o for o in outcomes if o.recording.family == family]
-    rest = [o for o in outcomes if o.recording.family != family]
+    rest = [o for o in outcomes if o.recording.family != family
+            and o.recording.family in calibration_families(outcomes)]
     thresholds = calibrate(rest, parser)
     return {
         "held_out": family,
@@ -143,7 +159,8 @@ def hold_out(outcomes: list[Outcome], family: str, parser: Parser) -> dict[str, 
                        else thresholds.max_inner_pause_seconds,
                        "min_runner_up_margin": thresholds.min_runner_up_margin},
         "held_out_figures": {"files": len(held), "full_accuracy_decoded": decoded_accuracy(held),
-                             **figures(held, thresholds, parser), **timing(held)},
+                             **figures(held, thresholds, parser), **false_accepts(held, thresholds, parser),
+                             **timing(held)},
         "in_family_figures": {"files": len(rest), **figures(rest, thresholds, parser)},
     }
 
