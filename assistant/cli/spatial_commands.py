@@ -16,11 +16,12 @@ import argparse
 import time
 from pathlib import Path
 
+from assistant.cli.config_options import add_config_arguments, config_from_args
 from assistant.cli.groups import command_group, export_command, print_export
 from assistant.cli.options import add_output_options, renamed
 from assistant.cli.output import print_json
 from assistant.errors import UsageError
-from assistant.models.device import DEVICES
+from assistant.training.configs import SpatialTrainConfig
 
 
 def _labelled(text: str) -> tuple[str, Path]:
@@ -53,31 +54,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          description="Train Spatial-RelNet with no pixel labels: the loss compares its maps with "
                          "the frozen RelNet's cached verdicts at pixels sampled from the maps (the paper), or at "
                          "every pixel (--loss dense).")
-    t.add_argument("--data", type=Path, required=True, help="training dataset folder")
-    t.add_argument("--cache", type=Path, required=True, help="teacher cache of that dataset (assistant cache teacher)")
-    t.add_argument("--val", type=Path, help="validation dataset folder")
-    t.add_argument("--val-cache", type=Path, help="teacher cache of the validation dataset")
-    t.add_argument("--out", type=Path, required=True, help="checkpoint folder")
-    t.add_argument("--loss", choices=("sampled", "dense"), default="sampled",
-                   help="sampled: 20 pixels per map as in the paper (default); dense: every pixel (ablation)")
-    t.add_argument("--steps", type=int, default=3000, help="optimizer steps (default 3000)")
-    t.add_argument("--batch", type=int, default=16, help="images per step (default 16)")
-    t.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3, the paper's)")
-    t.add_argument("--samples-per-map", type=int, default=20, help="pixels sampled per map (default 20)")
-    t.add_argument("--sobel-weight", type=float, default=0.01, help="weight of the Sobel smoothness term (default 0.01)")
-    t.add_argument("--uniform-mix", type=float, default=0.0, help="share of uniformly drawn samples (default 0)")
-    t.add_argument("--checkpoint-every", type=int, default=250, help="steps between checkpoints (default 250)")
-    t.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    t.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    t.add_argument("--device", choices=DEVICES, default="auto", help="auto (GPU when there is one), cpu or cuda")
-    t.add_argument("--no-augment", action="store_true", help="no flips / colour jitter")
-    t.add_argument("--max-examples", type=int, help="train on the first N cached examples only")
-    t.add_argument("--init", type=Path, help="start from the weights of this Spatial-RelNet (a training checkpoint or "
-                   "an exported file, e.g. the shipped one) instead of random ones; the optimizer starts fresh")
+    add_config_arguments(t, SpatialTrainConfig)
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--stop-at", type=int, help="stop this invocation after step N")
-    t.add_argument("--json", action="store_true", help="print the result as JSON")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(t)
     t.set_defaults(handler=_train)
 
     evaluate = command_group(subparsers, "eval", "evaluate networks and the whole pipeline")
@@ -120,22 +100,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from assistant.training.spatial_training import SpatialTrainConfig, train_spatial
+    from assistant.training.loop import is_main_process
+    from assistant.training.spatial_training import train_spatial
 
-    if (args.val is None) != (args.val_cache is None):
-        raise UsageError("--val and --val-cache go together: give both or neither")
-    config = SpatialTrainConfig(data=str(args.data), cache=str(args.cache), out=str(args.out),
-                                val=str(args.val) if args.val else None,
-                                val_cache=str(args.val_cache) if args.val_cache else None, loss=args.loss,
-                                steps=args.steps, batch=args.batch, lr=args.lr, samples_per_map=args.samples_per_map,
-                                sobel_weight=args.sobel_weight, uniform_mix=args.uniform_mix,
-                                checkpoint_every=args.checkpoint_every, seed=args.seed, threads=args.threads,
-                                device=args.device, augment=not args.no_augment, max_examples=args.max_examples,
-                                init=str(args.init) if args.init else None)
+    config = config_from_args(SpatialTrainConfig, args)
     result = train_spatial(config, resume=args.resume, progress=not args.quiet, stop_at=args.stop_at)
     report = {"checkpoint": result.checkpoint, "step": result.step, "seconds": round(result.seconds, 1),
               "images_per_second": round(result.images_per_second, 2), "last_loss": result.last_loss,
               "examples": result.examples, "val": result.metrics[-1] if result.metrics else None}
+    if not is_main_process():  # under torchrun, the first process reports for all
+        return 0
     if args.json:
         print_json(report)
     else:

@@ -40,6 +40,8 @@ class Option:
     joins: str | None = None
     """`--size WxH` sets this field (the width) and the one named here (the height)."""
     required: bool = False
+    old: str | None = None
+    """An earlier name of the flag, still accepted (hidden, with a note)."""
 
 
 def option(help: str, **kwargs: Any) -> dict[str, Option]:
@@ -72,10 +74,10 @@ DEVICE_HELP = "auto: the GPU when there is one, else the CPU; or cpu / cuda"
 class TrainConfig:
     """A RelNet training run (`assistant.training.relnet_training`)."""
 
-    data: str = field(metadata=option("training dataset folder", path=True, required=True))
-    out: str = field(metadata=option("checkpoint folder", path=True, required=True))
+    data: str = field(metadata=option("training dataset folder", path=True, metavar="DIR", required=True))
+    out: str = field(metadata=option("checkpoint folder", path=True, metavar="DIR", required=True))
     val: str | None = field(default=None, metadata=option("validation dataset folder, evaluated at every checkpoint",
-                                                          path=True))
+                                                          path=True, metavar="DIR"))
     variant: str = field(default="full", metadata=option("Table I variant", choices=tuple(VARIANTS)))
     width: int = field(default=128, metadata=option("network input WxH, multiples of 8", flag="--size",
                                                     metavar="WxH", joins="height"))
@@ -97,7 +99,7 @@ class TrainConfig:
     augment: bool = field(default=True, metadata=option("no flips / colour jitter", flag="--no-augment"))
     init: str | None = field(default=None, metadata=option(
         "start from a torchvision resnet18 state dict (e.g. ImageNet) or a RelNet checkpoint; its fc layer is not "
-        "loaded", path=True))
+        "loaded", path=True, metavar="FILE"))
     none_class: bool = field(default=False, metadata=option(
         "a seventh 'no relation' class, trained on the pairs the oracle gives no relation"))
     graded: bool = field(default=False, metadata=option(
@@ -114,7 +116,7 @@ class TrainConfig:
     val_limit: int | None = field(default=None, metadata=option("evaluate only the first N validation pairs",
                                                                 metavar="N"))
     max_images: int | None = field(default=None, metadata=option("train on the first N images only (smoke runs)",
-                                                                 metavar="N"))
+                                                                 flag="--limit", metavar="N", old="--max-images"))
     """Use only the first N images of `data` (smoke runs and tests)."""
     backbone: str = field(default="resnet18", metadata=option(
         "resnet18: random initialisation (the no-ImageNet ablation); resnet18_lite0: beside it an ImageNet "
@@ -166,12 +168,15 @@ RELNET_RESUME_MUST_MATCH = ("variant", "width", "height", "base_width", "none_cl
 class SpatialTrainConfig:
     """A Spatial-RelNet training run (`assistant.training.spatial_training`)."""
 
-    data: str = field(metadata=option("training dataset folder", path=True, required=True))
+    data: str = field(metadata=option("training dataset folder", path=True, metavar="DIR", required=True))
     cache: str = field(metadata=option("teacher cache of that dataset (assistant cache teacher)", path=True,
+                                       metavar="DIR",
                                        required=True))
-    out: str = field(metadata=option("checkpoint folder", path=True, required=True))
-    val: str | None = field(default=None, metadata=option("validation dataset folder (with --val-cache)", path=True))
-    val_cache: str | None = field(default=None, metadata=option("teacher cache of the validation dataset", path=True))
+    out: str = field(metadata=option("checkpoint folder", path=True, metavar="DIR", required=True))
+    val: str | None = field(default=None, metadata=option("validation dataset folder (with --val-cache)", path=True,
+                                                          metavar="DIR"))
+    val_cache: str | None = field(default=None, metadata=option("teacher cache of the validation dataset", path=True,
+                                                                metavar="DIR"))
     loss: str = field(default="sampled", metadata=option(
         "sampled: pixels sampled per map as in the paper; dense: every pixel (the ablation)", choices=LOSSES))
     width: int = 128
@@ -192,11 +197,11 @@ class SpatialTrainConfig:
     """`models/device.py`; not part of the run's identity, so a resume may move."""
     augment: bool = field(default=True, metadata=option("no flips / colour jitter", flag="--no-augment"))
     max_examples: int | None = field(default=None, metadata=option("train on the first N cached examples only",
-                                                                   metavar="N"))
+                                                                   flag="--limit", metavar="N", old="--max-examples"))
     val_limit: int | None = 200
     init: str | None = field(default=None, metadata=option(
         "start from the weights of this Spatial-RelNet (a training checkpoint or an exported file, e.g. the shipped "
-        "one) instead of random ones; the optimizer starts fresh", path=True))
+        "one) instead of random ones; the optimizer starts fresh", path=True, metavar="FILE"))
 
     def __post_init__(self) -> None:
         _one_of("loss", self.loss, LOSSES)
