@@ -18,6 +18,7 @@ from assistant.pipeline.run import (
     run_instruction,
 )
 from assistant.relation import Relation
+from assistant.scene.catalog import CATALOG
 from assistant.scene.scene_file import parse_scene
 
 PARSER = Parser(load_vocabulary())
@@ -54,9 +55,13 @@ def test_the_listening_context_is_what_held_object_for_accepts():
     context = listening_context(scene)
     assert context.references == {o.name for o in scene.objects}
     assert "mug" in context.subjects and "box" not in context.subjects and "basket" not in context.subjects
-    for subject in context.subjects & set(PARSER.vocabulary.objects):  # each nameable one is accepted
-        reference = sorted(context.references)[0]
-        assert held_object_for(PARSER.parse(f"place the {subject} left of the {reference}"), scene) == subject
+    for subject in context.subjects & set(PARSER.vocabulary.objects):  # each nameable one is handed over or picked
+        reference = sorted(context.references - {subject})[0]
+        instruction = PARSER.parse(f"place the {subject} left of the {reference}")
+        if subject in context.references:
+            assert CATALOG[subject].graspable  # on the table: `run` picks it (`subject_plan`)
+        else:
+            assert held_object_for(instruction, scene) == subject
     holding = parse_scene({"objects": [{"name": "box", "position": [0.5, 0.0]}], "held": "duck"})
     assert listening_context(holding).subjects == {"duck"}
 
@@ -200,3 +205,16 @@ def test_a_run_that_finds_no_place_still_writes_its_record(tmp_path, capsys):
     assert (record["status"], record["success"], record["exit_code"], record["relation"]) == \
         ("no_placement", False, 9, "inside")
     assert json.loads((tmp_path / "trial.json").read_text()) == record
+
+
+@pytest.mark.slow
+def test_run_picks_a_subject_that_stands_on_the_table():
+    """The can stands on the table in the default scene: the arm picks it (grasp felt before the lift), then
+    places it; the trial records the pick's stages before the place's."""
+    trial = run_instruction(RunRequest(PARSER.parse("put the can on top of the plate"), default_scene(), "default",
+                                       heatmaps="oracle"))
+    record = trial.to_json()
+    names = [s["stage"] for s in record["stages"]]
+    assert names.index("grasp_check") < names.index("lift_check") < names.index("approach") < names.index("release")
+    assert record["status"] == "ok" and record["success"], record["stages"]
+

@@ -135,13 +135,13 @@ def listening_context(scene: SceneSpec) -> SceneContext:
     """What an instruction may name in `scene`, by the rules of `held_object_for`.
 
     The reference stands on the table; the subject is the held object, or, when the scene names
-    none, any graspable object that is not on the table.
+    none, any graspable object: one on the table is picked (`subject_plan`), any other handed over.
     """
     on_table = [o.name for o in scene.objects]
     if scene.held is not None:
         subjects = [scene.held]
     else:
-        subjects = [name for name, otype in CATALOG.items() if otype.graspable and name not in on_table]
+        subjects = [name for name, otype in CATALOG.items() if otype.graspable]
     return SceneContext.restricted(subjects, on_table)
 
 
@@ -312,7 +312,26 @@ def run_instruction(request: RunRequest) -> Trial:
         return carry_out(workspace, request)
 
 
-def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvider | None = None) -> Trial:
+@dataclass(frozen=True)
+class View:
+    """One look at the scene: the rendered frame (the rater's), what the sensor gave, and the scene model."""
+
+    truth: Observation
+    observation: Observation
+    scene: PerceivedScene
+
+
+def look(workspace: Workspace, request: RunRequest) -> View:
+    """Render the workspace's camera, sense through the sensor model and build the scene model."""
+    world = workspace.world
+    truth = world.render(workspace.spec.viewpoint)  # the rater's; the assistant perceives `observation`
+    observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
+    scene = scene_model(world, observation, request.scene_knowledge, own_segments=(workspace.robot.body,))
+    return View(truth, observation, scene)
+
+
+def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvider | None = None,
+              view: View | None = None) -> Trial:
     """Carry out one instruction in `workspace` (its world persists) and return its record.
 
     Each stage is timed into the record (`assistant.stages.Stage`): scene, perception, heatmaps,
@@ -322,6 +341,7 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
     candidate tried the place's own stages (`assistant.motion.place`) and, when another one is
     needed, reach again; finally rating and, when other objects were knocked about, disturbance.
     `provider`: the heatmaps to use (a session keeps one loaded), else made from `request.heatmaps`.
+    `view`: a look taken since the scene last changed (a session looks when a step ends), else one now.
     """
     instruction = request.instruction
     world, robot, profile = workspace.world, workspace.robot, workspace.profile
@@ -335,9 +355,8 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
         before = {name: world.pose(name) for name in world.objects if name != subject}
 
     with log.timed(Stage.PERCEPTION):
-        truth = world.render(workspace.spec.viewpoint)  # the rater's; the assistant perceives `observation`
-        observation = sense(truth, request.sensor, request.seed, specular_bodies(world))
-        scene = scene_model(world, observation, request.scene_knowledge, own_segments=(robot.body,))
+        view = view if view is not None else look(workspace, request)
+        truth, observation, scene = view.truth, view.observation, view.scene
         # which mug: object ids from the words and the camera, or a question (exit 8) before the arm moves
         subject, reference = resolve_slots(instruction, scene, observation, held=robot.held.name if robot.held else None,
                                            pick=how == "pick", reference_id=request.reference_id,

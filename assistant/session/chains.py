@@ -1,0 +1,205 @@
+"""Chains of instructions in one session, scored as CALVIN scores its chains.
+
+    report = evaluate_chains(chains=10, length=5, robot="panda", condition="text")
+    report.success_after    # [fraction of chains whose first k instructions all succeeded, k = 1..length]
+    report.average_length   # mean number of instructions done in a row before the first failure
+
+Chain `i` runs in the generated scene of seed `first_seed + i` (the scene `assistant run --seed`
+shows, the subject the generator would hand over left out). Its instructions are drawn, one at
+a time, from what the table holds then: a subject the gripper can take (its class is one a hand
+lifts, its narrow side fits the open fingers), a reference among the others, a relation that
+reference affords (on top: it is a support; inside: a container; the four sides: any). An
+object something was put on or into is not picked again (it carries a load), nor is one taken
+as a reference while it stands on or in another. Each instruction goes through a `Session`: the
+subject is picked from the table, then placed. The chain ends at its first failure.
+
+Conditions: "text" types each instruction; "speech" synthesizes it with espeak-ng and the
+session hears it through the speech recognizer (PocketSphinx with the session's grammar).
+
+Pick success counts the steps that tried a pick (a grasp pose was found and the arm moved) and
+those whose lift check passed; failures are listed by the failing stage's status.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from assistant.language.grammar import load_vocabulary
+from assistant.language.instruction import Instruction
+from assistant.language.parser import Parser
+from assistant.motion.grasp import GraspSettings
+from assistant.motion.profiles import get_profile
+from assistant.pipeline.run import Workspace, make_provider
+from assistant.relation import Relation
+from assistant.scene.catalog import CATALOG
+from assistant.scene.scene_file import SceneSpec
+from assistant.session.session import Session, SessionSettings
+from assistant.session.sources import Utterance
+
+CONDITIONS = ("text", "speech")
+PICK_STAGES = ("grasp_ik", "plan_pregrasp", "pregrasp", "grasp_descend", "close", "grasp_check", "lift", "lift_check")
+
+
+def pickable(name: str, max_width: float, settings: GraspSettings = GraspSettings()) -> bool:
+    """Can the gripper take an object of this class (catalog size: the benchmark's knowledge, not the robot's)?"""
+    otype = CATALOG.get(name)
+    return otype is not None and otype.graspable and min(otype.size[:2]) <= max_width - settings.clearance - 0.004
+
+
+def next_instruction(rng: np.random.Generator, names: list[str], loaded: set[str], resting_on: dict[str, str],
+                     max_width: float) -> Instruction | None:
+    """One instruction for the table `names` (see the module docstring); None when none can be drawn."""
+    subjects = [n for n in names if pickable(n, max_width) and n not in loaded]
+    rng.shuffle(subjects)
+    for subject in subjects:
+        references = [n for n in names if n != subject and n not in resting_on and resting_on.get(subject) != n]
+        if not references:
+            continue
+        reference = references[int(rng.integers(len(references)))]
+        otype = CATALOG[reference]
+        relations = [Relation.LEFT, Relation.RIGHT, Relation.IN_FRONT, Relation.BEHIND]
+        if otype.support:
+            relations.append(Relation.ON_TOP)
+        if otype.container and min(otype.interior_size[:2]) >= max(CATALOG[subject].size[:2]) + 0.01:
+            relations.append(Relation.INSIDE)
+        relation = relations[int(rng.integers(len(relations)))]
+        text = f"put the {subject} {relation.phrase} the {reference}"
+        return Instruction(subject, reference, relation, text)
+    return None
+
+
+@dataclass
+class ChainResult:
+    seed: int
+    steps: list[dict] = field(default_factory=list)
+
+    @property
+    def length(self) -> int:
+        """Instructions done in a row from the start."""
+        done = 0
+        for step in self.steps:
+            if not step.get("success"):
+                break
+            done += 1
+        return done
+
+
+@dataclass(frozen=True)
+class ChainsReport:
+    robot: str
+    condition: str
+    heatmaps: str
+    length: int
+    chains: list[ChainResult]
+    seconds: float
+
+    @property
+    def success_after(self) -> list[float]:
+        return [float(np.mean([c.length >= k for c in self.chains])) for k in range(1, self.length + 1)]
+
+    @property
+    def average_length(self) -> float:
+        return float(np.mean([c.length for c in self.chains]))
+
+    def pick_counts(self) -> tuple[int, int, Counter]:
+        tried = succeeded = 0
+        failures: Counter = Counter()
+        for chain in self.chains:
+            for step in chain.steps:
+                stages = (step.get("trial") or {}).get("stages", [])
+                names = [s["stage"] for s in stages]
+                if "pregrasp" not in names and not any(s["stage"] == "grasp_ik" and s["status"] != "ok"
+                                                       for s in stages):
+                    continue
+                tried += 1
+                failed = next((s for s in stages if s["stage"] in PICK_STAGES and s["status"] != "ok"), None)
+                if failed is None:
+                    succeeded += 1
+                else:
+                    failures[f"{failed['stage']}: {failed['status']}"] += 1
+        return tried, succeeded, failures
+
+    def to_json(self) -> dict:
+        tried, succeeded, failures = self.pick_counts()
+        statuses = Counter(s.get("status") for c in self.chains for s in c.steps if not s.get("success"))
+        return {
+            "robot": self.robot, "condition": self.condition, "heatmaps": self.heatmaps, "chains": len(self.chains),
+            "length": self.length, "success_after": [round(v, 4) for v in self.success_after],
+            "average_length": round(self.average_length, 4),
+            "picks": tried, "pick_success": round(succeeded / tried, 4) if tried else None,
+            "pick_failures": dict(failures), "step_failures": dict(statuses),
+            "seconds": round(self.seconds, 1),
+            "per_chain": [{"seed": c.seed, "length": c.length,
+                           "steps": [{"utterance": s.get("utterance"), "heard": s.get("heard"),
+                                      "status": s.get("status"), "success": bool(s.get("success")),
+                                      "likert": (s.get("trial") or {}).get("likert")} for s in c.steps]}
+                          for c in self.chains],
+        }
+
+
+def evaluate_chains(chains: int, length: int, robot: str = "panda", condition: str = "text", first_seed: int = 0,
+                    heatmaps: str = "auto", progress: bool = False, scene_for=None) -> ChainsReport:
+    """Run `chains` chains of `length` instructions (see the module docstring)."""
+    from assistant.cli.scene_views import scene_from_seed
+
+    scene_for = scene_for or scene_from_seed
+    profile = get_profile(robot)
+    parser = Parser(load_vocabulary())
+    recognizer = None
+    if condition == "speech":
+        from assistant.speech.engines import make_recognizer
+
+        recognizer = make_recognizer("pocketsphinx", parser.vocabulary)
+    results: list[ChainResult] = []
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="assistant-chains-") as scratch:
+        for index in range(chains):
+            seed = first_seed + index
+            spec: SceneSpec = scene_for(seed)
+            result = ChainResult(seed)
+            with Workspace(spec, f"seed {seed}", robot) as workspace:
+                provider, _ = make_provider(heatmaps, workspace.world)  # the oracle reads this world; weights are cached
+                session = Session(workspace, SessionSettings(robot=robot, heatmaps=heatmaps, seed=seed * 100),
+                                  provider, parser, recognizer)
+                rng = np.random.default_rng([seed, 5])
+                loaded: set[str] = set()
+                resting_on: dict[str, str] = {}
+                for _ in range(length):
+                    instruction = next_instruction(rng, workspace.on_table(), loaded, resting_on,
+                                                   profile.gripper_max_width)
+                    if instruction is None:
+                        result.steps.append({"utterance": None, "status": "no_instruction", "success": False})
+                        break
+                    if condition == "speech":
+                        from assistant.session.speaker import synthesize
+
+                        audio = synthesize(instruction.text, Path(scratch) / f"{seed}_{len(result.steps)}.wav")
+                        utterance = Utterance(None, audio, "espeak-ng", time.perf_counter())
+                    else:
+                        utterance = Utterance(instruction.text, None, "typed", time.perf_counter())
+                    record = session.handle(utterance)
+                    record["heard"] = record.get("utterance")
+                    record["utterance"] = instruction.text
+                    understood = record.get("instruction") or {}
+                    if record.get("success") and (understood.get("subject"), understood.get("reference"),
+                                                  understood.get("relation")) != (
+                            instruction.subject, instruction.reference, instruction.relation.value):
+                        record.update(success=False, status="misheard")  # it did something, but not what was asked
+                    result.steps.append(record)
+                    if progress:
+                        print(f"chain {index + 1}/{chains} (seed {seed}) step {len(result.steps)}: {instruction.text}: "
+                              f"{record.get('status')}", flush=True)
+                    if not record.get("success"):
+                        break
+                    resting_on.pop(instruction.subject, None)
+                    if instruction.relation in (Relation.ON_TOP, Relation.INSIDE):
+                        loaded.add(instruction.reference)
+                        resting_on[instruction.subject] = instruction.reference
+            results.append(result)
+    return ChainsReport(profile.name, condition, heatmaps, length, results, time.perf_counter() - started)

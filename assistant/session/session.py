@@ -1,0 +1,303 @@
+"""A session: one world and one loaded model, taking one utterance after another.
+
+    with Workspace(spec, "default", "panda") as workspace:
+        session = Session(workspace, SessionSettings(), provider, Parser(load_vocabulary()))
+        record = session.handle(Utterance("put the can on top of the plate", None, "typed", time.perf_counter()))
+
+Each utterance is one step, and every step is answered (`record["reply"]`):
+
+- an instruction is carried out by the pipeline's per-instruction code (`carry_out`, shared with
+  `assistant run`): a subject standing in the scene is picked first, one in the gripper placed;
+- "undo" puts the object the last instruction moved back where the assistant saw it before (it
+  picks it from where it is now; an object that had been handed over goes back into the hand);
+- "again" carries out the last instruction once more, with a new draw of the place;
+- "stop" / "cancel": nothing moves (a question waiting for yes or no is dropped);
+- with `confirm`, an instruction is first said back ("I will put ...; shall I?") and done on
+  "yes" only; "no" drops it;
+- anything else is answered with what was not understood, and nothing moves.
+
+After each step that moved the arm the assistant looks again (one frame, the perceived scene):
+where it now sees every object is the step's `objects` (the log's account of the table, which
+undo uses); the object in the gripper is "gripper". `response_seconds` is the time from the
+end of the utterance (the typed line, or the end of speech) to the first arm motion.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from assistant.errors import AssistantError
+from assistant.language.context import SceneContext
+from assistant.language.errors import NotUnderstoodError
+from assistant.language.instruction import Instruction
+from assistant.language.parser import Parser
+from assistant.motion.grasp import grasp_target
+from assistant.motion.pick import PickSettings, pick
+from assistant.motion.place import place
+from assistant.pipeline.run import RunRequest, View, Workspace, carry_out, go_home, look
+from assistant.perception.scene_model import PerceivedScene
+from assistant.placement.heatmaps import HeatmapProvider
+from assistant.scene.catalog import CATALOG
+from assistant.scene.sensing import SensorSettings
+from assistant.session.sources import Utterance
+from assistant.speech.recognizer import Recognizer
+from assistant.speech.understanding import understand
+from assistant.stages import StageLog
+
+MOTION_STAGES = ("pregrasp", "approach")
+"""The stages whose start is the arm's first motion of a step."""
+GRIPPER = "gripper"
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    robot: str = "panda"
+    heatmaps: str = "auto"
+    spatial_weights: Path | None = None
+    seed: int = 0
+    """Seed of the first step's draw and sensor noise; step k uses seed + k."""
+    sensor: SensorSettings = SensorSettings()
+    scene_knowledge: str = "perceived"
+    confirm: bool = False
+    """Say what it will do and wait for yes or no before the arm moves."""
+    out: Path | None = None
+    """Per-step images go to out/step_NNN/."""
+
+
+@dataclass(frozen=True)
+class Move:
+    """What an instruction moved, for undo: the object and where its bottom stood (None: it was handed over)."""
+
+    name: str
+    origin: tuple[float, float, float] | None
+
+
+@dataclass
+class SessionState:
+    history: list[Move] = field(default_factory=list)
+    last: Instruction | None = None
+    pending: Instruction | None = None
+    positions: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    """Where the assistant last saw each object (bottom centre, world metres)."""
+
+
+def object_positions(scene: PerceivedScene) -> dict[str, tuple[float, float, float]]:
+    """The perceived bottom centre of every object seen: the middle of its top surface, at its foot."""
+    positions = {}
+    for name, obj in scene.objects.items():
+        outline = obj.top if len(obj.top) >= 3 else obj.seen_footprint
+        x, y = (outline.min(axis=0) + outline.max(axis=0)) / 2
+        positions[name] = (round(float(x), 4), round(float(y), 4), round(float(obj.top_z - obj.height), 4))
+    return positions
+
+
+class Session:
+    """One persistent world and loaded model (see the module docstring)."""
+
+    def __init__(self, workspace: Workspace, settings: SessionSettings, provider: HeatmapProvider, parser: Parser,
+                 recognizer: Recognizer | None = None, reply: Callable[[str], None] | None = None) -> None:
+        self.workspace = workspace
+        self.settings = settings
+        self.provider = provider
+        self.parser = parser
+        self.recognizer = recognizer
+        self.reply = reply or (lambda text: None)
+        self.state = SessionState()
+        self.step = 0
+        self.view: View | None = None
+        """The last look, taken when the scene last changed (the next instruction starts from it)."""
+        self.state.positions = object_positions(self._look(settings.seed).scene)
+
+    # -- looking -------------------------------------------------------------------------------
+    def _look(self, seed: int) -> View:
+        request = RunRequest(None, self.workspace.spec, self.workspace.label, seed=seed,  # type: ignore[arg-type]
+                             sensor=self.settings.sensor, scene_knowledge=self.settings.scene_knowledge)
+        self.view = look(self.workspace, request)
+        return self.view
+
+    def table(self) -> dict[str, list[float] | str]:
+        """The log's account of the table: each object's perceived position, "gripper" for the held one."""
+        held = self.workspace.robot.held
+        objects: dict[str, list[float] | str] = {name: list(xyz) for name, xyz in sorted(self.state.positions.items())}
+        if held is not None:
+            objects[held.name] = GRIPPER
+        return objects
+
+    def _relook(self) -> None:
+        scene = self._look(self.settings.seed + self.step).scene
+        held = self.workspace.robot.held
+        self.state.positions = {name: xyz for name, xyz in object_positions(scene).items()
+                                if held is None or name != held.name}
+
+    # -- one step --------------------------------------------------------------------------------
+    def handle(self, utterance: Utterance) -> dict:
+        """Answer one utterance; returns the step's record (its `reply` has been said)."""
+        self.step += 1
+        started = time.perf_counter()
+        record: dict = {"step": self.step, "where": utterance.where, "utterance": utterance.text}
+        text, heard_error = utterance.text, None
+        if utterance.audio is not None:
+            text, heard_error = self._hear(utterance)
+            record["utterance"] = text
+        control = self.parser.control(text) if text else None
+        if control is not None:
+            record.update(self._control(control, utterance))
+        elif heard_error is not None:
+            record.update(kind="not_understood", status="not_understood", moved=False,
+                          reply=f"Sorry, I did not understand: {heard_error} Please say it again.")
+            self.state.pending = None
+        else:
+            try:
+                instruction = self.parser.parse(text)
+            except NotUnderstoodError as error:
+                record.update(kind="not_understood", status="not_understood", moved=False,
+                              reply=f"Sorry, I did not understand: {error}. Please say it again.")
+                self.state.pending = None
+            else:
+                if self.settings.confirm:
+                    self.state.pending = instruction
+                    record.update(kind="question", status="waiting", moved=False, instruction=instruction.to_json(),
+                                  reply=f"I will {_say(instruction)}. Shall I? Say yes or no.")
+                else:
+                    record.update(self._instruct(instruction, utterance))
+        if record.get("moved"):
+            self._relook()
+        record["objects"] = self.table()
+        record["held"] = self.workspace.robot.held.name if self.workspace.robot.held is not None else None
+        record["seconds"] = round(time.perf_counter() - started, 3)
+        self.reply(record["reply"])
+        return record
+
+    def _hear(self, utterance: Utterance) -> tuple[str | None, str | None]:
+        if self.recognizer is None:
+            return None, "no speech recognizer is loaded"
+        subjects = [n for n, t in CATALOG.items() if t.graspable]
+        context = SceneContext(frozenset(subjects), frozenset(self.workspace.on_table()), controls=True)
+        heard = understand(utterance.audio, self.recognizer, self.parser, context)
+        transcript = heard.recognition.transcript if heard.recognition is not None else None
+        if heard.ok or (transcript and self.parser.control(transcript)):
+            return transcript, None
+        return transcript, str(heard.error)
+
+    def _control(self, control: str, utterance: Utterance) -> dict:
+        pending, self.state.pending = self.state.pending, None
+        if control == "yes":
+            if pending is None:
+                return dict(kind="yes", status="nothing_asked", moved=False, reply="There is nothing to say yes to.")
+            return self._instruct(pending, utterance, kind="yes")
+        if control == "no":
+            if pending is None:
+                return dict(kind="no", status="nothing_asked", moved=False, reply="There is nothing to say no to.")
+            return dict(kind="no", status="declined", moved=False, reply=f"All right, I will not {_say(pending)}.")
+        if control == "stop":
+            dropped = f" I will not {_say(pending)}." if pending else ""
+            return dict(kind="stop", status="stopped", moved=False, reply=f"Stopped. Nothing is moving.{dropped}")
+        if control == "again":
+            if self.state.last is None:
+                return dict(kind="again", status="nothing_to_repeat", moved=False,
+                            reply="There is no instruction to do again yet.")
+            return self._instruct(self.state.last, utterance, kind="again")
+        return self._undo(utterance)
+
+    def _instruct(self, instruction: Instruction, utterance: Utterance, kind: str = "instruction") -> dict:
+        settings, workspace = self.settings, self.workspace
+        self.state.last = instruction
+        origin = self.state.positions.get(instruction.subject)
+        held_before = workspace.robot.held.name if workspace.robot.held is not None else None
+        out = settings.out / f"step_{self.step:03d}" if settings.out is not None else None
+        request = RunRequest(instruction, workspace.spec, workspace.label, robot=settings.robot,
+                             heatmaps=settings.heatmaps, spatial_weights=settings.spatial_weights,
+                             seed=settings.seed + self.step, out=out, transcript=utterance.text,
+                             sensor=settings.sensor, scene_knowledge=settings.scene_knowledge)
+        started = time.perf_counter()
+        view, self.view = self.view, None  # used once: the step changes the scene
+        try:
+            trial = carry_out(workspace, request, self.provider, view)
+        except AssistantError as error:
+            moved = workspace.robot.held is not None and workspace.robot.held.name != held_before
+            if moved:  # picked, then no place for it: it stays in the hand until told where
+                self.state.history.append(Move(instruction.subject, origin))
+            return dict(kind=kind, status=_status_of(error), moved=moved, instruction=instruction.to_json(),
+                        reply=f"I cannot {_say(instruction)}: {error}.")
+        record = trial.to_json()
+        stages = record["stages"]
+        first = next((i for i, s in enumerate(stages) if s["stage"] in MOTION_STAGES), None)
+        response = None
+        if first is not None:
+            response = round(started - utterance.ended_at + sum(s["seconds"] for s in stages[:first]), 3)
+        moved = first is not None
+        if moved and held_before != instruction.subject:
+            self.state.history.append(Move(instruction.subject, origin if held_before is None else None))
+        if trial.success:
+            reply = f"Done: the {instruction.subject} is {instruction.relation.phrase} the {instruction.reference}."
+        else:
+            reply = f"I tried to {_say(instruction)}, but it did not work out ({trial.status.replace('_', ' ')})."
+            if workspace.robot.held is not None:
+                reply += f" I am holding the {workspace.robot.held.name}."
+        return dict(kind=kind, status=trial.status, success=trial.success, moved=moved, response_seconds=response,
+                    instruction=instruction.to_json(), reply=reply, trial=record)
+
+    def _undo(self, utterance: Utterance) -> dict:
+        workspace, robot = self.workspace, self.workspace.robot
+        if not self.state.history:
+            return dict(kind="undo", status="nothing_to_undo", moved=False, reply="There is nothing to undo.")
+        move = self.state.history[-1]
+        if robot.held is not None and robot.held.name != move.name:
+            return dict(kind="undo", status="holding_another", moved=False,
+                        reply=f"I am holding the {robot.held.name}; tell me where to put it first.")
+        log = StageLog()
+        started = time.perf_counter()
+        scene = (self.view or self._look(self.settings.seed + self.step)).scene
+        self.view = None
+        planning = workspace.planning(scene) if self.settings.scene_knowledge == "perceived" else None
+        try:
+            if robot.held is None:
+                otype = workspace.world.objects[move.name].otype
+                target = grasp_target(scene.require(move.name), otype.shape, workspace.profile, scene.plane,
+                                      graspable=otype.graspable)
+                picked = pick(robot, target, PickSettings(), planning)
+                log.extend(picked.stages)
+                if not picked.success:
+                    if picked.moved:
+                        go_home(robot, planning, log)
+                    return self._undo_record(log, started, utterance, False, picked.status,
+                                             f"I could not pick up the {move.name} ({picked.status.replace('_', ' ')}).")
+                if planning is not None:
+                    planning = workspace.planning(scene)
+            if move.origin is None:
+                go_home(robot, planning, log)
+                self.state.history.pop()
+                return self._undo_record(log, started, utterance, True, "ok",
+                                         f"I have the {move.name} in my hand again, as before.")
+            outcome = place(workspace.world, robot, move.name, move.origin, planning=planning)
+            log.extend(outcome.stages)
+        except AssistantError as error:
+            return dict(kind="undo", status=_status_of(error), moved=False, reply=f"I cannot undo that: {error}.")
+        if outcome.success:
+            self.state.history.pop()
+            return self._undo_record(log, started, utterance, True, "ok", f"I put the {move.name} back.")
+        held = f" I am holding the {move.name}." if robot.held is not None else ""
+        return self._undo_record(log, started, utterance, False, outcome.status.value,
+                                 f"I could not put the {move.name} back ({outcome.status.value.replace('_', ' ')}).{held}")
+
+    def _undo_record(self, log: StageLog, started: float, utterance: Utterance, success: bool, status: str,
+                     reply: str) -> dict:
+        stages = [s.to_json() for s in log.outcomes]
+        first = next((i for i, s in enumerate(stages) if s["stage"] in MOTION_STAGES), None)
+        response = None if first is None else round(started - utterance.ended_at
+                                                    + sum(s["seconds"] for s in stages[:first]), 3)
+        return dict(kind="undo", status=status, success=success, moved=bool(stages), response_seconds=response,
+                    reply=reply, stages=stages)
+
+
+def _say(instruction: Instruction) -> str:
+    return f"put the {instruction.subject} {instruction.relation.phrase} the {instruction.reference}"
+
+
+def _status_of(error: AssistantError) -> str:
+    name = type(error).__name__.removesuffix("Error")
+    return "".join(f"_{c.lower()}" if c.isupper() else c for c in name)[1:]
+
