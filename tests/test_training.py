@@ -374,3 +374,48 @@ def test_a_damaged_teacher_cache_file_is_made_again_and_named_when_read(tmp_path
     assert report["images_remade"] == 3 and report["images_resumed"] == 1
     assert files[0].read_bytes() == good  # made again, the same bytes
     assert len(TeacherCache(tmp_path / "cache").entries()) > 0
+
+
+LEGACY_TRAIN = {"data": None, "out": None, "val": None, "variant": "full", "width": 64, "height": 48, "base_width": 8,
+                "steps": 6, "batch": 8, "lr": 0.05, "momentum": 0.9, "weight_decay": 0.0001, "warmup": 0,
+                "checkpoint_every": 3, "log_every": 1, "keep": 3, "seed": 0, "threads": 1, "augment": True,
+                "init": None, "none_class": False, "graded": False, "channel_shuffle": 0.0, "object_recolour": 0.0,
+                "val_limit": None, "max_images": None, "backbone": "resnet18", "optimizer": "sgd",
+                "pretrained_lr_scale": 1.0, "device": "cpu"}
+"""The "train" entry of a checkpoint written before the training loop was shared, as it was stored."""
+
+
+def test_a_checkpoint_laid_out_as_earlier_runs_wrote_it_resumes_evaluates_and_exports(tmp_path, tiny_set, pairs, cli):
+    """A `torch.save`d dict of format, config, model, step, train, optimizer, scheduler, rng and metrics (the
+    RelNet checkpoint format runs in progress hold) resumes to the end of its schedule, then `eval relnet` and
+    `export relnet` read it; the resumed run writes the same keys."""
+    import random
+
+    out = tmp_path / "old"
+    out.mkdir()
+    train = LEGACY_TRAIN | {"data": str(tiny_set), "out": str(out)}
+    torch.manual_seed(0)
+    model = RelNet(RelNetConfig(**MODEL))
+    optimizer = torch.optim.SGD([{"params": list(model.parameters()), "lr": 0.05}], lr=0.05, momentum=0.9,
+                                weight_decay=1e-4)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, 0, 6))
+    for _ in range(3):
+        x, y = pairs.batch(range(8))
+        optimizer.zero_grad()
+        torch.nn.functional.cross_entropy(model(x), y).backward()
+        optimizer.step()
+        scheduler.step()
+    payload = {"format": "assistant-relnet-checkpoint/1", "config": model.config.to_json(),
+               "model": model.state_dict(), "step": 3, "train": train, "optimizer": optimizer.state_dict(),
+               "scheduler": scheduler.state_dict(),
+               "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+               "metrics": []}
+    torch.save(payload, out / "last.pt")
+    result = train_relnet(TrainConfig(**train), resume=True, progress=False, pairs=pairs)
+    assert result.step == 6 and np.isfinite(result.last_loss)
+    written = torch.load(out / "last.pt", weights_only=False)
+    assert set(written) == set(payload) and written["train"] == train
+    assert cli("eval", "relnet", "--data", tiny_set, "--relnet-weights", out / "last.pt", "--json").returncode == 0
+    exported = tmp_path / "relnet.pt"
+    assert cli("export", "relnet", "--checkpoint", out / "last.pt", "--out-file", exported).returncode == 0
+    assert load_relnet(exported)[1]["step"] == 6
