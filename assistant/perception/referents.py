@@ -32,6 +32,7 @@ None: a `Clarification` saying what was not seen and what is there instead.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -108,7 +109,14 @@ class ObjectFacts:
 
     @property
     def color(self) -> str:
-        return next(iter(self.colors))
+        """The nearest basic colour term ("" when no pixel of it was seen)."""
+        return next(iter(self.colors), "")
+
+    def color_margin(self, term: str) -> float:
+        """How much farther `term` is than the nearest term (0 for the nearest; infinite with no pixels)."""
+        if not self.colors:
+            return math.inf
+        return self.colors[term] - next(iter(self.colors.values()))
 
 
 @dataclass(frozen=True)
@@ -198,8 +206,8 @@ def scene_facts(scene: PerceivedScene, image: Observation, exclude: Collection[s
         if name in exclude:
             continue
         centre = polygon_centroid(obj.footprint)
-        pixels = rgb[obj.pixels] if len(obj.pixels) else rgb[:1] * 0
-        facts[name] = ObjectFacts(name, obj.type_name, color_distances(pixels),
+        colors = color_distances(rgb[obj.pixels]) if len(obj.pixels) else {}  # none seen: no colour fits it
+        facts[name] = ObjectFacts(name, obj.type_name, colors,
                                   float(polygon_area(obj.seen_footprint) * max(obj.height, 1e-3)),
                                   float(centre @ viewer.right), float(centre @ viewer.forward))
         interior = None
@@ -294,8 +302,7 @@ def answer(clarification: Clarification, text: str, parser: Parser | None = None
     if len(chosen) == 1:
         return Referent(chosen[0].object_id, clarification.kind, said)
     if not chosen:  # the answer fits none of those offered: ask again, over every object of the type
-        retry = resolve_description(said, clarification.facts, clarification.exclude)
-        return retry
+        return resolve_description(said, clarification.facts, clarification.exclude)
     candidates = _labels(chosen)
     return Clarification(clarification.kind, said, "ambiguous", candidates,
                          f"Which {clarification.kind}: {_choices(candidates)}?", clarification.facts,
@@ -312,7 +319,7 @@ def _filter(description: Description, pool: Sequence[ObjectFacts], facts: SceneF
     chosen = list(pool)
     for color in description.colors:
         exact = [f for f in chosen if f.color == color]
-        near = [f for f in chosen if f.colors[color] - next(iter(f.colors.values())) <= COLOR_TOLERANCE]
+        near = [f for f in chosen if f.color_margin(color) <= COLOR_TOLERANCE]
         chosen = exact or (near if len(near) == 1 else [])
         if not chosen:
             return [], color
