@@ -20,14 +20,14 @@ from collections.abc import Iterator, Sequence
 
 from assistant import __version__
 from assistant.cli import (dataset_commands, model_commands, perception_commands, referring_commands,
-                          reproduce_commands, run_commands, scene_commands, spatial_commands, speech_commands,
-                          study_commands)
+                          reproduce_commands, run_commands, scene_commands, session_commands, spatial_commands,
+                          speech_commands, study_commands)
 from assistant.cli.options import RENAMED_NOTES
 from assistant.cli.output import error_json, print_json
 from assistant.errors import AssistantError, UsageError
 
 COMMAND_MODULES = (run_commands, scene_commands, dataset_commands, model_commands, spatial_commands, speech_commands,
-                   study_commands, reproduce_commands, perception_commands, referring_commands)
+                   study_commands, reproduce_commands, perception_commands, session_commands, referring_commands)
 
 
 class CommandLineError(UsageError):
@@ -81,10 +81,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             _RAISE_COMMAND_LINE_ERRORS.reset(raising)
         as_json = bool(getattr(args, "json", False))
-        _check_numbers(args)
         quiet = bool(getattr(args, "quiet", False))
         for note in [] if quiet else getattr(args, RENAMED_NOTES, None) or []:
             print(f"assistant: note: {note}", file=sys.stderr)
+        _check_numbers(args)
         with _quiet(quiet):
             return int(args.handler(args) or 0)
     except CommandLineError as error:
