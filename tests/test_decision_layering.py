@@ -17,7 +17,7 @@ import assistant
 
 ROOT = Path(assistant.__file__).parent
 DECISION_PACKAGES = ("perception", "language", "models", "placement")
-DECISION_MOTION_MODULES = ("planning.py", "planning_scene.py", "ik.py", "reach.py", "place.py")
+DECISION_MOTION_MODULES = ("planning.py", "planning_scene.py", "ik.py", "reach.py", "place.py", "grasp.py")
 """The planning side of motion (execution, the simulated robot and the benchmarks move the real arm)."""
 
 GEOMETRY_CALLS = {"geometry", "geometries", "surface_height", "overlapping", "pose", "yaw"}
