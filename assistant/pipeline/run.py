@@ -3,9 +3,11 @@
     instruction = Parser(load_vocabulary()).parse("place the mug right of the box")
     trial = run_instruction(RunRequest(instruction, default_scene(), "default"))
 
-The subject starts in the gripper, as in the paper's study. A scene either names the object the
-robot holds (`held`) or leaves it open, in which case the instruction's subject is put in the
-gripper. Candidates are drawn from heatmap x placement mask (free surface, footprint, and the
+A scene either names the object the robot holds (`held`, the paper's study: it is handed over)
+or leaves it open: a subject that stands in the scene is then picked first (`assistant.motion.pick`,
+a grasp chosen from the perceived object), any other is put in the gripper. `run_instruction`
+opens a `Workspace` (world and robot) for one instruction; `assistant session` keeps one and calls
+the same `carry_out` for each. Candidates are drawn from heatmap x placement mask (free surface, footprint, and the
 robot's cached coarse reach map), then each is checked exactly for reach and collisions with the
 arm's IK, and the arm tries the first `max_attempts` feasible ones until a place succeeds; spots
 the arm could not get home from once the object stands there are refused before it moves and
