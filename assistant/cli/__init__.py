@@ -22,7 +22,7 @@ from assistant import __version__
 from assistant.cli import (dataset_commands, model_commands, perception_commands, referring_commands,
                           reproduce_commands, run_commands, scene_commands, session_commands, spatial_commands,
                           speech_commands, study_commands)
-from assistant.cli.options import RENAMED_NOTES
+from assistant.cli.options import RENAMED_NOTES, HelpFormatter
 from assistant.cli.output import error_json, print_json
 from assistant.errors import AssistantError, UsageError
 
@@ -45,6 +45,10 @@ _RAISE_COMMAND_LINE_ERRORS = contextvars.ContextVar("raise_command_line_errors",
 class CommandParser(argparse.ArgumentParser):
     """argparse's parser (sub-commands too); inside `main` it raises `CommandLineError` where argparse would print
     and exit, and elsewhere (`build_parser().parse_args` in a script or test) it behaves as argparse does."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
         if _RAISE_COMMAND_LINE_ERRORS.get():

@@ -21,6 +21,7 @@ not by `assistant --help`. `renamed` keeps an old flag name working, hidden, wit
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -87,14 +88,28 @@ class LazyChoices(Sequence):
         return value in self._load()
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's help, leaving lazy choices unread unless a help text asks for `%(choices)s`."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        if isinstance(action.choices, LazyChoices) and "%(choices)" not in (action.help or ""):
+            action = copy.copy(action)
+            action.choices = None
+        return super()._expand_help(action)
+
+
 def lazy_choices(action: argparse.Action, module: str, attribute: str,
                  convert: Callable[[Any], Sequence[str]] = tuple) -> argparse.Action:
     """Give an added option the choices `module.attribute` (an enum's values: `convert=enum_values`).
 
     Set after `add_argument`, which would otherwise list the choices (and so import the module)
-    while the parser is built; the help and the parsing still list and check them.
+    while the parser is built. A value given is checked against them (and a wrong one answered
+    with the list); the help shows a metavar, its text names the choices, so that `--help` too
+    imports nothing.
     """
     action.choices = LazyChoices(module, attribute, convert)
+    if action.metavar is None:
+        action.metavar = action.dest.upper()
     return action
 
 
