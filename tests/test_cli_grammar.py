@@ -34,10 +34,10 @@ def flags(parser: argparse.ArgumentParser) -> set[str]:
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["eval", "--help"], ["bench", "--help"], ["train", "--help"],
-                                  ["study", "--help"]])
+                                  ["study", "--help"], ["run", "--help"], ["hallucinate", "--help"]])
 def test_help_imports_no_heavy_library(argv):
-    """`assistant --help` and a group's help build the whole parser without torch, OpenCV, the simulator, the
-    planners or the recognizers (a fresh interpreter, so nothing was imported before)."""
+    """`assistant --help`, a group's help and a command's build the whole parser without torch, OpenCV, the
+    simulator, the planners or the recognizers (a fresh interpreter, so nothing was imported before)."""
     code = ("import json, sys\nfrom assistant.cli import main\ntry:\n    main(%r)\nexcept SystemExit:\n    pass\n"
             "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in %r)))" % (argv, HEAVY))
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)

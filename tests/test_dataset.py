@@ -50,6 +50,7 @@ def train_set(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_records_round_trip_and_match_the_images(train_set: Path):
     """Every annotation parses back into an ImageRecord equal in content, and matches its image files."""
     dataset = Dataset(train_set)
@@ -73,6 +74,7 @@ def test_records_round_trip_and_match_the_images(train_set: Path):
             assert set(pair.relations) == {r for r in Relation if pair.scores[r] > 0.5}
 
 
+@pytest.mark.slow
 def test_primary_relations_are_balanced_and_hold(train_set: Path):
     """Scenes cycle through the six relations, and the oracle confirms each scene's primary pair."""
     dataset = Dataset(train_set)
@@ -88,6 +90,7 @@ def test_primary_relations_are_balanced_and_hold(train_set: Path):
     assert sorted(primaries.values(), key=list(Relation).index) == list(Relation)
 
 
+@pytest.mark.slow
 def test_generation_is_deterministic_whatever_the_workers(train_set: Path, tmp_path: Path):
     """The same seed gives the same files with one worker or two, scene by scene."""
     other = tmp_path / "again"
@@ -95,6 +98,7 @@ def test_generation_is_deterministic_whatever_the_workers(train_set: Path, tmp_p
     assert _content(other) == _content(train_set)
 
 
+@pytest.mark.slow
 def test_resume_finishes_an_interrupted_run_with_the_same_content(train_set: Path, tmp_path: Path):
     """A scene without its completion marker is redone; finished scenes are kept; the result equals a clean run."""
     out = tmp_path / "resumed"
@@ -154,6 +158,7 @@ def test_refuses_a_folder_of_another_format_version(tmp_path: Path):
         _generate(out)
 
 
+@pytest.mark.slow
 def test_refuses_other_settings_and_foreign_folders(train_set: Path, tmp_path: Path):
     """Resuming with another seed or view count, or writing into a non-dataset folder, is refused."""
     with pytest.raises(DatasetError, match="seed 5 .asked 6."):
@@ -223,6 +228,7 @@ def test_jitter_factors_keep_round_things_round_and_meshes_in_proportion():
                                            size_jitter=0.9), progress=False)
 
 
+@pytest.mark.slow
 def test_random_shapes_draw_containers_and_supports_anew_and_guard_resume(tmp_path: Path):
     """With --random-shapes 1 every container and support that cannot be held is drawn at a size
     from the random-shape ranges (round ones stay round); the objects

@@ -19,6 +19,7 @@ def lite0() -> EfficientNetLite0:
     return model.eval()
 
 
+@pytest.mark.slow
 def test_logits_equal_the_reference_implementation(lite0):
     """Our module is the network the state dict was trained as: same logits as efficientnet-lite-pytorch."""
     reference_package = pytest.importorskip("efficientnet_lite_pytorch")
@@ -40,6 +41,7 @@ def test_a_foreign_state_dict_is_refused_by_key(tmp_path):
         load_imagenet(EfficientNetLite0(), path)
 
 
+@pytest.mark.slow
 def test_lite_relnet_starts_as_imagenet_on_the_image():
     """The zero-initialised mask stem leaves the pretrained features untouched at step 0."""
     model = build_relnet(RelNetConfig(backbone="efficientnet_lite0"))
@@ -57,6 +59,7 @@ def test_lite_relnet_starts_as_imagenet_on_the_image():
         assert torch.allclose(model.head(features), model(x))
 
 
+@pytest.mark.slow
 def test_lite_relnet_learns_from_the_masks():
     """Gradients reach the mask stem, so the masks can come to matter."""
     model = build_relnet(RelNetConfig(backbone="efficientnet_lite0"))
@@ -70,6 +73,7 @@ def test_an_unknown_backbone_is_refused_by_name():
         RelNetConfig(backbone="vgg16")
 
 
+@pytest.mark.slow
 def test_dual_relnet_carries_imagenet_features_into_the_implant_map():
     """resnet18_lite0: the stride-8 map holds the ResNet's channels and Lite0's ImageNet stage-3 output."""
     from assistant.models.relnet import DualRelNet

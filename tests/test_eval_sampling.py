@@ -25,6 +25,7 @@ def test_oracle_maps_best_first_put_every_relation_where_it_holds():
     assert best["likert_first"] >= drawn["likert_first"]
 
 
+@pytest.mark.slow
 def test_the_command_prints_json_and_rejects_bad_options(capsys):
     assert main(["eval", "sampling", "--heatmaps", "oracle", "--scenes", "1", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)

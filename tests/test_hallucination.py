@@ -133,6 +133,7 @@ def test_moved_box_is_centred_on_the_cell():
     assert b.center == pytest.approx((19.5, 11.5), abs=0.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", list(MaskMode))
 def test_field_equals_per_location_posteriors(model, mode):
     """field() (all cells batched) == posteriors() at sampled cells, one at a time; rows sum to 1."""

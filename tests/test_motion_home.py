@@ -21,6 +21,7 @@ def test_segments_cross_box():
     assert segments_cross_box(starts, ends, lower, upper).tolist() == [True, False, False, True]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_home_does_not_hide_the_workspace(name):
     """At home (holding a 20 cm bottle) no robot pixel stands between a named viewpoint and the

@@ -18,6 +18,7 @@ def panda() -> Kinematics:
     return Kinematics(get_profile("panda"))
 
 
+@pytest.mark.slow
 def test_round_trip_at_random_reachable_top_down_poses(panda):
     """Random top-down pose made reachable by construction (FK of an IK solution at a random table
     point and yaw) -> IK from the default seeds -> error below 1 mm / 0.01 rad, within limits."""
@@ -63,6 +64,7 @@ def test_top_down_solutions_point_down_at_the_requested_yaw(panda):
     assert abs(math.atan2(math.sin(difference), math.cos(difference))) < 1e-2
 
 
+@pytest.mark.slow
 def test_unreachable_target_reports_failure(panda):
     """A target 2 m away: IK says so (no configuration, the error it could not close)."""
     result = solve_ik(panda, top_down_pose(np.array([-1.0, 0.0, TABLE_HEIGHT + 0.1]), 0.0))

@@ -43,6 +43,7 @@ def test_place_needs_the_object_in_the_gripper():
             place(world, robot, "ball", (0.5, 0.1, TABLE_HEIGHT))
 
 
+@pytest.mark.slow
 def test_unreachable_target_is_out_of_reach():
     """A target 1.5 m from the robot stops at the IK stage, and nothing moved."""
     world, robot = _held_world()

@@ -105,6 +105,7 @@ def test_collision_fn_sees_the_table_and_leaves_the_robot_as_it_was(panda_world)
     np.testing.assert_allclose(robot.configuration(), before)
 
 
+@pytest.mark.slow
 def test_collision_fn_sees_an_obstacle_and_the_planner_goes_around_it(panda_world):
     """A cube (floating, physics not stepped) on the straight joint path between home and a goal: the straight segment collides, and
     the planner returns a path that avoids the box (or says no_path, never a colliding path)."""

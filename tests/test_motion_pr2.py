@@ -45,6 +45,7 @@ def test_the_torso_holds_still_under_gravity(pr2_world):
     assert abs(position - robot.profile.fixed_joints["torso_lift_joint"]) < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("xy", [(0.45, 0.25), (0.55, -0.25), (0.70, 0.0)])
 def test_plans_and_executes_from_home_over_the_workspace(pr2_world, xy):
     """Top-down poses over the workspace, near corner to far edge, are reached from home."""

@@ -19,6 +19,7 @@ TARGET = (0.448, 0.037, 0.625)
 """The first candidate of task 2 on the table, right of the bunny."""
 
 
+@pytest.mark.slow
 def test_other_branches_differ_in_the_arm_joints_and_are_free(ur5_holding):
     _, robot, _ = ur5_holding(2)
     settings = PlaceSettings()

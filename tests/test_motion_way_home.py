@@ -52,6 +52,7 @@ def test_released_at_leaves_the_object_and_puts_everything_back():
         assert np.allclose(world.pose("cube")[0], home_object, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_place_with_no_way_home_stops_before_the_arm_moves(ur5_holding):
     world, robot, subject = ur5_holding(58)
     settings = replace(PlaceSettings(), plan_timeout=0.5)

@@ -27,6 +27,7 @@ def test_split(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_the_rebuilt_scene_renders_the_datasets_image(test_split):
     dataset = Dataset(test_split)
     with OracleFields(dataset, RelNetConfig().feature_size) as oracle:
@@ -65,6 +66,7 @@ def test_the_table_plane_is_where_the_camera_sees_the_table(test_split):
     assert np.percentile(np.linalg.norm(plane[table] - seen[table], axis=1), 95) < 0.01  # metres
 
 
+@pytest.mark.slow
 def test_the_field_anywhere_adds_to_the_free_surface_and_takes_nothing_away(test_split):
     dataset = Dataset(test_split)
     grid = RelNetConfig().feature_size

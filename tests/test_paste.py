@@ -94,6 +94,7 @@ def test_subject_mask_follows_and_the_rest_of_the_input_is_the_pasted_image(mode
         assert torch.allclose(x[i, :3], torch.from_numpy(rgb_channels(images[i], CFG)), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_field_equals_per_cell_posteriors(model, scene):
     """field() (all cells, batched in uneven chunks) == the full forward pass of each cell, one at a time."""
     rgb, pixels = scene

@@ -53,6 +53,7 @@ def _low_configurations(robot):
     return qa, qb
 
 
+@pytest.mark.slow
 def test_perceived_planning_routes_around_an_object_seen_only_in_depth(seen_then_removed):
     """The straight way across the box is free in the physics world (the box is gone) but not in the
     planning scene built from depth; planning with the planning scene's validity function goes around."""
@@ -75,6 +76,7 @@ def test_perceived_planning_routes_around_an_object_seen_only_in_depth(seen_then
             assert result.status is MotionStatus.NO_PATH
 
 
+@pytest.mark.slow
 def test_a_place_into_an_object_seen_only_in_depth_is_refused_before_the_arm_moves(seen_then_removed):
     """`place` with the planning scene refuses a target where only the planning scene has the box: its
     validity checks are the planning scene's, and the arm has not moved."""

@@ -496,6 +496,7 @@ def _random_pair(rng: np.random.Generator):
     return subject, reference, viewer
 
 
+@pytest.mark.slow
 def test_score_above_one_half_iff_the_definition_holds():
     """Over random pairs, score > 0.5 exactly for the relations an independent reading of the definitions gives."""
     rng = np.random.default_rng(2020)
@@ -537,6 +538,7 @@ def test_placement_scores_shape_and_channel_order():
     assert one.shape == (6,) and one.argmax() == Relation.ON_TOP.channel
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reference_name", ["container", "support"])
 def test_placement_scores_agree_with_judge_on_a_grid(reference_name):
     """A small box subject set down at grid points gets the same scores from judge as placement_scores gives there."""

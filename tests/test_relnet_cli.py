@@ -31,6 +31,7 @@ def checkpoint(tiny, tmp_path_factory) -> Path:
     return out / "last.pt"
 
 
+@pytest.mark.slow
 def test_eval_prints_table_one(tiny, checkpoint, capsys):
     assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--json", "--quiet"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -41,6 +42,7 @@ def test_eval_prints_table_one(tiny, checkpoint, capsys):
     assert "by_reference" not in result
 
 
+@pytest.mark.slow
 def test_eval_names_the_run_when_two_models_share_a_label(tiny, checkpoint, tmp_path, capsys):
     twin = tmp_path / "other_run" / "last.pt"
     twin.parent.mkdir()
@@ -51,6 +53,7 @@ def test_eval_names_the_run_when_two_models_share_a_label(tiny, checkpoint, tmp_
     assert labels == [f"Full model ({checkpoint.parent.name})", "Full model (other_run)"]
 
 
+@pytest.mark.slow
 def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
     """--by-reference splits the scored pairs by reference type: the groups add up to the per-relation counts."""
     assert main(["eval", "relnet", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--by-reference", "--json",
@@ -66,6 +69,7 @@ def test_eval_by_reference_counts_every_pair_once(tiny, checkpoint, capsys):
     assert "by reference:" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
     assert main(["cache", "teacher", "--data", str(tiny), "--relnet-weights", str(checkpoint), "--out", str(tmp_path / "c"),
                  "--pairs-per-image", "2", "--quiet", "--json", "--benchmark", "2"]) == 0
@@ -99,6 +103,7 @@ def test_refusals_are_one_line(tiny, checkpoint, tmp_path, capsys, argv, code, m
     assert len(err.splitlines()) == 1 and message in err
 
 
+@pytest.mark.slow
 def test_imagenet_backbone_trains_resumes_and_exports(tiny, tmp_path, capsys):
     """`--backbone efficientnet_lite0` starts from ImageNet, resumes, and exports a float16 file that loads."""
     import torch
@@ -146,6 +151,7 @@ class Exploit:
         return (Path.touch, (self.path,))
 
 
+@pytest.mark.slow
 def test_eval_without_checkpoint_uses_the_shipped_relnet(tiny, checkpoint, tmp_path, monkeypatch, capsys):
     """No --relnet-weights: the package's RelNet file; without one, a message naming how to get one."""
     import assistant.models.checkpoint as checkpoints

@@ -30,6 +30,7 @@ def test_unknown_robot_names_the_known_ones():
         assert name in str(error.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_pinocchio_and_pybullet_agree_on_the_tcp(name):
     """FK of the TCP in both engines agrees to well under 1 mm at random configurations."""
@@ -45,6 +46,7 @@ def test_pinocchio_and_pybullet_agree_on_the_tcp(name):
             assert np.abs(pin_pose[:3, :3] - bullet_pose[:3, :3]).max() < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PROFILES))
 def test_home_is_inside_the_limits(name):
     """Home and every IK seed respect the margin-reduced joint limits."""

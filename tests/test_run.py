@@ -101,8 +101,10 @@ def test_readme_instruction_works_from_the_command_line(tmp_path: Path, cli):
     [
         (("--text", "place the spoon left of the box"), 5, "unknown object 'spoon'"),
         (("--text", "hello robot"), 5, "please repeat"),
-        (("--text", "place the mug left of the tray"), 8, "no tray on the table"),
-        (("--text", "place the duck inside the book", "--heatmaps", "oracle"), 9, "no place inside the book"),
+        pytest.param(("--text", "place the mug left of the tray"), 8, "no tray on the table",
+                     marks=pytest.mark.slow),  # builds and perceives the scene
+        pytest.param(("--text", "place the duck inside the book", "--heatmaps", "oracle"), 9,
+                     "no place inside the book", marks=pytest.mark.slow),
         (("--text", "place the mug left of the box", "--scene", "missing.json"), 2, "does not exist"),
         (("--wav", "missing.wav"), 2, "missing.wav"),
         (("--text", "place the mug left of the box", "--heatmaps", "model", "--spatial-weights", "none.pt"), 2,

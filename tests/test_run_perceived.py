@@ -21,6 +21,7 @@ HIDDEN_CUBE = {"objects": [{"name": "box", "position": [0.45, 0.0]}, {"name": "c
 """The box hides the cube from the oblique camera."""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("knowledge", ["perceived", "oracle"])
 def test_a_reference_the_camera_cannot_see_stops_before_the_arm_moves(monkeypatch, knowledge):
     """"left of the cube" with the cube hidden: CannotSeeError naming it (exit 8), and `place` is never called."""

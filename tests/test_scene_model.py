@@ -67,6 +67,7 @@ def test_the_table_plane_is_level_at_the_table_height(noise):
 SINGLE_OBJECTS = ["box", "bowl", "ball", "bottle", "duck", "can", "basket", "mug", "teddy bear"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("viewpoint", ["oblique", "high"])
 @pytest.mark.parametrize("name", SINGLE_OBJECTS)
 def test_a_lone_object_is_perceived_within_tolerance(name, viewpoint):
@@ -85,6 +86,7 @@ def test_a_lone_object_is_perceived_within_tolerance(name, viewpoint):
     assert scene.objects[name].height == pytest.approx(top - TABLE_HEIGHT, abs=0.01)
 
 
+@pytest.mark.slow
 def test_an_object_hidden_in_part_behind_another_is_still_covered():
     """In the default scene the box hides part of the book: the seen points alone miss centimetres of it,
     the conservative footprint (occlusion edges continued) covers it within the tolerance."""
@@ -255,3 +257,25 @@ def test_a_border_pixel_with_the_depth_behind_it_does_not_stretch_the_footprint(
     assert error.max_outside <= FOOTPRINT_TOLERANCE and error.area_ratio <= AREA_LIMIT, error
     assert error.area_ratio == pytest.approx(clean.area_ratio, rel=0.05)
     assert kept.area_ratio > 2 * clean.area_ratio
+
+
+def test_rays_that_hit_nothing_are_no_table():
+    """Where the renderer's rays hit nothing the frame holds its far plane (4 m); beyond the camera's
+    range that is no measurement, so the table seen stays on the table (a robot standing across the
+    table, the PR2, was inside a table slab reaching 4 m past it)."""
+    from assistant.perception.scene_model import PerceptionSettings
+    from assistant.scene.world import TABLE_TOP_CENTER, TABLE_TOP_SIZE
+
+    spec = default_scene()
+    world, truth = _frame(spec)
+    try:
+        labels = detector_labels(world, truth)
+    finally:
+        world.close()
+    assert (truth.depth > 3.9).any()  # the top rows see past the floor's end
+    lo = np.asarray(TABLE_TOP_CENTER) - np.asarray(TABLE_TOP_SIZE) / 2 - 0.02
+    hi = np.asarray(TABLE_TOP_CENTER) + np.asarray(TABLE_TOP_SIZE) / 2 + 0.02
+    outline = perceive(truth, labels).table_outline
+    assert (outline >= lo).all() and (outline <= hi).all()
+    unlimited = perceive(truth, labels, settings=replace(PerceptionSettings(), max_depth=10.0)).table_outline
+    assert (unlimited > hi + 1.0).any()
