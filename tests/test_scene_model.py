@@ -263,7 +263,6 @@ def test_rays_that_hit_nothing_are_no_table():
     """Where the renderer's rays hit nothing the frame holds its far plane (4 m); beyond the camera's
     range that is no measurement, so the table seen stays on the table (a robot standing across the
     table, the PR2, was inside a table slab reaching 4 m past it)."""
-    from assistant.perception.scene_model import PerceptionSettings
     from assistant.scene.world import TABLE_TOP_CENTER, TABLE_TOP_SIZE
 
     spec = default_scene()

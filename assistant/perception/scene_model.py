@@ -111,6 +111,11 @@ class PerceptionSettings:
     """Mask pixels without depth count for the footprint at the depth of the nearest pixel of the same object
     that has depth, if it is at most this many pixels away (a hole's surface is assumed to continue its
     neighbours'); farther ones stay out (see `filled_points`)."""
+    max_depth: float = 3.5
+    """Metres: depth beyond this is no measurement (a depth camera's range, the Kinect's 3.5 m). Where
+    the renderer's rays hit nothing, the frame holds its far plane's depth (4 m): lifted as points,
+    the band of them at the table's height joined the table, whose outline then reached 4 m past
+    the table, into a robot standing across it."""
     min_height: float = 0.004
     """Object points below this height above the plane are left out: at an object's edge a pixel can
     carry the table's depth behind it (a mixed pixel, a sensor's lateral noise)."""
@@ -388,6 +393,7 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
     kinds = kinds or {}
     depth = observation.depth
     valid = valid_depth(depth)
+    valid[valid] = depth[valid] <= settings.max_depth
     safe_depth = np.where(valid, depth, np.nan)
     points = depth_image_to_world(safe_depth, observation.intrinsics, observation.world_T_camera)
     flat_points = points.reshape(-1, 3)
