@@ -29,6 +29,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from assistant.errors import AssistantError
 from assistant.language.context import SceneContext
 from assistant.language.errors import NotUnderstoodError
@@ -85,12 +87,14 @@ class SessionState:
 
 
 def object_positions(scene: PerceivedScene) -> dict[str, tuple[float, float, float]]:
-    """The perceived bottom centre of every object seen: the middle of its top surface, at its foot."""
+    """The perceived bottom centre of every object seen: the middle of its top surface, at its lowest seen point
+    (the table, or the top of what it stands on: its height above the table plane would reach through a plate)."""
     positions = {}
     for name, obj in scene.objects.items():
         outline = obj.top if len(obj.top) >= 3 else obj.seen_footprint
         x, y = (outline.min(axis=0) + outline.max(axis=0)) / 2
-        positions[name] = (round(float(x), 4), round(float(y), 4), round(float(obj.top_z - obj.height), 4))
+        foot = float(np.percentile(obj.points[:, 2], 1.0)) if len(obj.points) else float(obj.top_z - obj.height)
+        positions[name] = (round(float(x), 4), round(float(y), 4), round(foot, 4))
     return positions
 
 
