@@ -279,7 +279,7 @@ def subject_plan(instruction: Instruction, workspace: Workspace) -> str:
     if instruction.reference not in kinds:
         raise SceneMismatchError(f"there is no {instruction.reference} on the table; the table has: {', '.join(on_table)}")
     if robot.held is not None:
-        held = robot.held.otype.name
+        held = workspace.world.objects[robot.held.name].otype.name
         if held != instruction.subject:
             raise SceneMismatchError(f"the robot holds the {held}, not the {instruction.subject}; "
                                      f"say \"place the {held} ...\"")
