@@ -55,7 +55,8 @@ def decide(outcome: Outcome, thresholds: Thresholds, parser: Parser) -> Decision
         return Decision(False, False, False)
     reason = rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds)
     if reason is not None:
-        ambiguous = (r.runner_up is not None and r.runner_up.margin < thresholds.min_runner_up_margin
+        ambiguous = (r.runner_up is not None and 0 < thresholds.min_runner_up_margin
+                     and r.runner_up.margin < thresholds.min_runner_up_margin
                      and rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, None, r.transcript,
                                           thresholds) is None)
         return Decision(False, False, ambiguous)

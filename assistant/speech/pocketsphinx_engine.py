@@ -6,8 +6,8 @@ twice: once with the JSGF grammar, once with an unrestricted phone loop (the `al
 over the same acoustic model). For in-grammar speech the grammar path scores almost as well as
 (or better than) the free phone sequence; for silence, noise and off-topic speech it scores
 clearly worse. The per-frame score margin is mapped to `confidence = 1 / (1 + exp(-margin))`
-and utterances below `min_confidence` are rejected. The default is calibrated on the
-even-indexed negatives of recordings/manifest.jsonl; the odd-indexed half is held out.
+and utterances below `min_confidence` are rejected. The default is calibrated on the three
+synthesizer families of recordings/voices/ (`assistant bench asr --hold-out`).
 
 Three more checks stand between a decode and an action, each measured on synthesizer families
 it was not tuned on (`assistant bench asr --hold-out FAMILY`, docs/speech.md):
@@ -56,8 +56,8 @@ class Thresholds:
     """When a decode is refused; one function (`rejection_reason`) applies them at run time and in
     the held-out calibration, which re-decides recorded decodes under other thresholds."""
 
-    min_confidence: float = 0.80
-    max_inner_pause_seconds: float = 1.2
+    min_confidence: float = 0.87
+    max_inner_pause_seconds: float = 0.5
     min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
 
 
@@ -69,14 +69,15 @@ def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Am
     if inner_pause is not None and inner_pause > thresholds.max_inner_pause_seconds:
         return (f"{inner_pause:.1f} s of the speech fit no instruction word (heard {transcript!r}): "
                 "not an instruction, or not for me")
-    if runner_up is not None and runner_up.margin < thresholds.min_runner_up_margin:
+    if runner_up is not None and thresholds.min_runner_up_margin > 0 and runner_up.margin < thresholds.min_runner_up_margin:
         return runner_up.describe() + f" (heard {transcript!r})"
     return None
 
 
 @dataclass(frozen=True)
 class PocketSphinxConfig:
-    """Decoder settings; the defaults were chosen on the even-indexed recordings/ (docs/speech.md)."""
+    """Decoder settings: language weight and warp chosen on the even-indexed recordings/, the refusal
+    thresholds on the three synthesizer families of recordings/voices/ (docs/speech.md)."""
 
     language_weight: float = 8.0  # grammar decode -lw (8 instead of PocketSphinx's 15: better on the tuning half)
     phone_language_weight: float = 15.0  # phone-loop decode -lw (kept: lower is slower, no gain)
@@ -84,9 +85,15 @@ class PocketSphinxConfig:
     # recordings and holds on the odd ones; 1.0 turns it off. It is a mild global
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
     warp: float = 0.92
-    min_confidence: float = 0.80  # the lowest that rejects every even-indexed (calibration) negative
-    max_inner_pause_seconds: float = 1.2
+    # The three refusal thresholds, calibrated on all three synthesizer families of recordings/voices/
+    # (in a 4-object scene); calibrated on two, each held-out third got 0-1 wrong moves in 14 and
+    # refused all of its negatives (docs/speech.md, "Voices nothing was tuned on").
+    min_confidence: float = 0.87
+    max_inner_pause_seconds: float = 0.5
     min_runner_up_margin: float = 0.0
+    """0: no runner-up decodes. On the calibration families every margin above 0 refused right
+    instructions without saving a wrong one, so the check is measured (`bench asr --hold-out`) and
+    available (`PocketSphinxConfig(min_runner_up_margin=...)`), not on by default."""
     wake: str | None = None
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN

@@ -19,13 +19,13 @@ from assistant.speech.vad import contains_speech, speech_seconds
 class UtteranceLimits:
     """How long an instruction can be: shorter is a cough or a click, longer is not for the robot.
 
-    The longest instruction of the voice corpus (recordings/voices/, slow voices included) is about
-    7 s of speech; a reading, a radio or a conversation goes on for longer and is refused without
-    being decoded at all.
+    The longest instruction of the voice corpus (recordings/voices/, its slowest voices included)
+    is 4.4 s of speech; the bound is one and a half times that. A reading, a radio or a
+    conversation goes on for longer and is refused without being decoded at all.
     """
 
     min_speech_seconds: float = 0.4
-    max_speech_seconds: float = 9.0
+    max_speech_seconds: float = 6.5
 
 
 @dataclass(frozen=True)
