@@ -43,6 +43,7 @@ def _mode(heatmap: np.ndarray) -> tuple[int, int]:
     return int(u), int(v)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("relation", "reference"), [
     (Relation.LEFT, "box"), (Relation.RIGHT, "box"), (Relation.IN_FRONT, "box"), (Relation.BEHIND, "box"),
     (Relation.ON_TOP, "box"), (Relation.INSIDE, "bowl"),

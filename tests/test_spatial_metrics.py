@@ -54,6 +54,7 @@ def test_identical_maps_score_perfectly():
     assert c.kw_same is True
 
 
+@pytest.mark.slow
 def test_kw_on_identical_maps_agrees_at_about_the_expected_rate():
     """Two independent 5 % tests (u and v of an isotropic blob): "same" in about 0.95^2 = 90 % of runs."""
     gt = blob(150, 110, sigma=20)

@@ -113,6 +113,7 @@ def test_examples_flip_mirrors_the_field_and_swaps_left_and_right(cached_set):
     assert torch.allclose(xf[3], x[3].flip(-1), atol=1e-5)  # the reference mask is mirrored too
 
 
+@pytest.mark.slow
 def test_a_few_steps_reduce_the_loss_and_resume_continues_exactly(tmp_path, cached_set):
     data, cache_dir = cached_set
     config = SpatialTrainConfig(data=str(data), cache=str(cache_dir), out=str(tmp_path / "a"), val=str(data),

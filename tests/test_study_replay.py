@@ -114,6 +114,7 @@ def test_replay_settings_name_the_acoustic_model_only_when_one_is_used():
     assert ReplaySettings("audio", acoustic_model="/m").to_json()["acoustic_model"] == "/m"
 
 
+@pytest.mark.slow
 def test_a_reference_the_camera_cannot_see_is_a_perception_failure_and_the_replay_goes_on(tmp_path):
     """The camera turned away from the reference: the trial fails at "perception" with the message
     naming it (the arm does not move), and the replay records it instead of stopping on it."""

@@ -79,6 +79,7 @@ def _config(tmp: Path, data: Path, **kw) -> TrainConfig:
     return TrainConfig(**base)
 
 
+@pytest.mark.slow
 def test_resume_continues_exactly(tmp_path, tiny_set, pairs):
     """Stopping at step 3 and resuming gives the same weights at step 6 as an uninterrupted run."""
     full = _config(tmp_path / "a", tiny_set)
@@ -294,6 +295,7 @@ def test_graded_network_gives_sigmoid_clarities_and_is_scored_on_relation_pairs(
         RelNetConfig(**MODEL, graded=True, none_class=True)
 
 
+@pytest.mark.slow
 def test_graded_training_lowers_the_clarity_loss_and_round_trips(tmp_path, tiny_set):
     """A few BCE steps on the clarity targets lower the loss; the checkpoint comes back graded."""
     graded = PairDataset(Dataset(tiny_set), RelNetConfig(**MODEL, graded=True))
@@ -385,6 +387,7 @@ LEGACY_TRAIN = {"data": None, "out": None, "val": None, "variant": "full", "widt
 """The "train" entry of a checkpoint written before the training loop was shared, as it was stored."""
 
 
+@pytest.mark.slow
 def test_a_checkpoint_laid_out_as_earlier_runs_wrote_it_resumes_evaluates_and_exports(tmp_path, tiny_set, pairs, cli):
     """A `torch.save`d dict of format, config, model, step, train, optimizer, scheduler, rng and metrics (the
     RelNet checkpoint format runs in progress hold) resumes to the end of its schedule, then `eval relnet` and
