@@ -133,6 +133,7 @@ def test_a_few_steps_reduce_the_loss_and_resume_continues_exactly(tmp_path, cach
         train_spatial(replace(config, loss="dense"), resume=True, progress=False)
 
 
+@pytest.mark.slow
 def test_dense_ablation_trains_too(tmp_path, cached_set):
     data, cache_dir = cached_set
     config = SpatialTrainConfig(data=str(data), cache=str(cache_dir), out=str(tmp_path / "d"), val=str(data),
