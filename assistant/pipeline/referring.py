@@ -8,7 +8,8 @@ of its type (`assistant.perception.referents`); so is the subject when it is pic
 table. Words that fit several objects, or none, raise `ClarificationNeeded` (exit 8) with the
 question and its candidates: `assistant run` prints it and stops; `assistant session` asks it
 and answers with `assistant.perception.referents.answer`, then passes the chosen ids back in the
-request (`RunRequest.reference_id`, `subject_id`).
+request (`RunRequest.reference_id`, `subject_id`). A type the scene holds but the camera does not
+show is a `CannotSeeError` (exit 8), as before: "I cannot see the box from here".
 """
 
 from __future__ import annotations
@@ -61,7 +62,6 @@ def resolve_slots(instruction: Instruction, scene: PerceivedScene, observation: 
 def _chosen(outcome: Referent | Clarification, slot: str, scene: PerceivedScene) -> str:
     if isinstance(outcome, Referent):
         return outcome.object_id
-    if outcome.reason == "absent":  # in the scene but not usable in view: say why, as before ("I cannot see")
-        if outcome.kind in scene.unusable or outcome.kind in scene.unusable_depth:
-            scene.require(outcome.kind)
+    if outcome.reason == "absent":  # the scene holds it (the run checked) but the camera does not show it
+        scene.require(outcome.kind)  # "I cannot see the box from here (only 12 pixels of it are visible)"
     raise ClarificationNeeded(outcome, slot)
