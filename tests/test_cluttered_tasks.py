@@ -49,7 +49,5 @@ def test_cluttered_tasks_over_a_relation_cycle():
 
 
 def test_eval_placement_refuses_an_unknown_task_set(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["eval", "placement", "--task-set", "messy", "--scenes", "1"])
-    assert exit_info.value.code == 2
+    assert main(["eval", "placement", "--task-set", "messy", "--scenes", "1"]) == 2
     assert "cluttered" in capsys.readouterr().err
