@@ -138,3 +138,17 @@ def test_vosk_phrases_in_a_scene_drop_the_absent_objects(vocabulary):
     phrases = set(compile_vosk_phrases(vocabulary, SceneContext.restricted(["mug"], ["box"])))
     assert {"mug", "cup", "box"} <= phrases and not {"bowl", "ball", "teddy bear"} & phrases
     assert set(vocabulary.relation_phrases()) <= phrases and UNKNOWN_WORD in phrases
+
+
+def test_a_scene_with_no_look_alikes_leaves_the_referring_words_out(vocabulary):
+    """One object of each type: no colour, size or place words for the decoder to confuse; two mugs: they are there."""
+    from dataclasses import replace
+
+    from assistant.language.context import SceneContext
+
+    plain = replace(SceneContext.restricted(["ball"], ["mug", "box"]), referring=False)
+    jsgf = compile_jsgf(vocabulary, plain)
+    assert "<color>" not in jsgf and "red" not in jsgf and "next to" not in jsgf
+    assert "red" not in compile_vosk_phrases(vocabulary, plain)
+    looking = compile_jsgf(vocabulary, SceneContext.restricted(["ball"], ["mug", "box"]))
+    assert "<color>" in _rule(looking, "reference") and "red" in looking

@@ -135,3 +135,10 @@ def test_scene_show_numbers_the_candidates_of_an_instruction(cli, tmp_path):
     chosen = cli("scene", "show", "--scene", scene, "--text", "put the ball left of the white cup", "--figure",
                  tmp_path / "white.png", "--json")
     assert json.loads(chosen.stdout)["referring"]["said"] == "the white mug: cup_c"
+
+
+def test_run_listens_for_referring_words_only_where_a_type_appears_twice():
+    from assistant.pipeline.run import default_scene, listening_context
+
+    assert listening_context(parse_scene(THREE_MUGS)).referring
+    assert not listening_context(default_scene()).referring

@@ -138,13 +138,15 @@ def listening_context(scene: SceneSpec) -> SceneContext:
 
     The reference stands on the table; the subject is the held object, or, when the scene names
     none, any graspable object: one on the table is picked (`subject_plan`), any other handed over.
+    The referring words ("the red mug") are listened for only where a type appears more than once.
     """
     on_table = [o.name for o in scene.objects]
     if scene.held is not None:
         subjects = [scene.held]
     else:
         subjects = [name for name, otype in CATALOG.items() if otype.graspable]
-    return SceneContext.restricted(subjects, on_table)
+    # the words that tell look-alikes apart only where a type appears more than once
+    return replace(SceneContext.restricted(subjects, on_table), referring=len(set(on_table)) < len(on_table))
 
 
 def make_provider(kind: str, world: World, weights: Path | None = None) -> tuple[HeatmapProvider, list[str]]:
@@ -240,15 +242,14 @@ class Workspace:
         self._planning: PlanningScene | None = None
 
     def planning(self, scene: PerceivedScene) -> PlanningScene:
-        """The planning scene, its obstacles made anew from `scene` (the held object is its exact copy)."""
-        if self._planning is None:
-            self._planning = PlanningScene(self.profile)
+        """A planning scene made from `scene`, holding an exact copy of the held object (the last one is closed)."""
         held = self.robot.held.name if self.robot.held is not None else None
-        if held != self._planning.held:
-            if held is None:
-                self._planning.release(self.robot.configuration())
-            else:
-                self._planning.hold(HeldShape(held, self.world.objects[held].otype), self.robot.configuration())
+        if self._planning is not None:  # made anew each time (cheap: its robot has no visual meshes)
+            self._planning.close()
+            self._planning = None
+        self._planning = PlanningScene(self.profile, HeldShape(held, self.world.objects[held].otype)
+                                       if held is not None else None)
+        self._planning.sync(self.robot.configuration())
         self._planning.update(scene, exclude=(held,) if held else ())
         return self._planning
 
