@@ -177,22 +177,6 @@ class PlanningScene:
     def client(self) -> int:
         return self.world.client
 
-    def hold(self, held: HeldShape, q: np.ndarray | None = None) -> None:
-        """The real arm now holds `held` (handed over or picked): its exact copy hangs from the planning robot.
-
-        `q`, when given, is the real arm's configuration: the copy is hung at home and then synced.
-        """
-        self.robot.release()
-        self.robot.set_configuration(self.robot.kinematics.home)
-        self._add_held(held)
-        if q is not None:
-            self.sync(q)
-
-    @property
-    def held(self) -> str | None:
-        """The name of the object the planning robot holds, if any."""
-        return self.robot.held.name if self.robot.held is not None else None
-
     def _add_held(self, held: HeldShape) -> None:
         tcp = self.robot.world_T_tcp()[:3, 3]
         extents = body_extents(held.otype)
