@@ -110,6 +110,7 @@ def test_each_focal_colour_lit_by_the_ambient_light_reads_as_its_term(term):
     assert color_name(pixels) == term
 
 
+@pytest.mark.slow
 def test_assistant_run_stops_with_the_question_and_moves_nothing(cli, tmp_path):
     """Two mugs and "the mug": exit 8, the question names both, and no trial is carried out."""
     scene = tmp_path / "two_mugs.json"
@@ -121,6 +122,7 @@ def test_assistant_run_stops_with_the_question_and_moves_nothing(cli, tmp_path):
     assert not (tmp_path / "out" / "after.png").exists()
 
 
+@pytest.mark.slow
 def test_scene_show_numbers_the_candidates_of_an_instruction(cli, tmp_path):
     """`scene show --text`: the question, and the candidates numbered in its order (the image in docs/referring.md)."""
     scene = tmp_path / "mugs.json"
