@@ -43,8 +43,9 @@ def _generate(args: argparse.Namespace) -> int:
     from assistant.outputs import check_output_folder
 
     check_output_folder(args.out, "--out")
+    workers = default_workers() if args.workers is None else args.workers
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
-                                width=args.width, height=args.height, workers=default_workers() if args.workers is None else args.workers, size_jitter=args.size_jitter,
+                                width=args.width, height=args.height, workers=workers, size_jitter=args.size_jitter,
                                 random_shapes=args.random_shapes)
     report = generate_dataset(request, progress=not args.quiet)
     if args.json:

@@ -30,8 +30,8 @@ from typing import Any
 def add_output_options(parser: argparse.ArgumentParser, json_help: str = "print the result as JSON",
                        quiet: bool = True) -> None:
     """`--json` (and `--quiet`, unless the command's prompts are its work) with their one meaning."""
-    parser.add_argument("--json", action="store_true",
-                        help=f"{json_help}; an error is a JSON object too ({{\"ok\": false, \"message\", \"exit_code\"}})")
+    parser.add_argument("--json", action="store_true", help=f"{json_help}; an error is a JSON object too "
+                        "({\"ok\": false, \"message\": ..., \"exit_code\": N})")
     if quiet:
         parser.add_argument("--quiet", action="store_true",
                             help="nothing on stderr but errors (no progress bars, no notes)")
@@ -124,7 +124,8 @@ RENAMED_NOTES = "_renamed_notes"
 class _Renamed(argparse.Action):
     """An old flag name: stores into the new option's destination and says the new name."""
 
-    def __init__(self, option_strings: list[str], dest: str, new: str = "", append: bool = False, **kwargs: Any) -> None:
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", append: bool = False,
+                 **kwargs: Any) -> None:
         self.new, self.append = new, append
         super().__init__(option_strings, dest, **kwargs)
 
