@@ -281,7 +281,8 @@ def _hallucinate(args: argparse.Namespace) -> int:
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(args.figure), overlay):
         raise UsageError(f"could not write {args.figure}; check the folder and the .png suffix")
-    summary = {"figure": str(args.figure), "teacher": args.teacher, "relation": relation.value, "max": float(channel.max()),
+    summary = {"figure": str(args.figure), "teacher": args.teacher, "relation": relation.value,
+               "max": float(channel.max()),
                "mean": float(channel.mean()), "argmax_cell": [int(i) for i in np.unravel_index(channel.argmax(), channel.shape)[::-1]],
                "grid": list(channel.shape), "seconds": round(seconds, 2)}
     if args.json:
