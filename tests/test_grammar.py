@@ -48,6 +48,9 @@ def test_jsgf_compiles_in_pocketsphinx(vocabulary):
 
     decoder = Decoder(samprate=16000, loglevel="FATAL")
     decoder.add_jsgf_string("instruction", compile_jsgf(vocabulary))  # raises on a bad grammar
+    from assistant.language.context import SceneContext
+
+    decoder.add_jsgf_string("look_alikes", compile_jsgf(vocabulary, SceneContext(referring=True)))
 
 
 def test_vosk_phrases_are_the_parser_phrases(vocabulary):
@@ -55,11 +58,11 @@ def test_vosk_phrases_are_the_parser_phrases(vocabulary):
     from assistant.language.context import SceneContext
 
     table = compile_phrase_table(vocabulary)
-    phrases = compile_vosk_phrases(vocabulary, SceneContext(controls=True))
+    phrases = compile_vosk_phrases(vocabulary, SceneContext(controls=True, referring=True))
     assert phrases[-1] == UNKNOWN_WORD
     assert {tuple(p.split()) for p in phrases[:-1]} == set(table.entries)
     instructions_only = compile_vosk_phrases(vocabulary)  # `run` does not listen for "undo" or "stop"
-    assert set(instructions_only) == set(phrases) - set(vocabulary.control_phrases())
+    assert set(instructions_only) == set(phrases) - set(vocabulary.control_phrases()) - set(vocabulary.referring_phrases())
 
 
 def test_session_grammar_hears_control_words_on_their_own(vocabulary):
@@ -146,9 +149,9 @@ def test_a_scene_with_no_look_alikes_leaves_the_referring_words_out(vocabulary):
 
     from assistant.language.context import SceneContext
 
-    plain = replace(SceneContext.restricted(["ball"], ["mug", "box"]), referring=False)
+    plain = SceneContext.restricted(["ball"], ["mug", "box"])
     jsgf = compile_jsgf(vocabulary, plain)
     assert "<color>" not in jsgf and "red" not in jsgf and "next to" not in jsgf
-    assert "red" not in compile_vosk_phrases(vocabulary, plain)
-    looking = compile_jsgf(vocabulary, SceneContext.restricted(["ball"], ["mug", "box"]))
+    assert "red" not in compile_vosk_phrases(vocabulary, plain) and "red" not in compile_jsgf(vocabulary)
+    looking = compile_jsgf(vocabulary, replace(plain, referring=True))
     assert "<color>" in _rule(looking, "reference") and "red" in looking

@@ -22,9 +22,10 @@ class SceneContext:
     references: frozenset[str] | None = None
     controls: bool = False
     """Listen for the session's control words too ("undo", "stop", "again", "yes", "no")."""
-    referring: bool = True
-    """Listen for the words that tell objects of one type apart ("the red mug", "the mug on the left"); a scene
-    with one object of each type needs none of them, and a smaller grammar confuses less."""
+    referring: bool = False
+    """Listen for the words that tell objects of one type apart ("the red mug", "the mug on the left"): only
+    where a type appears more than once. They make the decoder about 2.8 times slower and it gets fewer
+    instructions right (open grammar on 40 recordings: 14 exact transcripts with them, 25 without)."""
 
     @staticmethod
     def restricted(subjects: Iterable[str] | None, references: Iterable[str] | None) -> SceneContext:
@@ -33,7 +34,7 @@ class SceneContext:
 
     @property
     def is_open(self) -> bool:
-        return self.subjects is None and self.references is None and not self.controls and self.referring
+        return self.subjects is None and self.references is None and not self.controls and not self.referring
 
     def describe(self) -> str:
         def names(values: frozenset[str] | None) -> str:

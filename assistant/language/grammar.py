@@ -217,7 +217,7 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
         for relation, phrases in vocabulary.relations.items()
     ]
     referring, modifiers_rules = {"subject": "", "before": "", "after": ""}, []
-    if context is None or context.referring:
+    if context is not None and context.referring:
         referring, modifiers_rules = _referring_rules(vocabulary, articles, references)
     controls = vocabulary.control_phrases() if context is not None and context.controls else ()
     if controls:  # a session also listens for "undo", "stop", "again", "yes", "no" on their own
@@ -324,7 +324,7 @@ def compile_vosk_phrases(vocabulary: Vocabulary, context: SceneContext | None = 
     phrases = set(vocabulary.phrases())
     if context is None or not context.controls:
         phrases -= set(vocabulary.control_phrases())
-    if context is not None and not context.referring:
+    if context is None or not context.referring:
         phrases -= set(vocabulary.referring_phrases())
     if context is not None and not context.is_open:
         subjects, references = object_phrases_in(vocabulary, context)

@@ -270,6 +270,8 @@ class Listener:
 
     def hear(self, text: str, parser: Parser, case: Case):
         """The instruction heard, or the NotUnderstoodError (an AmbiguousSpeechError is the recognizer's question)."""
+        from dataclasses import replace
+
         from assistant.language.context import SceneContext
         from assistant.speech.audio import read_wav
         from assistant.speech.understanding import understand
@@ -280,7 +282,8 @@ class Listener:
         subjects = [case.held] if case.held else [n for n, t in CATALOG.items() if t.graspable]
         self.count += 1
         wav = synthesize(text, DEFAULT_VOICE, DEFAULT_VOICE.speed, self.folder / f"{self.count:05d}.wav")
-        heard = understand(read_wav(wav), self.recognizer, parser, SceneContext.restricted(subjects, on_table))
+        heard = understand(read_wav(wav), self.recognizer, parser, replace(SceneContext.restricted(subjects, on_table),
+                                                                                 referring=True))
         wav.unlink(missing_ok=True)
         return heard
 
