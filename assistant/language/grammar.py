@@ -200,7 +200,8 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
     The fixed order narrows every decision: an object word is only ever compared with other
     object words, a relation phrase with relation phrases, and fillers sit in optional slots
     rather than a free loop that could soak up noise. A `context` narrows the subject and the
-    reference to the objects of the scene (`assistant.language.context`).
+    reference to the objects of the scene (`assistant.language.context`), and asks for the words
+    that tell look-alikes apart ("the red mug") where the scene has some (`SceneContext.referring`).
     """
 
     def alternatives(phrases: tuple[str, ...]) -> str:
