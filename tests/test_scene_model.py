@@ -261,8 +261,8 @@ def test_a_border_pixel_with_the_depth_behind_it_does_not_stretch_the_footprint(
 
 def test_rays_that_hit_nothing_are_no_table():
     """Where the renderer's rays hit nothing the frame holds its far plane (4 m); beyond the camera's
-    range that is no measurement, so the table seen stays on the table (a robot standing across the
-    table, the PR2, was inside a table slab reaching 4 m past it)."""
+    range that is no measurement, so the table seen stays on the table (else the planning scene's
+    table slab reaches metres past it, into the PR2 standing across the table)."""
     from assistant.scene.world import TABLE_TOP_CENTER, TABLE_TOP_SIZE
 
     spec = default_scene()

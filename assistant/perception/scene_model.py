@@ -114,8 +114,8 @@ class PerceptionSettings:
     max_depth: float = 3.5
     """Metres: depth beyond this is no measurement (a depth camera's range, the Kinect's 3.5 m). Where
     the renderer's rays hit nothing, the frame holds its far plane's depth (4 m): lifted as points,
-    the band of them at the table's height joined the table, whose outline then reached 4 m past
-    the table, into a robot standing across it."""
+    the band of them at the table's height would join the table and stretch its outline (and the
+    planning scene's table slab) metres past the table, into a robot standing across it."""
     min_height: float = 0.004
     """Object points below this height above the plane are left out: at an object's edge a pixel can
     carry the table's depth behind it (a mixed pixel, a sensor's lateral noise)."""
