@@ -25,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "caches, the two Spatial-RelNet trainings, export, the ImageNet RelNet and its control, export, "
         "evaluation next to the shipped weights) under --work. Done stages are skipped and an interrupted one "
         "resumes: rerun the same command to continue. The results are WORK/spatial_relnet.pt (use it with "
-        "assistant run --spatial-weights) and WORK/relnet.pt (eval relnet --checkpoint); the shipped files are "
+        "assistant run --spatial-weights) and WORK/relnet.pt (eval relnet --relnet-weights); the shipped files are "
         "not touched.")
     r.add_argument("--work", type=Path, default=Path("runs/reproduce"), help="folder for everything it makes "
                    "(default runs/reproduce)")

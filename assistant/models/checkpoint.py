@@ -99,7 +99,7 @@ def model_from_checkpoint(data: dict[str, Any], where: str = "checkpoint") -> Re
 def load_relnet(path: Path | None = None) -> tuple[RelNet | LiteRelNet | DualRelNet, dict[str, Any]]:
     """Eval-mode float32 RelNet from `path` (default: the shipped weights) and its metadata."""
     if path is None and not SHIPPED_RELNET.is_file():
-        raise UsageError("no RelNet ships with this installation; give --checkpoint FILE (a `train relnet` run's "
+        raise UsageError("no RelNet ships with this installation; give --relnet-weights FILE (a `train relnet` run's "
                          "last.pt or an `export relnet` file), or build one with "
                          "`assistant reproduce weights --until export_relnet`")
     path = Path(path) if path is not None else SHIPPED_RELNET

@@ -48,7 +48,7 @@ class RecipeScale:
     finetune_warmup: int = 100
     relnet_checkpoint_every: int = 250
     relnet_val_limit: int = 2000
-    imagenet_relnet_steps: int = 750
+    imagenet_relnet_steps: int = 1500
     imagenet_relnet_warmup: int = 100
     cache_images: int = 600
     shapes_cache_images: int = 800
