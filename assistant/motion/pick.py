@@ -76,7 +76,8 @@ class PickOutcome:
 
     @property
     def success(self) -> bool:
-        return self.status == OK
+        """Every stage ran and ended ok, the lift check last."""
+        return self.status == OK and any(s.stage is Stage.LIFT_CHECK for s in self.stages)
 
     @property
     def moved(self) -> bool:
@@ -145,7 +146,8 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
             reach = all(r.endswith("out of reach") for r in reasons)
             stage.report(MotionStatus.OUT_OF_REACH if reach else MotionStatus.IN_COLLISION,
                          f"no grasp of the {target.name}: " + "; ".join(sorted(set(reasons))))
-            return done()
+    if chosen is None:  # after the block: the stage is logged when it ends
+        return done()
     yaw, grasp_q, pregrasp_q = chosen
 
     with log.timed(Stage.PLAN_PREGRASP) as stage:
