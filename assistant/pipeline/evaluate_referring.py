@@ -255,12 +255,12 @@ def instructions_for(case: Case, world, viewer: ViewerFrame, rng: np.random.Gene
 
 
 class Listener:
-    """Spoken instructions: espeak-ng says the text (`assistant.study.synthesis`), PocketSphinx hears it with
+    """Spoken instructions: espeak-ng says the text (`assistant.speech.synthesis`), PocketSphinx hears it with
     the scene's grammar (the objects on the table and the subject), and the parser reads the transcript."""
 
     def __init__(self, folder: Path, engine: str = "pocketsphinx") -> None:
         from assistant.speech.engines import make_recognizer
-        from assistant.study.synthesis import check_tools
+        from assistant.speech.synthesis import check_tools
 
         check_tools()
         self.vocabulary = load_vocabulary()
@@ -275,8 +275,7 @@ class Listener:
         from assistant.language.context import SceneContext
         from assistant.speech.audio import read_wav
         from assistant.speech.understanding import understand
-        from assistant.study.replay import DEFAULT_VOICE
-        from assistant.study.synthesis import synthesize
+        from assistant.speech.synthesis import DEFAULT_VOICE, synthesize
 
         on_table = sorted({o.name for o in case.spec.objects})
         subjects = [case.held] if case.held else [n for n, t in CATALOG.items() if t.graspable]

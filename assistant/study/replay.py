@@ -59,15 +59,14 @@ from assistant.speech.audio import read_wav
 from assistant.speech.errors import NoSpeechError, RejectedSpeechError
 from assistant.speech.recognizer import Recognizer
 from assistant.speech.understanding import understand
+from assistant.speech.synthesis import DEFAULT_VOICE, check_tools, synthesize
 from assistant.study.log import TrialLog
 from assistant.study.records import SpeechTry, TrialRecord, failure_stage_of
-from assistant.study.study_file import Participant, Study, StudyTrial, Voice
-from assistant.study.synthesis import check_tools, synthesize
+from assistant.study.study_file import Participant, Study, StudyTrial
 
 REPLAY_FORMAT = "assistant-replay/1"
 SPEECH_MODES = ("text", "audio")
 REPEAT_SPEED_STEPS = (0, -15, 15)
-DEFAULT_VOICE = Voice("en-us", 155, 50)
 
 
 @dataclass(frozen=True)

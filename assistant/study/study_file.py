@@ -45,22 +45,13 @@ from assistant.pipeline.scene_knowledge import SCENE_KNOWLEDGE_CHOICES
 from assistant.relation import Relation
 from assistant.scene.scene_file import SceneSpec, check_robot_clearance, parse_scene
 from assistant.scene.sensing import SensorSettings
+from assistant.speech.synthesis import Voice
 
 STUDY_FORMAT = "assistant-study/1"
 
 
 class StudyFileError(UsageError):
     """A study file that cannot be read or has a malformed field (the message names it)."""
-
-
-@dataclass(frozen=True)
-class Voice:
-    name: str
-    speed: int
-    pitch: int
-
-    def to_json(self) -> dict[str, Any]:
-        return {"name": self.name, "speed": self.speed, "pitch": self.pitch}
 
 
 @dataclass(frozen=True)

@@ -1,15 +1,35 @@
-"""Spoken instructions for replays: espeak-ng speaks, sox makes 16 kHz mono 16-bit WAV (as scripts/make_recordings.py)."""
+"""Spoken instructions from text: espeak-ng speaks, sox makes 16 kHz mono 16-bit WAV (as scripts/make_recordings.py).
+
+Study replays and the evaluations that hear synthesized speech (`eval referring --speech audio`) share it.
+"""
 
 from __future__ import annotations
 
 import shutil
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from assistant.speech.errors import EngineUnavailableError
-from assistant.study.study_file import Voice
 
 SAMPLE_RATE = 16000
+
+
+@dataclass(frozen=True)
+class Voice:
+    """An espeak-ng voice (`espeak-ng --voices`), its speed in words per minute and its pitch (0-99)."""
+
+    name: str
+    speed: int
+    pitch: int
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "speed": self.speed, "pitch": self.pitch}
+
+
+DEFAULT_VOICE = Voice("en-us", 155, 50)
+"""The voice of trials whose participant names none."""
 
 
 def check_tools() -> None:
