@@ -33,7 +33,7 @@ def _config(args: argparse.Namespace, seed: int, out: Path):
 def _worker(args: argparse.Namespace) -> None:
     from assistant.training.relnet_training import train_relnet
 
-    train_relnet(_config(args, args.seed, args.run), progress=False)
+    train_relnet(_config(args, args.seed, args.worker_out), progress=False)
 
 
 def _losses(run: Path) -> np.ndarray:
@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--log-every", type=int, default=5)
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
-    parser.add_argument("--run", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--worker-out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         _worker(args)
@@ -66,8 +66,8 @@ def main() -> None:
                     sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(processes)]
                 forwarded = ["--data", str(args.data), "--out", str(args.out), "--steps", str(args.steps), "--batch",
                              str(args.batch), "--lr", str(args.lr), "--log-every", str(args.log_every)]
-                subprocess.run([*launcher, __file__, *forwarded, "--worker", "--seed", str(seed), "--run", str(run)],
-                               check=True, env=os.environ | {"OMP_NUM_THREADS": "1"})
+                subprocess.run([*launcher, __file__, *forwarded, "--worker", "--seed", str(seed), "--worker-out",
+                                str(run)], check=True, env=os.environ | {"OMP_NUM_THREADS": "1"})
             curves[processes].append(_losses(run))
     steps = np.arange(1, len(curves[1][0]) + 1) * args.log_every
     one, two = np.stack(curves[1]), np.stack(curves[2])
