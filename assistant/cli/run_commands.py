@@ -173,7 +173,7 @@ def _instruction(args: argparse.Namespace, spec):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from assistant.cli.scene_views import scene_from_seed
+    from assistant.scene.generator import scene_from_seed
     from assistant.outputs import check_output_folder, write_text
     from assistant.pipeline.run import RunRequest, check_named_weights, default_scene, run_instruction
     from assistant.scene.rating import ask_human_rating

@@ -67,7 +67,7 @@ def _objects(args: argparse.Namespace) -> int:
 
 
 def _spec(args: argparse.Namespace):
-    from assistant.cli.scene_views import scene_from_seed
+    from assistant.scene.generator import scene_from_seed
     from assistant.scene.scene_file import load_scene
 
     if args.scene is not None:

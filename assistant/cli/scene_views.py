@@ -10,18 +10,9 @@ import numpy as np
 from assistant.perception.boxes import Box, boxes_from_segmentation
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
-from assistant.scene.generator import GeneratorConfig, SceneGenerator
 from assistant.scene.relations import RelationJudgement, ViewerFrame, judge
 from assistant.scene.scene_file import SceneSpec
 from assistant.scene.world import World
-
-
-def scene_from_seed(seed: int, held_out: bool = False) -> SceneSpec:
-    """The settled scene a seed gives (its primary relation cycles with the seed)."""
-    generator = SceneGenerator(GeneratorConfig(held_out=held_out))
-    generated, world = generator.generate(np.random.default_rng(seed), list(Relation)[seed % len(Relation)])
-    world.close()
-    return generated.spec
 
 
 @dataclass(frozen=True)

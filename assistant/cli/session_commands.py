@@ -143,7 +143,7 @@ def _session(args: argparse.Namespace) -> int:
     if args.scene is not None:
         spec, label = load_scene(args.scene), str(args.scene)
     elif args.scene_seed is not None:
-        from assistant.cli.scene_views import scene_from_seed
+        from assistant.scene.generator import scene_from_seed
 
         spec, label = scene_from_seed(args.scene_seed), f"scene seed {args.scene_seed}"
     else:

@@ -269,6 +269,14 @@ class SceneGenerator:
         raise SimulationError(f"could not set up a scene with {relation.value} in {self.config.max_attempts} attempts")
 
 
+def scene_from_seed(seed: int, held_out: bool = False) -> SceneSpec:
+    """The settled scene a seed gives (its primary relation cycles with the seed): `--scene-seed N`."""
+    generator = SceneGenerator(GeneratorConfig(held_out=held_out))
+    generated, world = generator.generate(np.random.default_rng(seed), list(Relation)[seed % len(Relation)])
+    world.close()
+    return generated.spec
+
+
 def _settled_spec(spec: SceneSpec, world: World) -> SceneSpec:
     """The spec with each object at its settled (x, y, yaw): a scene file of what the camera saw."""
     objects = []

@@ -146,7 +146,7 @@ class ChainsReport:
 def evaluate_chains(chains: int, length: int, robot: str = "panda", condition: str = "text", first_seed: int = 0,
                     heatmaps: str = "auto", progress: bool = False, scene_for=None) -> ChainsReport:
     """Run `chains` chains of `length` instructions (see the module docstring)."""
-    from assistant.cli.scene_views import scene_from_seed
+    from assistant.scene.generator import scene_from_seed
 
     scene_for = scene_for or scene_from_seed
     profile = get_profile(robot)
