@@ -102,7 +102,11 @@ def test_cache_teacher_oracle_feeds_spatial_training(test_split, tmp_path, capsy
     (["--teacher", "oracle", "--mask-mode", "fixed"], "belong to the implant teacher"),
     (["--teacher", "paste"], "no RelNet ships with this installation"),
 ])
-def test_cache_teacher_refuses_settings_that_do_not_fit_the_teacher(test_split, tmp_path, capsys, extra, message):
+def test_cache_teacher_refuses_settings_that_do_not_fit_the_teacher(test_split, tmp_path, capsys, monkeypatch, extra,
+                                                                     message):
+    import assistant.models.checkpoint as checkpoints
+
+    monkeypatch.setattr(checkpoints, "SHIPPED_RELNET", tmp_path / "absent.pt")  # an installation without one
     code = main(["cache", "teacher", "--data", str(test_split), "--out", str(tmp_path / "c"), "--quiet", *extra])
     assert code == 2
     assert message in capsys.readouterr().err
