@@ -138,7 +138,5 @@ def test_eval_spatial_scores_teacher_fields(test_split, tiny_relnet, capsys):
 
 
 def test_eval_spatial_refuses_a_bad_teacher_field(test_split, tiny_relnet, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["eval", "spatial", "--data", str(test_split), "--teacher-field", f"glue:{tiny_relnet}"])
-    assert exit_info.value.code == 2
+    assert main(["eval", "spatial", "--data", str(test_split), "--teacher-field", f"glue:{tiny_relnet}"]) == 2
     assert "KIND:PATH" in capsys.readouterr().err

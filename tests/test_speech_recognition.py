@@ -42,8 +42,8 @@ def test_manifest_covers_the_grammar(vocabulary):
 
 
 def test_one_clean_recording_exactly(vocabulary):
-    """A clean US-English recording decodes to its exact words and slots."""
-    recording = next(r for r in load_manifest() if r.path.name == "pos_006.wav")
+    """A US-English recording decodes to its exact words and slots, confidently enough to be acted on."""
+    recording = next(r for r in load_manifest() if r.path.name == "pos_001.wav")
     heard = understand(read_wav(recording.path), PocketSphinxRecognizer(vocabulary), Parser(vocabulary))
     assert heard.recognition.transcript == recording.text
     assert heard.instruction == recording.expected.__class__(
@@ -55,14 +55,15 @@ def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
     summary = pocketsphinx_evaluation.summary()
     print("\nPocketSphinx over recordings/:", summary)
     accuracy = pocketsphinx_evaluation.slot_accuracy()
-    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786, accepted 0.536 / 0.083
+    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786; accepted right / wrong 0.393 / 0.042
+    # (the shipped refusal threshold, calibrated on held-out synthesizer families, trades right for wrong)
     assert accuracy["relation"] >= 0.87
     assert accuracy["subject"] >= 0.91
     assert accuracy["reference"] >= 0.84
     assert accuracy["full"] >= 0.77
     rates = pocketsphinx_evaluation.accepted_rates()
-    assert rates["accepted_correct"] >= 0.53
-    assert rates["accepted_wrong"] <= 0.09
+    assert rates["accepted_correct"] >= 0.38
+    assert rates["accepted_wrong"] <= 0.05
 
 
 def test_pocketsphinx_rejects_the_original_negatives(pocketsphinx_evaluation):
@@ -136,8 +137,8 @@ def test_pocketsphinx_in_a_scene(pocketsphinx_scene_evaluation, pocketsphinx_eva
     assert scene.slot_accuracy()["full"] >= open_grammar.slot_accuracy()["full"] + 0.05
     assert scene.slot_accuracy()["full"] >= 0.87
     rates = scene.accepted_rates()
-    assert rates["accepted_correct"] >= 0.69
-    assert rates["accepted_wrong"] <= 0.03
+    assert rates["accepted_correct"] >= 0.63  # measured 0.643 / 0.012
+    assert rates["accepted_wrong"] <= 0.02
     assert rates["negatives_rejected"] >= 0.92
 
 
