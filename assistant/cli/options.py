@@ -24,6 +24,7 @@ import argparse
 import copy
 import importlib
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 
@@ -50,6 +51,29 @@ def add_heatmaps_option(parser: argparse.ArgumentParser, default: str = "auto", 
     """`--heatmaps KIND`: which placement maps (`assistant.pipeline.run.HEATMAP_CHOICES`)."""
     return lazy_choices(parser.add_argument("--heatmaps", default=default, help=f"{help} (default {default})"),
                         "assistant.pipeline.run", "HEATMAP_CHOICES")
+
+
+def add_scene_options(parser: argparse.ArgumentParser) -> None:
+    """`--scene FILE` or `--scene-seed N`, one of them: the world a command acts in (default: the default scene)."""
+    scene = parser.add_mutually_exclusive_group()
+    scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
+    scene.add_argument("--scene-seed", type=int, metavar="N",
+                       help="a generated scene (the one `assistant scene show --scene-seed N` draws)")
+
+
+def add_spatial_weights_option(parser: argparse.ArgumentParser) -> argparse.Action:
+    """`--spatial-weights FILE`: the Spatial-RelNet the model maps come from (default: the shipped one)."""
+    return parser.add_argument("--spatial-weights", type=Path, metavar="FILE",
+                               help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+
+
+def add_recognizer_options(parser: argparse.ArgumentParser) -> None:
+    """`--engine`, `--vosk-model DIR`, `--acoustic-model DIR`: which recognizer hears --wav/--mic input."""
+    lazy_choices(parser.add_argument("--engine", default="auto", help="speech engine for --wav/--mic"),
+                 "assistant.speech.engines", "ENGINES")
+    parser.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
+    parser.add_argument("--acoustic-model", type=Path, metavar="DIR",
+                        help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")
 
 
 def add_first_scene_option(parser: argparse.ArgumentParser, default: int) -> argparse.Action:

@@ -15,9 +15,11 @@ import sys
 import time
 from pathlib import Path
 
+from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.groups import command_group
-from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options, add_robot_option,
-                                   lazy_choices, renamed)
+from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options,
+                                   add_recognizer_options, add_robot_option, add_scene_options,
+                                   add_spatial_weights_option, lazy_choices, renamed)
 from assistant.cli.output import print_json, reported
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, OutputError, UsageError
@@ -46,14 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--text", help='the instruction, e.g. "place the mug to the right of the box"')
     source.add_argument("--wav", type=Path, metavar="FILE", help="a recorded instruction (WAV, any rate)")
     source.add_argument("--mic", action="store_true", help="listen on the microphone until you stop speaking")
-    scene = run.add_mutually_exclusive_group()
-    scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
-    scene.add_argument("--scene-seed", type=int, metavar="N",
-                       help="a generated scene (the one `assistant scene show --scene-seed N` draws)")
+    add_scene_options(run)
     add_robot_option(run)
     add_heatmaps_option(run, help=HEATMAP_HELP)
-    run.add_argument("--spatial-weights", type=Path, metavar="FILE",
-                     help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+    add_spatial_weights_option(run)
     renamed(run, "--sample-seed", run.add_argument("--seed", type=int, default=0,
                                                    help="seed of the placement draw and the sensor noise (default 0)"))
     add_sensor_arguments(run)
@@ -61,11 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
-    lazy_choices(run.add_argument("--engine", default="auto", help="speech engine for --wav/--mic"),
-                 "assistant.speech.engines", "ENGINES")
-    run.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
-    run.add_argument("--acoustic-model", type=Path, metavar="DIR",
-                     help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")
+    add_recognizer_options(run)
     run.add_argument("--listen-any", action="store_true",
                      help="with --wav/--mic, listen for every object, not only the held one and those on the table")
     add_output_options(run, "print the trial record as JSON")
@@ -75,8 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     placements = evaluate.add_parser("placement", help="end-to-end place success per relation over seeded scenes")
     add_robot_option(placements)
     add_heatmaps_option(placements, help=HEATMAP_HELP)
-    placements.add_argument("--spatial-weights", type=Path, metavar="FILE",
-                            help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+    add_spatial_weights_option(placements)
     placements.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     add_first_scene_option(placements, 0)
     lazy_choices(placements.add_argument("--task-set", default="standard",
@@ -85,6 +78,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "raised to 32-62 degrees (default standard)"), "assistant.pipeline.evaluate", "TASK_SETS")
     add_sensor_arguments(placements)
     add_scene_knowledge_argument(placements)
+    add_executor_options(placements, "task")
     add_output_options(placements, "print the report as JSON")
     placements.set_defaults(handler=_eval_placement)
 
@@ -94,8 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "get and rate the first one (and the first four) with the simulated rater; fast, for comparing heatmaps "
         "and sampler settings. Use other seeds than the end-to-end evaluation's when choosing settings.")
     add_heatmaps_option(sampling, help=HEATMAP_HELP)
-    sampling.add_argument("--spatial-weights", type=Path, metavar="FILE",
-                          help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+    add_spatial_weights_option(sampling)
     add_robot_option(sampling, help="whose reach map masks")
     sampling.add_argument("--scenes", type=int, default=60, help="number of tasks; relations cycle (default 60)")
     add_first_scene_option(sampling, 100)
@@ -258,9 +251,12 @@ def _eval_placement(args: argparse.Namespace) -> int:
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
     check_named_weights(args.heatmaps, args.spatial_weights)
-    report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_scene, progress=not args.json,
-                                 spatial_weights=args.spatial_weights, sensor=sensor_from_args(args),
-                                 scene_knowledge=args.scene_knowledge, task_set=args.task_set).to_json()
+    sensor = sensor_from_args(args)
+    with executor_from_args(args) as executor:  # a missing Ray is exit 6 before any task runs
+        report = evaluate_placements(args.robot, args.heatmaps, args.scenes, args.first_scene, progress=not args.json,
+                                     spatial_weights=args.spatial_weights, sensor=sensor,
+                                     scene_knowledge=args.scene_knowledge, task_set=args.task_set,
+                                     executor=executor).to_json()
     if args.json:
         print_json(report)
         return 0

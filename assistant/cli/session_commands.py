@@ -17,10 +17,13 @@ import sys
 import time
 from pathlib import Path
 
+from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.groups import command_group
-from assistant.cli.options import add_heatmaps_option, add_output_options, add_robot_option, lazy_choices
+from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options,
+                                   add_recognizer_options, add_robot_option, add_scene_options,
+                                   add_spatial_weights_option)
 from assistant.cli.output import print_json
-from assistant.cli.run_commands import HEATMAP_HELP, add_first_scene_option, add_scene_knowledge_argument
+from assistant.cli.run_commands import HEATMAP_HELP, add_scene_knowledge_argument
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, UsageError
 
@@ -46,14 +49,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--wav", type=Path, nargs="+", metavar="FILE",
                         help="recorded utterances, played one after another as the microphone would hear them")
     source.add_argument("--mic", action="store_true", help="listen on the microphone, utterance after utterance")
-    scene = session.add_mutually_exclusive_group()
-    scene.add_argument("--scene", type=Path, help="scene file (JSON, see `assistant scene show --help`)")
-    scene.add_argument("--scene-seed", type=int, metavar="N",
-                       help="a generated scene (the one `assistant scene show --scene-seed N` draws)")
+    add_scene_options(session)
     add_robot_option(session)
     add_heatmaps_option(session, help=HEATMAP_HELP)
-    session.add_argument("--spatial-weights", type=Path, metavar="FILE",
-                         help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
+    add_spatial_weights_option(session)
     session.add_argument("--seed", type=int, default=0,
                          help="seed of the first step's draw and sensor noise; step k uses seed + k (default 0)")
     add_sensor_arguments(session)
@@ -61,11 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--out", type=Path, help=f"write step_NNN/ images and the session log ({LOG_NAME}) here")
     session.add_argument("--confirm", action="store_true", help="say what it will do and wait for yes or no")
     session.add_argument("--speak", action="store_true", help="also speak the replies (espeak-ng)")
-    lazy_choices(session.add_argument("--engine", default="auto", help="speech engine for --wav/--mic"),
-                 "assistant.speech.engines", "ENGINES")
-    session.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
-    session.add_argument("--acoustic-model", type=Path, metavar="DIR",
-                         help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")
+    add_recognizer_options(session)
     add_output_options(session, "print one JSON line per step (the replies go there, not to stdout as text)")
     session.set_defaults(handler=_session)
 
@@ -82,6 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="text: typed; speech: synthesized by espeak-ng and recognized (default text)")
     add_heatmaps_option(chains, help=HEATMAP_HELP)
     add_first_scene_option(chains, 0)
+    add_executor_options(chains, "chain")
     add_output_options(chains, "print the report as JSON")
     chains.set_defaults(handler=_eval_chains)
 
@@ -224,8 +220,9 @@ def _eval_chains(args: argparse.Namespace) -> int:
 
     if args.chains < 1 or args.length < 1:
         raise UsageError("--chains and --length must be at least 1")
-    report = evaluate_chains(args.chains, args.length, args.robot, args.condition, args.first_scene, args.heatmaps,
-                             progress=not args.json).to_json()
+    with executor_from_args(args) as executor:  # a missing Ray is exit 6 before any chain runs
+        report = evaluate_chains(args.chains, args.length, args.robot, args.condition, args.first_scene,
+                                 args.heatmaps, progress=not args.json, executor=executor).to_json()
     if args.json:
         print_json(report)
         return 0

@@ -41,7 +41,8 @@ from assistant.models.checkpoint import CHECKPOINT_FORMAT, RELNET_RETRAIN, safe_
 from assistant.models.efficientnet_lite import ImageNetWeightsMissing
 from assistant.models.relnet import PRETRAINED_RELNETS, build_relnet, load_torchvision_init
 from assistant.training.configs import RELNET_RESUME_MUST_MATCH, TrainConfig
-from assistant.training.loop import CheckpointKind, TrainingJob, run_training, seed_everything, training_processes
+from assistant.training.loop import (CheckpointKind, LoopResult, TrainingJob, run_training, seed_everything,
+                                     training_processes)
 from assistant.training.pairs import BalancedSampler, PairDataset
 from assistant.training.relnet_eval import evaluate
 
@@ -52,13 +53,9 @@ CHECKPOINTS = CheckpointKind(CHECKPOINT_FORMAT, "RelNet", RELNET_RETRAIN, RELNET
 
 
 @dataclass
-class TrainResult:
-    step: int
-    seconds: float
-    images_per_second: float
-    last_loss: float
-    checkpoint: str
-    metrics: list[dict] = field(default_factory=list)
+class TrainResult(LoopResult):
+    """The loop's result plus how many training pairs each relation had."""
+
     class_counts: dict[str, int] = field(default_factory=dict)
 
 
@@ -158,6 +155,4 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
                           draw=lambda step: sampler.indices(step, config.batch), loss=batch_loss,
                           validate=validate if val_pairs is not None else None)
         result = run_training(job, processes, resume, progress, stop_at)
-    return TrainResult(step=result.step, seconds=result.seconds, images_per_second=result.images_per_second,
-                       last_loss=result.last_loss, checkpoint=result.checkpoint, metrics=result.metrics,
-                       class_counts=pairs.class_counts())
+    return TrainResult(**vars(result), class_counts=pairs.class_counts())

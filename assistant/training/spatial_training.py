@@ -23,7 +23,7 @@ sampling seed) in `out/metrics.jsonl`; the loss every `log_every` steps goes to 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,8 @@ from assistant.models.device import model_device
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
 from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN, load_spatial_relnet
 from assistant.training.configs import LOSSES, SPATIAL_RESUME_MUST_MATCH, SpatialTrainConfig
-from assistant.training.loop import CheckpointKind, TrainingJob, run_training, seed_everything, training_processes
+from assistant.training.loop import (CheckpointKind, LoopResult, TrainingJob, run_training, seed_everything,
+                                     training_processes)
 from assistant.training.spatial_examples import SpatialExamples
 from assistant.training.spatial_loss import dense_loss, sampled_loss, sobel_penalty, teacher_targets
 from assistant.training.teacher_cache import TeacherCache
@@ -47,14 +48,10 @@ CHECKPOINTS = CheckpointKind(SPATIAL_CHECKPOINT_FORMAT, "Spatial-RelNet", SPATIA
 
 
 @dataclass
-class SpatialTrainResult:
-    step: int
-    seconds: float
-    images_per_second: float
-    last_loss: float
-    checkpoint: str
-    examples: int
-    metrics: list[dict] = field(default_factory=list)
+class SpatialTrainResult(LoopResult):
+    """The loop's result plus the number of training examples (cached teacher fields) it drew from."""
+
+    examples: int = 0
 
 
 def step_loss(model: SpatialRelNet, x: torch.Tensor, fields: torch.Tensor, config: SpatialTrainConfig,
@@ -131,9 +128,7 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
         job = TrainingJob(f"spatial/{config.loss}", config, model, optimizer, None, CHECKPOINTS, draw=draw,
                           loss=batch_loss, validate=validation if val_examples is not None else None)
         result = run_training(job, processes, resume, progress, stop_at)
-    return SpatialTrainResult(step=result.step, seconds=result.seconds, images_per_second=result.images_per_second,
-                              last_loss=result.last_loss, checkpoint=result.checkpoint, examples=len(examples),
-                              metrics=result.metrics)
+    return SpatialTrainResult(**vars(result), examples=len(examples))
 
 
 def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch.Tensor]:
