@@ -101,3 +101,33 @@ def _check_writable_below(folder: Path, option: str, path: Path) -> None:
                           "choose a folder you can write to") from None
     os.close(handle)
     os.unlink(probe)
+
+
+NPZ_DATE = (1980, 1, 1, 0, 0, 0)
+"""The date every member of a `write_npz_atomic` file carries (zip's earliest), so its bytes are its content."""
+
+
+def write_npz_atomic(path: Path, compressed: bool = False, **arrays: np.ndarray) -> None:
+    """`np.savez(path, **arrays)` (or `savez_compressed`), readable by `np.load`, but reproducible and atomic.
+
+    `np.savez` stamps each member with the time of writing, so two runs that compute the same arrays
+    write different bytes; here the stamp is fixed. The file is written under a name of this process's
+    own and renamed into place, so a reader, a resumed run or a retried worker never sees half of it.
+    """
+    import zipfile
+
+    path = Path(path)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+    method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=method, allowZip64=True) as archive:
+            for name, value in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE)
+                info.compress_type = method
+                info.external_attr = 0o644 << 16
+                with archive.open(info, "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.options import add_output_options
 from assistant.cli.output import print_json
 
@@ -24,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     generate.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     generate.add_argument("--split", choices=("train", "val", "test"), default="train", help="which split (default train)")
     generate.add_argument("--out", type=Path, required=True, help="output folder")
-    generate.add_argument("--workers", type=int, help="worker processes (default: one per core, at most 8)")
+    generate.add_argument("--workers", type=int, help="local worker processes (default: one per core, at most 8)")
     generate.add_argument("--width", type=int, default=320, help="image width (default 320)")
     generate.add_argument("--height", type=int, default=240, help="image height (default 240)")
     generate.add_argument("--size-jitter", type=float, default=0.0, metavar="J",
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           help="with probability P per scene, draw each container and support that cannot be held "
                           "(tray, box, book...) at a random size and colour, so only its rim tells inside from "
                           "on top (default 0; train and val splits)")
+    add_executor_options(generate, "scene")
     add_output_options(generate, "print the report as JSON")
     generate.set_defaults(handler=_generate)
 
@@ -47,7 +49,8 @@ def _generate(args: argparse.Namespace) -> int:
     request = GenerationRequest(out=args.out, split=args.split, scenes=args.scenes, views=args.views, seed=args.seed,
                                 width=args.width, height=args.height, workers=workers, size_jitter=args.size_jitter,
                                 random_shapes=args.random_shapes)
-    report = generate_dataset(request, progress=not args.quiet)
+    with executor_from_args(args, workers) as executor:  # before anything is written: a missing Ray is exit 6
+        report = generate_dataset(request, progress=not args.quiet, executor=executor)
     if args.json:
         print_json(report.to_json())
     else:

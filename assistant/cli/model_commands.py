@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from assistant.cli.config_options import add_config_arguments, config_from_args
+from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.groups import command_group, export_command, print_export
 from assistant.cli.options import add_output_options, add_required_renamed, enum_values, lazy_choices, renamed
 from assistant.cli.output import print_json
@@ -86,6 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     c.add_argument("--benchmark", type=int, metavar="N", help="afterwards, time N cached pairs against "
                    "hallucinating 120 sampled cells of each on the fly")
+    add_executor_options(c, "image")
     add_output_options(c, "print the report as JSON")
     c.set_defaults(handler=_cache)
 
@@ -207,7 +209,8 @@ def _cache(args: argparse.Namespace) -> int:
                            slice_size=args.slice_size, pairs_per_image=args.pairs_per_image,
                            max_images=args.limit, dtype=args.dtype, threads=args.threads, teacher=args.teacher,
                            implant_op=ImplantOp(args.implant))
-    report = build_teacher_cache(request, progress=not args.quiet)
+    with executor_from_args(args) as executor:  # before anything is written: a missing Ray is exit 6
+        report = build_teacher_cache(request, progress=not args.quiet, executor=executor)
     if args.benchmark:
         report["benchmark"] = benchmark_cache(request, examples=args.benchmark)
     if args.json:

@@ -12,6 +12,7 @@ import contextlib
 import sys
 from pathlib import Path
 
+from assistant.cli.executor_options import add_executor_options, executor_argv, executor_from_args
 from assistant.cli.groups import command_group
 from assistant.cli.options import add_output_options
 from assistant.cli.output import print_json
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--until", metavar="STAGE", help="stop after this stage (see --dry-run for the names)")
     r.add_argument("--threads", type=int, default=2, help="torch CPU threads of every stage (default 2)")
     r.add_argument("--dry-run", action="store_true", help="print the stages and their commands, run nothing")
+    add_executor_options(r, "scene and cache image (the dataset and cache stages)")
     add_output_options(r, "print what each stage did as JSON")
     r.set_defaults(handler=_weights)
 
@@ -41,13 +43,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _weights(args: argparse.Namespace) -> int:
     from assistant.training.recipe import QUICK_SCALE, RecipeScale, run_recipe, shipped_weights_recipe
 
-    stages = shipped_weights_recipe(args.work, QUICK_SCALE if args.quick else RecipeScale(), threads=args.threads)
+    stages = shipped_weights_recipe(args.work, QUICK_SCALE if args.quick else RecipeScale(), threads=args.threads,
+                                    executor=tuple(executor_argv(args)))
     if args.dry_run:
         for i, stage in enumerate(stages, 1):
             print(f"# {i}. {stage.name}: {stage.summary}\n{stage.shell()}")
         return 0
-    reports = run_recipe(stages, args.work, _invoke, until=args.until,
-                         log=lambda line: print(f"reproduce: {line}", file=sys.stderr, flush=True))
+    with executor_from_args(args):  # Ray connected once here; every stage's own executor then shares it
+        reports = run_recipe(stages, args.work, _invoke, until=args.until,
+                             log=lambda line: print(f"reproduce: {line}", file=sys.stderr, flush=True))
     if args.json:
         print_json({"work": str(args.work), "stages": [vars(r) for r in reports]})
     else:

@@ -13,8 +13,10 @@ import argparse
 import shlex
 import sys
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
+from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.options import (add_heatmaps_option, add_output_options, add_required_renamed, add_robot_option,
                                    lazy_choices, renamed)
 from assistant.cli.output import print_json
@@ -52,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "0..2 (default 2)"))
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
+    add_executor_options(replay, "trial")
     add_output_options(replay, "print a summary as JSON")
     replay.set_defaults(handler=_replay)
 
@@ -111,9 +114,11 @@ def _replay(args: argparse.Namespace) -> int:
     settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.retries, model,
                               sensor=sensor_from_args(args, default=study.sensor),
                               scene_knowledge=args.scene_knowledge or study.scene_knowledge)
-    result = replay_study(study, args.out, settings, vocabulary,
-                          recognizer_factory=lambda: make_recognizer("pocketsphinx", vocabulary, acoustic_model=model),
-                          progress=not args.json)
+    with executor_from_args(args) as executor:  # before anything is written: a missing Ray is exit 6
+        result = replay_study(study, args.out, settings, vocabulary,
+                              recognizer_factory=partial(make_recognizer, "pocketsphinx", vocabulary,
+                                                         acoustic_model=model),
+                              progress=not args.json, executor=executor)
     if result.repaired:
         print("assistant: note: cut a torn last line (an interrupted write) from the log", file=sys.stderr)
     if args.json:

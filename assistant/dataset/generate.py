@@ -1,9 +1,12 @@
-"""Dataset generation: scenes in parallel worker processes, resumable, deterministic per seed.
+"""Dataset generation: scenes in parallel (local processes or Ray tasks), resumable, deterministic per seed.
 
 Scene i of a split draws all its randomness from `numpy.random.default_rng([seed, split, i])`,
 so its content does not depend on which worker made it, in what order, or whether the run was
 interrupted and resumed. A scene counts as done once `scenes/<i>.json` exists; it is written
 last and atomically, after every image, depth, segmentation and annotation file of the scene.
+Each scene is one item of an `assistant.executors.Executor` (a local pool of `workers`, or Ray
+tasks writing into the same folder on shared storage); a scene found done when its item starts
+(a retry after the first attempt finished) is not made again.
 """
 
 from __future__ import annotations
@@ -12,8 +15,7 @@ import json
 import os
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -25,6 +27,7 @@ from assistant.dataset.format import (
     write_json_atomic, write_png_atomic,
 )
 from assistant.errors import DatasetError, UsageError
+from assistant.executors import Executor, LocalExecutor
 from assistant.dataset.ground_truth import annotate_image
 from assistant.locks import LOCK_NAME, folder_lock
 from assistant.perception.boxes import boxes_from_segmentation
@@ -89,8 +92,10 @@ MIN_IMAGE_SIDE, MAX_IMAGE_SIDE = 32, 2048
 """Image sizes a dataset may have, pixels per side (the renderer fails or runs out of memory beyond)."""
 
 
-def generate_dataset(request: GenerationRequest, progress: bool = True) -> GenerationReport:
-    """Generate (or finish) a split in `request.out`."""
+def generate_dataset(request: GenerationRequest, progress: bool = True,
+                     executor: Executor | None = None) -> GenerationReport:
+    """Generate (or finish) a split in `request.out`, its scenes on `executor` (default: `request.workers` local
+    processes)."""
     if request.split not in SPLITS:
         raise UsageError(f"unknown split {request.split!r}; choose one of {', '.join(SPLITS)}")
     if request.scenes < 1 or request.views < 1 or request.workers < 1:
@@ -108,10 +113,10 @@ def generate_dataset(request: GenerationRequest, progress: bool = True) -> Gener
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
     with folder_lock(out, "dataset generate"):  # a second generation into `out` is refused, not interleaved
-        return _generate_locked(request, out, progress)
+        return _generate_locked(request, out, progress, executor or LocalExecutor(request.workers))
 
 
-def _generate_locked(request: GenerationRequest, out: Path, progress: bool) -> GenerationReport:
+def _generate_locked(request: GenerationRequest, out: Path, progress: bool, executor: Executor) -> GenerationReport:
     existing = read_manifest(out) if out.exists() else None
     if existing is None and out.exists() and any(p.name != LOCK_NAME for p in out.iterdir()):
         raise DatasetError(f"{out} is not empty and holds no dataset manifest; give an empty or new folder")
@@ -129,17 +134,14 @@ def _generate_locked(request: GenerationRequest, out: Path, progress: bool) -> G
     todo = [i for i in range(request.scenes) if not (out / "scenes" / f"{i:06d}.json").exists()]
     resumed = request.scenes - len(todo)
     start = time.perf_counter()
-    jobs = [(request, i) for i in todo]
+    worker_request = replace(request, out=out.resolve())  # a Ray worker may start in another folder
+    jobs = [(worker_request, i) for i in todo]
     bar = tqdm(total=len(todo), desc=f"{request.split} scenes", unit="scene", disable=not progress, smoothing=0.1)
+    if executor.name != "local":
+        bar.set_postfix_str(executor.describe())
     try:
-        if request.workers == 1:
-            for job in jobs:
-                _make_scene(job)
-                bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=request.workers) as pool:
-                for _ in pool.map(_make_scene, jobs, chunksize=1):
-                    bar.update(1)
+        for _ in executor.map(_make_scene, jobs):
+            bar.update(1)
     finally:
         bar.close()
     seconds = time.perf_counter() - start
@@ -166,10 +168,13 @@ def count_relations(out: Path) -> tuple[dict[str, int], dict[str, int], int]:
     return ({r.value: counts.get(r.value, 0) for r in Relation}, {r.value: primary.get(r.value, 0) for r in Relation}, images)
 
 
-def _make_scene(job: tuple[GenerationRequest, int]) -> int:
-    """Worker: build scene `index`, render its views, write every file of it, mark it done."""
+def _make_scene(state: None, job: tuple[GenerationRequest, int]) -> int:
+    """Worker: build scene `index`, render its views, write every file of it, mark it done (once: a scene already
+    marked done, by an earlier attempt of a retried item, is left as it is)."""
     request, index = job
     out = Path(request.out)
+    if (out / "scenes" / f"{index:06d}.json").exists():
+        return index
     rng = scene_rng(request.seed, request.split, index)
     relation = list(Relation)[index % len(Relation)]
     generator = SceneGenerator(GeneratorConfig(held_out=request.split == "test", size_jitter=request.size_jitter,

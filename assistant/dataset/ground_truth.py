@@ -146,8 +146,10 @@ class ImageGroundTruth:
         return distribution_from_points(self.annotator_points(reference, relation, annotator), height, width)
 
     def save(self, path) -> None:
-        np.savez_compressed(path, references=np.array(self.references), scores=self.scores,
-                            points=self.points, point_owner=self.point_owner)
+        from assistant.outputs import write_npz_atomic
+
+        write_npz_atomic(path, compressed=True, references=np.array(self.references), scores=self.scores,
+                         points=self.points, point_owner=self.point_owner)
 
     @staticmethod
     def load(path) -> "ImageGroundTruth":

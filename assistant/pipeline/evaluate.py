@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from assistant.errors import AssistantError
+from assistant.executors import Executor, LocalExecutor
 from assistant.language.instruction import Instruction
 from assistant.pipeline.run import RunRequest, run_instruction
 from assistant.relation import Relation
@@ -191,24 +192,54 @@ class PlacementReport:
 
 def evaluate_placements(robot: str, heatmaps: str, count: int, first_seed: int = 0, progress: bool = True,
                         spatial_weights: Path | None = None, sensor: SensorSettings = SensorSettings(),
-                        scene_knowledge: str = "perceived", task_set: str = "standard") -> PlacementReport:
+                        scene_knowledge: str = "perceived", task_set: str = "standard",
+                        executor: Executor | None = None) -> PlacementReport:
     """Run `count` tasks (seeds first_seed...) of `task_set` through the whole pipeline and collect the outcomes.
 
-    Task `seed` seeds its placement draw and its sensor noise, so two sensor models meet the same scenes.
+    Task `seed` seeds its placement draw and its sensor noise, so two sensor models meet the same scenes, and
+    each task is one item of `executor` (default: here, one after another): the report lists them by seed
+    whichever order they finished in.
     """
-    results = []
-    for seed in tqdm(range(first_seed, first_seed + count), desc=f"{robot} places", unit="task", disable=not progress):
-        instruction, spec = task_for(task_set, seed)
-        started = time.perf_counter()
-        try:
-            trial = run_instruction(RunRequest(instruction, spec, f"task {seed}", robot=robot, heatmaps=heatmaps,
-                                               spatial_weights=spatial_weights, seed=seed, sensor=sensor,
-                                               scene_knowledge=scene_knowledge))
-        except AssistantError as error:
-            results.append(PlacementResult(seed, instruction.relation, False, None,
-                                           f"{type(error).__name__}: {error}", time.perf_counter() - started,
-                                           len(spec.objects)))
-            continue
-        results.append(PlacementResult(seed, instruction.relation, trial.success, trial.rating.likert if trial.rating else None,
-                                       trial.status, time.perf_counter() - started, len(spec.objects)))
-    return PlacementReport(robot, heatmaps, tuple(results), sensor, scene_knowledge, task_set)
+    weights = Path(spatial_weights).resolve() if spatial_weights is not None else None
+    jobs = [_PlacementJob(seed, robot, heatmaps, weights, sensor, scene_knowledge, task_set)
+            for seed in range(first_seed, first_seed + count)]
+    results: list[PlacementResult | None] = [None] * len(jobs)
+    executor = executor or LocalExecutor()
+    bar = tqdm(total=len(jobs), desc=f"{robot} places", unit="task", disable=not progress)
+    if executor.name != "local":
+        bar.set_postfix_str(executor.describe())
+    try:
+        for position, result in executor.map(_placement_item, jobs):
+            results[position] = result
+            bar.update(1)
+    finally:
+        bar.close()
+    return PlacementReport(robot, heatmaps, tuple(r for r in results if r is not None), sensor, scene_knowledge,
+                           task_set)
+
+
+@dataclass(frozen=True)
+class _PlacementJob:
+    seed: int
+    robot: str
+    heatmaps: str
+    spatial_weights: Path | None
+    sensor: SensorSettings
+    scene_knowledge: str
+    task_set: str
+
+
+def _placement_item(state: None, job: _PlacementJob) -> PlacementResult:
+    """One item: task `job.seed` end to end; an expected failure is a result, not an exception."""
+    instruction, spec = task_for(job.task_set, job.seed)
+    started = time.perf_counter()
+    try:
+        trial = run_instruction(RunRequest(instruction, spec, f"task {job.seed}", robot=job.robot,
+                                           heatmaps=job.heatmaps, spatial_weights=job.spatial_weights, seed=job.seed,
+                                           sensor=job.sensor, scene_knowledge=job.scene_knowledge))
+    except AssistantError as error:
+        return PlacementResult(job.seed, instruction.relation, False, None, f"{type(error).__name__}: {error}",
+                               time.perf_counter() - started, len(spec.objects))
+    return PlacementResult(job.seed, instruction.relation, trial.success,
+                           trial.rating.likert if trial.rating else None, trial.status, time.perf_counter() - started,
+                           len(spec.objects))

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from assistant.executors import Executor, LocalExecutor
 from assistant.language.grammar import load_vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
@@ -144,62 +145,117 @@ class ChainsReport:
 
 
 def evaluate_chains(chains: int, length: int, robot: str = "panda", condition: str = "text", first_seed: int = 0,
-                    heatmaps: str = "auto", progress: bool = False, scene_for=None) -> ChainsReport:
-    """Run `chains` chains of `length` instructions (see the module docstring)."""
+                    heatmaps: str = "auto", progress: bool = False, scene_for=None,
+                    executor: Executor | None = None) -> ChainsReport:
+    """Run `chains` chains of `length` instructions (see the module docstring), each chain one item of `executor`
+    (default: here, one after another); the report lists them by seed whichever order they finished in."""
+    executor = executor or LocalExecutor()
+    profile = get_profile(robot)
+    setup = _ChainSetup(condition)
+    if condition == "speech":
+        setup.keep(setup.build())  # the recognizer loads here first: a missing one fails before any chain runs
+    here = executor.name == "local"
+    jobs = [_ChainJob(index, chains, first_seed + index, length, robot, condition, heatmaps, scene_for,
+                      progress and here) for index in range(chains)]
+    results: list[ChainResult | None] = [None] * chains
+    started = time.perf_counter()
+    for position, result in executor.map(_chain_item, jobs, setup=setup):
+        results[position] = result
+        if progress and not here:  # a worker's lines do not reach this terminal: say what the chain did
+            for k, step in enumerate(result.steps, 1):
+                print(f"chain {position + 1}/{chains} (seed {result.seed}) step {k}: {step.get('utterance')}: "
+                      f"{step.get('status')}", flush=True)
+    return ChainsReport(profile.name, condition, heatmaps, length, [r for r in results if r is not None],
+                        time.perf_counter() - started)
+
+
+@dataclass(frozen=True)
+class _ChainJob:
+    index: int
+    chains: int
+    seed: int
+    length: int
+    robot: str
+    condition: str
+    heatmaps: str
+    scene_for: object
+    echo: bool
+
+
+class _ChainSetup:
+    """The parser and (speech) recognizer every chain shares, built once per process: the driver's is kept, a copy
+    sent to a worker (Ray) builds its own there."""
+
+    def __init__(self, condition: str) -> None:
+        self.condition = condition
+        self._built: tuple[Parser, object] | None = None
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_built": None}
+
+    def build(self) -> tuple[Parser, object]:
+        parser = Parser(load_vocabulary())
+        recognizer = None
+        if self.condition == "speech":
+            from assistant.speech.engines import make_recognizer
+
+            recognizer = make_recognizer("pocketsphinx", parser.vocabulary)
+        return parser, recognizer
+
+    def keep(self, built: tuple[Parser, object]) -> None:
+        self._built = built
+
+    def __call__(self) -> tuple[Parser, object]:
+        if self._built is None:
+            self._built = self.build()
+        return self._built
+
+
+def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
+    """One item: chain `job.index` in its own scene and session, until its first failure."""
     from assistant.scene.generator import scene_from_seed
 
-    scene_for = scene_for or scene_from_seed
-    profile = get_profile(robot)
-    parser = Parser(load_vocabulary())
-    recognizer = None
-    if condition == "speech":
-        from assistant.speech.engines import make_recognizer
+    parser, recognizer = state
+    seed, condition = job.seed, job.condition
+    profile = get_profile(job.robot)
+    spec: SceneSpec = (job.scene_for or scene_from_seed)(seed)
+    result = ChainResult(seed)
+    with tempfile.TemporaryDirectory(prefix="assistant-chains-") as scratch, \
+            Workspace(spec, f"seed {seed}", job.robot) as workspace:
+        provider, _ = make_provider(job.heatmaps, workspace.world)  # the oracle reads this world; weights are cached
+        session = Session(workspace, SessionSettings(robot=job.robot, heatmaps=job.heatmaps, seed=seed * 100),
+                          provider, parser, recognizer)
+        rng = np.random.default_rng([seed, 5])
+        loaded: set[str] = set()
+        resting_on: dict[str, str] = {}
+        for _ in range(job.length):
+            instruction = next_instruction(rng, workspace.on_table(), loaded, resting_on, profile.gripper_max_width)
+            if instruction is None:
+                result.steps.append({"utterance": None, "status": "no_instruction", "success": False})
+                break
+            if condition == "speech":
+                from assistant.session.speaker import synthesize
 
-        recognizer = make_recognizer("pocketsphinx", parser.vocabulary)
-    results: list[ChainResult] = []
-    started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="assistant-chains-") as scratch:
-        for index in range(chains):
-            seed = first_seed + index
-            spec: SceneSpec = scene_for(seed)
-            result = ChainResult(seed)
-            with Workspace(spec, f"seed {seed}", robot) as workspace:
-                provider, _ = make_provider(heatmaps, workspace.world)  # the oracle reads this world; weights are cached
-                session = Session(workspace, SessionSettings(robot=robot, heatmaps=heatmaps, seed=seed * 100),
-                                  provider, parser, recognizer)
-                rng = np.random.default_rng([seed, 5])
-                loaded: set[str] = set()
-                resting_on: dict[str, str] = {}
-                for _ in range(length):
-                    instruction = next_instruction(rng, workspace.on_table(), loaded, resting_on,
-                                                   profile.gripper_max_width)
-                    if instruction is None:
-                        result.steps.append({"utterance": None, "status": "no_instruction", "success": False})
-                        break
-                    if condition == "speech":
-                        from assistant.session.speaker import synthesize
-
-                        audio = synthesize(instruction.text, Path(scratch) / f"{seed}_{len(result.steps)}.wav")
-                        utterance = Utterance(None, audio, "espeak-ng", time.perf_counter())
-                    else:
-                        utterance = Utterance(instruction.text, None, "typed", time.perf_counter())
-                    record = session.handle(utterance)
-                    record["heard"] = record.get("utterance")
-                    record["utterance"] = instruction.text
-                    understood = record.get("instruction") or {}
-                    if record.get("success") and (understood.get("subject"), understood.get("reference"),
-                                                  understood.get("relation")) != (
-                            instruction.subject, instruction.reference, instruction.relation.value):
-                        record.update(success=False, status="misheard")  # it did something, but not what was asked
-                    result.steps.append(record)
-                    if progress:
-                        print(f"chain {index + 1}/{chains} (seed {seed}) step {len(result.steps)}: {instruction.text}: "
-                              f"{record.get('status')}", flush=True)
-                    if not record.get("success"):
-                        break
-                    resting_on.pop(instruction.subject, None)
-                    if instruction.relation in (Relation.ON_TOP, Relation.INSIDE):
-                        loaded.add(instruction.reference)
-                        resting_on[instruction.subject] = instruction.reference
-            results.append(result)
-    return ChainsReport(profile.name, condition, heatmaps, length, results, time.perf_counter() - started)
+                audio = synthesize(instruction.text, Path(scratch) / f"{seed}_{len(result.steps)}.wav")
+                utterance = Utterance(None, audio, "espeak-ng", time.perf_counter())
+            else:
+                utterance = Utterance(instruction.text, None, "typed", time.perf_counter())
+            record = session.handle(utterance)
+            record["heard"] = record.get("utterance")
+            record["utterance"] = instruction.text
+            understood = record.get("instruction") or {}
+            if record.get("success") and (understood.get("subject"), understood.get("reference"),
+                                          understood.get("relation")) != (
+                    instruction.subject, instruction.reference, instruction.relation.value):
+                record.update(success=False, status="misheard")  # it did something, but not what was asked
+            result.steps.append(record)
+            if job.echo:
+                print(f"chain {job.index + 1}/{job.chains} (seed {seed}) step {len(result.steps)}: "
+                      f"{instruction.text}: {record.get('status')}", flush=True)
+            if not record.get("success"):
+                break
+            resting_on.pop(instruction.subject, None)
+            if instruction.relation in (Relation.ON_TOP, Relation.INSIDE):
+                loaded.add(instruction.reference)
+                resting_on[instruction.subject] = instruction.reference
+    return result

@@ -25,8 +25,11 @@ paper: up to `repeats` more times, each at a slightly different speed (-15, +15 
 minute). A well-formed but different instruction (misheard object or relation) is what a real
 robot would carry out; it is logged as a speech failure without running the arm.
 
-`--workers` is not offered: trials take about 2 s each, the log's order and resume rule are
-simplest with one writer, and PyBullet worlds are per-process anyway.
+Parallel: each trial is one item of an `assistant.executors.Executor` (`--executor ray`: a Ray
+task; every trial draws from its own seed, so where it runs does not change its record). The
+driver alone writes the log, in study order: a trial that finishes early is held until those
+before it are logged, so a killed driver loses at most the trials in flight, as above. A local
+pool is not offered: trials take about 2 s each on two cores, and PyBullet worlds are per-process.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from tqdm import tqdm
 
 from assistant import __version__
 from assistant.errors import SimulationError, UsageError
+from assistant.executors import Executor, LocalExecutor
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import Vocabulary
 from assistant.language.instruction import Instruction
@@ -105,7 +109,9 @@ class ReplayResult:
 
 
 def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: Vocabulary,
-                 recognizer_factory: Callable[[], Recognizer] | None = None, progress: bool = True) -> ReplayResult:
+                 recognizer_factory: Callable[[], Recognizer] | None = None, progress: bool = True,
+                 executor: Executor | None = None) -> ReplayResult:
+    """Replay every trial not logged yet, each an item of `executor` (default: here, one after another)."""
     if settings.speech not in SPEECH_MODES:
         raise UsageError(f"--speech {settings.speech!r}: choose one of {', '.join(SPEECH_MODES)}")
     if not 0 <= settings.repeats <= len(REPEAT_SPEED_STEPS) - 1:
@@ -116,34 +122,74 @@ def replay_study(study: Study, out: Path, settings: ReplaySettings, vocabulary: 
         settings = replace(settings, scene_knowledge=study.scene_knowledge)
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "study replay"):  # a second replay into `out` is refused: it would log every trial twice
-        return _replay_locked(study, out, settings, vocabulary, recognizer_factory, progress)
+        return _replay_locked(study, out, settings, vocabulary, recognizer_factory, progress,
+                              executor or LocalExecutor())
 
 
 def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary: Vocabulary,
-                   recognizer_factory: Callable[[], Recognizer] | None, progress: bool) -> ReplayResult:
-    recognizer = None
+                   recognizer_factory: Callable[[], Recognizer] | None, progress: bool,
+                   executor: Executor) -> ReplayResult:
+    setup = _TrialSetup(vocabulary, recognizer_factory if settings.speech == "audio" else None)
     if settings.speech == "audio":
         check_tools()
         if recognizer_factory is None:
             raise UsageError("--speech audio needs a recognizer")
-        recognizer = recognizer_factory()
-    _check_or_write_manifest(out, study, settings)  # once the replay can run: a failed start claims nothing
-    parser = Parser(vocabulary)
+    setup.keep(setup.build())  # the recognizer loads here first: a failed start claims nothing
+    _check_or_write_manifest(out, study, settings)  # once the replay can run
     all_trials = study.trials()
     with TrialLog.open(out / "trials.jsonl") as log:
         done = {r.key for r in log.records}
         todo = [(p, t) for p, t in all_trials if (p.id, t.index) not in done]
         bar = tqdm(total=len(all_trials), initial=len(all_trials) - len(todo), desc="study replay", unit="trial",
                    disable=not progress)
+        if executor.name != "local":
+            bar.set_postfix_str(executor.describe())
         successes = sum(r.success for r in log.records)
-        for participant, trial in todo:
-            record = run_trial(participant, trial, settings, parser, recognizer, out)
-            log.append(record)
-            successes += record.success
-            bar.update(1)
-            bar.set_postfix(success=f"{successes}/{bar.n}")
-        bar.close()
+        held: dict[int, TrialRecord] = {}
+        following = 0
+        jobs = [(p, t, settings, out.resolve()) for p, t in todo]
+        try:
+            for position, record in executor.map(_trial_item, jobs, setup=setup):
+                held[position] = record
+                while following in held:  # the log keeps study order, whatever order the trials finish in
+                    log.append(held.pop(following))
+                    following += 1
+                successes += record.success
+                bar.update(1)
+                bar.set_postfix(success=f"{successes}/{bar.n}")
+        finally:
+            bar.close()
         return ReplayResult(len(all_trials) - len(todo), len(todo), len(all_trials), log.path, log.repaired)
+
+
+class _TrialSetup:
+    """The parser and recognizer every trial of a replay shares, built once per process: the driver's is kept, a
+    copy sent to a worker (Ray) builds its own there."""
+
+    def __init__(self, vocabulary: Vocabulary, recognizer_factory: Callable[[], Recognizer] | None) -> None:
+        self.vocabulary, self.recognizer_factory = vocabulary, recognizer_factory
+        self._built: tuple[Parser, Recognizer | None] | None = None
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_built": None}
+
+    def build(self) -> tuple[Parser, Recognizer | None]:
+        return Parser(self.vocabulary), self.recognizer_factory() if self.recognizer_factory is not None else None
+
+    def keep(self, built: tuple[Parser, Recognizer | None]) -> None:
+        self._built = built
+
+    def __call__(self) -> tuple[Parser, Recognizer | None]:
+        if self._built is None:
+            self._built = self.build()
+        return self._built
+
+
+def _trial_item(state: tuple[Parser, Recognizer | None], job) -> TrialRecord:
+    """One item: one trial, its record returned to the driver, which alone appends to the log."""
+    parser, recognizer = state
+    participant, trial, settings, out = job
+    return run_trial(participant, trial, settings, parser, recognizer, out)
 
 
 def _check_or_write_manifest(out: Path, study: Study, settings: ReplaySettings) -> None:

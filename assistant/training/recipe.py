@@ -77,6 +77,8 @@ class BestKept:
 
 
 Arg = str | BestKept
+RUN_PLACE_OPTIONS = ("--threads", "--executor", "--ray-address")
+"""Options of a stage that change where and how fast it runs, not what it makes (left out of its settings)."""
 
 
 @dataclass(frozen=True)
@@ -93,9 +95,11 @@ class Stage:
         return shlex.join(["assistant", *(str(a) for a in self.args)])
 
     def settings(self) -> list[str]:
-        """What must not change between a stage's first run and its resumption: the args but `--threads N`."""
+        """What must not change between a stage's first run and its resumption: the args but those that say where
+        and how fast it runs (`--threads N`, `--executor E`, `--ray-address A`), which give the same results."""
         args = [str(a) for a in self.args]
-        return [a for i, a in enumerate(args) if a != "--threads" and (i == 0 or args[i - 1] != "--threads")]
+        return [a for i, a in enumerate(args)
+                if a not in RUN_PLACE_OPTIONS and (i == 0 or args[i - 1] not in RUN_PLACE_OPTIONS)]
 
     def argv(self) -> list[str]:
         """The args with every placeholder resolved, plus `--resume` where a training is under way."""
@@ -106,10 +110,12 @@ class Stage:
 
 
 def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threads: int = 2,
-                           shipped: Path | None = None) -> list[Stage]:
+                           shipped: Path | None = None, executor: tuple[str, ...] = ()) -> list[Stage]:
     """The model card's chain under `work`: datasets, teachers, caches, Spatial-RelNet, export, evaluation.
 
     `shipped`: weights to compare the result with in the last stage (the package's, by default).
+    `executor`: options for the stages made of independent items (datasets and caches), e.g.
+    `("--executor", "ray")`; a done stage stays done whatever executor made it.
     """
     s, t = scale, str(threads)
     train, val, shapes, test = work / "data/train", work / "data/val", work / "data/train_shapes", work / "data/test"
@@ -124,7 +130,7 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
     def generate(name: str, scenes: int, seed: int, split: str, out: Path, *extra: str) -> Stage:
         return Stage(name, f"{split} images ({scenes} scenes x 3 views)",
                      ("dataset", "generate", "--scenes", str(scenes), "--views", "3", "--seed", str(seed),
-                      "--split", split, *extra, "--out", str(out)))
+                      "--split", split, *extra, "--out", str(out), *executor))
 
     def relnet(name: str, summary: str, source: Path, out: Path, steps: int, warmup: int, lr: str,
                *extra: str) -> Stage:
@@ -136,7 +142,8 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
     def cache(name: str, source: Path, teacher: Path, out: Path, images: int) -> Stage:
         return Stage(name, f"teacher fields of {images} images of {source.name} (implanted features)",
                      ("cache", "teacher", "--data", str(source), "--relnet-weights", str(teacher / "last.pt"),
-                      "--out", str(out), "--pairs-per-image", "1", "--limit", str(images), "--threads", t))
+                      "--out", str(out), "--pairs-per-image", "1", "--limit", str(images), "--threads", t,
+                      *executor))
 
     def spatial(name: str, summary: str, source: Path, caches: str, out: Path, steps: int,
                 *extra: Arg) -> Stage:

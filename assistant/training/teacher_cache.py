@@ -16,6 +16,9 @@ Layout of a cache folder (format "assistant-teacher-cache/1"):
 Which pairs: every ordered pair (reference, subject) of distinct visible objects of the image,
 or at most `pairs_per_image` of them (a seeded choice, for a cheaper cache). An image's file is
 written atomically once all its pairs are done, so an interrupted build resumes where it stopped.
+Each image is one item of an `assistant.executors.Executor` (here, a local pool, or a Ray task
+that loads the teacher once per worker process); the files carry no time stamp, so the same
+settings give the same bytes whichever executor made them.
 
 Teacher: "implant" (the paper's method: `Hallucinator`, implanting the subject's features) or
 "paste" (the paper's baseline: `Paster`, pasting the subject's pixels into the RGB image; its
@@ -33,10 +36,10 @@ halves the size); `dtype="float32"` stores exactly what the on-the-fly computati
 
 from __future__ import annotations
 
-import os
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,11 +48,13 @@ from tqdm import tqdm
 
 from assistant.dataset.format import Dataset, read_versioned_manifest, write_json_atomic
 from assistant.errors import DatasetError, UsageError
+from assistant.executors import Executor, LocalExecutor
 from assistant.models.checkpoint import load_relnet
 from assistant.models.hallucination import Hallucinator, ImplantOp, MaskMode
 from assistant.models.paste import Paster, subject_pixels
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.relnet_input import encode, input_boxes, resize_rgb
+from assistant.outputs import write_npz_atomic
 from assistant.training.oracle_fields import OracleFields
 
 CACHE_FORMAT = "assistant-teacher-cache/1"
@@ -138,43 +143,100 @@ def image_fields(model: RelNet, dataset: Dataset, record, pairs: list[tuple[str,
     return np.stack(out) if out else np.zeros((0, 6, hf, wf), np.float32)
 
 
-def build_teacher_cache(request: CacheRequest, progress: bool = True) -> dict:
-    """Compute (or resume) a cache; returns a report with counts and timings."""
-    torch.set_num_threads(max(1, request.threads))
+def build_teacher_cache(request: CacheRequest, progress: bool = True, executor: Executor | None = None) -> dict:
+    """Compute (or resume) a cache, one image per item of `executor` (default: here); a report with counts and
+    timings. Every item computes its fields with `request.threads` torch threads, so the files are the same
+    bytes whichever executor made them."""
     if request.dtype not in ("float16", "float32"):
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
     check_teacher(request.teacher, request.mask_mode, request.slice_size, request.implant_op)
-    dataset = Dataset(request.data)
-    if request.teacher in ORACLE_TEACHERS:
-        if request.checkpoint is not None:
-            raise UsageError(f"--teacher {request.teacher} asks no RelNet; leave out --checkpoint")
-        oracle = OracleFields(dataset, RelNetConfig().feature_size, anywhere=request.teacher == "oracle_anywhere")
-        grid, checkpoint, step, relnet = oracle.grid, None, None, None
-        fields_of = oracle.image_fields
-    else:
-        model, meta = load_relnet(request.checkpoint)  # None: the shipped RelNet
-        oracle = None
-        grid, checkpoint, step, relnet = model.config.feature_size, meta["path"], meta.get("step"), \
-            model.config.to_json()
-
-        def fields_of(record, pairs):
-            return image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
-                                request.teacher, request.implant_op)
+    if request.teacher in ORACLE_TEACHERS and request.checkpoint is not None:
+        raise UsageError(f"--teacher {request.teacher} asks no RelNet; leave out --checkpoint")
+    setup = _CacheSetup(replace(request, data=Path(request.data).resolve(), out=Path(request.out).resolve(),
+                                checkpoint=Path(request.checkpoint).resolve() if request.checkpoint else None))
+    state = setup.keep(_cache_state(request))  # here too, with the paths as given: the manifest names them
     try:
-        return _fill_cache(request, dataset, fields_of, {
-            "format": CACHE_FORMAT, "checkpoint": checkpoint, "checkpoint_step": step, "relnet": relnet,
-            "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
+        return _fill_cache(request, state, setup, {
+            "format": CACHE_FORMAT, "checkpoint": state.checkpoint, "checkpoint_step": state.step,
+            "relnet": state.relnet, "teacher": request.teacher, "mask_mode": MaskMode(request.mask_mode).value,
             "slice_size": list(request.slice_size) if request.slice_size else None,
             "implant_op": ImplantOp(request.implant_op).value,
-            "grid": list(grid), "dtype": request.dtype, "data": str(request.data),
+            "grid": list(state.grid), "dtype": request.dtype, "data": str(request.data),
             "pairs_per_image": request.pairs_per_image, "seed": request.seed, "complete": False,
-        }, progress)
+        }, progress, executor or LocalExecutor())
     finally:
-        if oracle is not None:
-            oracle.close()
+        setup.close()
 
 
-def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: dict, progress: bool) -> dict:
+@dataclass
+class _CacheState:
+    """What every image of one cache build shares, in one process: the dataset and the teacher."""
+
+    dataset: Dataset
+    fields_of: Callable
+    grid: tuple[int, int]
+    checkpoint: str | None
+    step: int | None
+    relnet: dict | None
+    oracle: OracleFields | None = None
+
+
+class _CacheSetup:
+    """Builds a `_CacheState` once per process: the driver's is kept (a local run builds it once), a copy sent to
+    a worker process (Ray, a pool) builds its own there."""
+
+    def __init__(self, request: CacheRequest) -> None:
+        self.request = request
+        self._state: _CacheState | None = None
+
+    def __getstate__(self) -> dict:
+        return {"request": self.request, "_state": None}
+
+    def keep(self, state: _CacheState) -> _CacheState:
+        """Use `state` (built here) in this process."""
+        self._state = state
+        return state
+
+    def __call__(self) -> _CacheState:
+        if self._state is None:
+            self._state = _cache_state(self.request)
+        return self._state
+
+    def close(self) -> None:
+        if self._state is not None and self._state.oracle is not None:
+            self._state.oracle.close()
+        self._state = None
+
+
+def _cache_state(request: CacheRequest) -> _CacheState:
+    torch.set_num_threads(max(1, request.threads))
+    dataset = Dataset(request.data)
+    if request.teacher in ORACLE_TEACHERS:
+        oracle = OracleFields(dataset, RelNetConfig().feature_size, anywhere=request.teacher == "oracle_anywhere")
+        return _CacheState(dataset, oracle.image_fields, oracle.grid, None, None, None, oracle)
+    model, meta = load_relnet(request.checkpoint)  # None: the shipped RelNet
+
+    def fields_of(record, pairs):
+        return image_fields(model, dataset, record, pairs, request.mask_mode, request.slice_size, request.batch,
+                            request.teacher, request.implant_op)
+    return _CacheState(dataset, fields_of, model.config.feature_size, meta["path"], meta.get("step"),
+                       model.config.to_json())
+
+
+def _cache_image(state: _CacheState, job: tuple[CacheRequest, str]) -> int:
+    """One item: the fields of every pair of one image, written atomically; the number of pairs."""
+    request, image_id = job
+    record = state.dataset.record_by_id(image_id)
+    pairs = image_pairs(record, request.pairs_per_image, request.seed)
+    fields = state.fields_of(record, pairs)
+    write_npz_atomic(Path(request.out) / "fields" / f"{image_id}.npz", fields=fields.astype(request.dtype),
+                     references=np.array([r for r, _ in pairs], dtype=str),
+                     subjects=np.array([s for _, s in pairs], dtype=str))
+    return len(pairs)
+
+
+def _fill_cache(request: CacheRequest, state: _CacheState, setup: _CacheSetup, manifest: dict, progress: bool,
+                executor: Executor) -> dict:
     out = Path(request.out)
     (out / "fields").mkdir(parents=True, exist_ok=True)
     old = _read_manifest(out)
@@ -186,10 +248,11 @@ def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: di
             raise UsageError(f"{out} holds a teacher cache made with other settings ({', '.join(differ)}); "
                              "use another --out or delete it")
     write_json_atomic(out / "manifest.json", {**manifest, "images": 0})
+    dataset = state.dataset
     ids = dataset.image_ids[:request.max_images] if request.max_images else dataset.image_ids
-    made = resumed = damaged = pairs_total = 0
-    t0 = time.perf_counter()
-    for image_id in tqdm(ids, desc="teacher cache", unit="img", disable=not progress, dynamic_ncols=True):
+    resumed = damaged = 0
+    todo = []
+    for image_id in ids:
         path = out / "fields" / f"{image_id}.npz"
         if path.exists():
             try:
@@ -199,15 +262,21 @@ def _fill_cache(request: CacheRequest, dataset: Dataset, fields_of, manifest: di
             except DatasetError as error:  # a torn or poisoned file is made again, and said so
                 tqdm.write(f"note: {error}; making it again", file=sys.stderr)
                 damaged += 1
-        record = dataset.record_by_id(image_id)
-        pairs = image_pairs(record, request.pairs_per_image, request.seed)
-        fields = fields_of(record, pairs)
-        tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez(tmp, fields=fields.astype(request.dtype), references=np.array([r for r, _ in pairs], dtype=str),
-                 subjects=np.array([s for _, s in pairs], dtype=str))
-        os.replace(tmp, path)
-        made += 1
-        pairs_total += len(pairs)
+        todo.append(image_id)
+    worker_request = setup.request
+    t0 = time.perf_counter()
+    pairs_total = 0
+    bar = tqdm(total=len(ids), initial=resumed, desc="teacher cache", unit="img", disable=not progress,
+               dynamic_ncols=True)
+    if executor.name != "local":
+        bar.set_postfix_str(executor.describe())
+    try:
+        for _, pairs in executor.map(_cache_image, [(worker_request, i) for i in todo], setup=setup):
+            pairs_total += pairs
+            bar.update(1)
+    finally:
+        bar.close()
+    made = len(todo)
     seconds = time.perf_counter() - t0
     complete = bool(dataset.manifest.complete) and not request.max_images
     write_json_atomic(out / "manifest.json", {**manifest, "images": made + resumed, "complete": complete})
