@@ -52,12 +52,12 @@ def test_the_readmes_test_command_is_what_ci_runs():
     """The README's second set-up command and `.ci/run` install the same Debian tools (as root), the same way,
     then run the fast lane and the slow lane."""
     setup = next(c for c in "\n".join(re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S)).splitlines()
-                 if "pip install -e '.[test]'" in c)
+                 if "pip install -e '.[test,ray]'" in c)
     ci = CI.read_text()
     assert _apt_packages(setup) == _apt_packages(ci) == {"espeak-ng", "sox", "sphinxtrain", "sphinxbase-utils",
                                                            "pocketsphinx"}
     assert '"$(id -u)" != 0' in setup and '"$(id -u)" = 0' in ci  # only as root
-    install = "python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 && pip install -e '.[test]'"
+    install = "python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 && pip install -e '.[test,ray]'"
     assert install in setup and install in ci
     assert setup.endswith('python -m pytest -q -m "not slow" && python -m pytest -q -m slow')
     assert 'python -m pytest -q "$@"' in ci and '-m "not slow"; fast=$?' in ci and "-m slow; slow=$?" in ci
