@@ -104,18 +104,16 @@ class WavPlayback:
         self._next = 0
 
     def read(self, samples: int) -> np.ndarray | None:
-        while len(self._buffer) < samples:
-            if self._next >= len(self._clips):
-                if not len(self._buffer):
-                    return None
-                break
+        while len(self._buffer) < samples and self._next < len(self._clips):
             silence = self._rng.normal(0, self._noise, self._gap).astype(np.int16)
             self._buffer = np.concatenate([self._buffer, silence, self._clips[self._next].samples.astype(np.int16)])
             self._next += 1
-        if len(self._buffer) < samples:  # the last clip: the room goes quiet after it
-            tail = self._rng.normal(0, self._noise, 2 * self._gap).astype(np.int16)
+        if len(self._buffer) < samples and self._next == len(self._clips):  # after the last clip the room goes
+            tail = self._rng.normal(0, self._noise, 2 * self._gap).astype(np.int16)  # quiet, once; then it ends
             self._buffer = np.concatenate([self._buffer, tail])
-            self._next = len(self._clips) + 1
+            self._next += 1
+        if not len(self._buffer):
+            return None
         block, self._buffer = self._buffer[:samples], self._buffer[samples:]
         return block
 
