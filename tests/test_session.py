@@ -156,9 +156,6 @@ cancel
 """
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: re-picking the can after it was placed beside the book (again) "
-                   "or back at its spot fails grasp_ik in_collision (the 1 cm margin of the grasp descent against the "
-                   "neighbour's conservative footprint, or the table for flat objects); docs/session.md, Measured")
 def test_a_scripted_session_ends_with_every_object_where_its_log_says(tmp_path: Path):
     """Ten lines: instructions (a pick from the table, a hand-over), undo twice, again, stop, cancel and a line
     nobody could understand. The log's last account of the table matches the physics world."""
@@ -182,7 +179,7 @@ def test_a_scripted_session_ends_with_every_object_where_its_log_says(tmp_path: 
         assert kinds == ["instruction", "undo", "instruction", "again", "stop", "not_understood", "instruction",
                          "instruction", "undo", "stop"]
         moved = [s for s in report.steps if s.get("moved")]
-        assert len(moved) == 6 and all(s["success"] for s in moved), [(s["utterance"], s["status"]) for s in moved]
+        assert len(moved) == 7 and all(s["success"] for s in moved), [(s["utterance"], s["status"]) for s in moved]
         assert not any(s.get("moved") for s in report.steps[4:6]) and not report.steps[9].get("moved")
         steps = report.steps
         assert np.hypot(*np.subtract(steps[1]["objects"]["can"][:2], report_start(path)["can"][:2])) < 0.03  # undone

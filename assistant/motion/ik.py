@@ -129,6 +129,11 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
+def same_branch(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two IK solutions lie in the same branch when their first three joints agree within 0.5 rad."""
+    return bool(np.all(np.abs([wrap_angle(float(d)) for d in (a - b)[:3]]) < 0.5))
+
+
 def top_down_yaws(object_yaw: float | None = None, yaw_offset: float = 0.0, *, square: bool = False,
                   count: int = 8) -> list[float]:
     """TCP yaws to try, best first.

@@ -4,10 +4,14 @@
 the first that fails:
 
 1. `grasp_ik`       top-down grasp pose (`GraspTarget`, chosen from the perceived object) and the
-                    pre-grasp pose above it; the first yaw whose pre-grasp pose is collision-free
-                    and whose descent is free of everything but the object itself wins;
+                    pre-grasp pose above it; the first yaw (best first: the fingers clear of the
+                    perceived neighbours) whose pre-grasp pose is collision-free and whose descent
+                    is free of everything but the object itself wins; when none is, the other IK
+                    branches of each yaw are tried. A failure names, per pose, which link came
+                    within the margin of which body (or of which link) at which waypoint;
 2. `plan_pregrasp`  OMPL plan from the current configuration to the pre-grasp pose;
-3. `pregrasp`       execute it, the gripper open;
+3. `pregrasp`       execute it, the fingers opening to `GraspTarget.opening` (the object's width
+                    and a margin, not wider than that, so that they come down clear of a neighbour);
 4. `grasp_descend`  the straight segment down around the object, slowly;
 5. `close`          the fingers close on it (position control against their force limit);
 6. `grasp_check`    the hand feels the grasp: at least two gripper links touch the object (its
@@ -23,17 +27,21 @@ knowledge), else against the physics world's bodies; the arm moves in the physic
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from assistant.motion.execution import execute, time_parameterize
 from assistant.motion.grasp import GraspSettings, GraspTarget
-from assistant.motion.ik import IKSettings, solve_ik, top_down_pose
+from assistant.motion.ik import IKSettings, same_branch, solve_ik, top_down_pose
 from assistant.motion.place import collision_robot
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
     MotionStatus,
+    describe_collision,
     get_collision_fn,
     get_extend_fn,
     plan_joint_motion,
@@ -41,7 +49,7 @@ from assistant.motion.planning import (
     world_obstacles,
 )
 from assistant.motion.planning_scene import PlanningScene
-from assistant.motion.robot import Robot
+from assistant.motion.robot import Kinematics, Robot
 from assistant.stages import OK, Stage, StageLog, StageOutcome
 
 
@@ -60,6 +68,10 @@ class PickSettings:
     min_open: float = 0.15
     """Fraction of the object's perceived width the fingers must still stand open by after closing
     (less: they shut past it, on nothing or on a sliver)."""
+    branch_seeds: int = 8
+    """Random IK seeds tried for other branches of a grasp pose when every yaw's first branch collides."""
+    max_descent_joint: float = 1.0
+    """Largest joint change of the straight descent from the pre-grasp pose, radians (more: another branch)."""
     ik: IKSettings = IKSettings()
 
 
@@ -108,7 +120,6 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
     checker = collision_robot(robot, planning)
     everything = world_obstacles(checker)
     around = world_obstacles(checker, exclude=(target.name,))  # the fingers go round the object itself
-    extend = get_extend_fn(settings.resolution)
 
     def done(yaw: float | None = None) -> PickOutcome:
         return PickOutcome(target.name, log.outcomes, yaw)
@@ -117,35 +128,13 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return execute(robot, time_parameterize(path, settings.speed))
 
     with log.timed(Stage.GRASP_IK) as stage:
-        chosen = None
-        reasons = []
         with checker.saved_state():
-            free = get_collision_fn(checker, everything, margin=settings.margin)
-            free_around = get_collision_fn(checker, around, margin=settings.margin)
-            position = np.array([*target.center, target.tcp_z])
-            for yaw in target.yaws:
-                at = solve_ik(kin, top_down_pose(position, yaw), seeds=[robot.configuration(), *kin.seeds],
-                              settings=settings.ik)
-                if not at.success:
-                    reasons.append("grasp pose out of reach")
-                    continue
-                above = solve_ik(kin, top_down_pose(position + [0, 0, grasp.approach_height], yaw), seeds=[at.q],
-                                 settings=settings.ik)
-                if not above.success:
-                    reasons.append("pre-grasp pose out of reach")
-                    continue
-                if free(above.q):
-                    reasons.append("pre-grasp pose in collision")
-                    continue
-                if free_around(at.q) or not segment_is_free(above.q, at.q, extend, free_around):
-                    reasons.append("descent in collision")
-                    continue
-                chosen = (yaw, at.q, above.q)
-                break
+            checker.set_gripper(checker.gripper_for_width(target.opening))  # the fingers as they come down
+            chosen, reasons = _grasp_poses(checker, target, settings, everything, around, robot.configuration())
         if chosen is None:
             reach = all(r.endswith("out of reach") for r in reasons)
             stage.report(MotionStatus.OUT_OF_REACH if reach else MotionStatus.IN_COLLISION,
-                         f"no grasp of the {target.name}: " + "; ".join(sorted(set(reasons))))
+                         f"no grasp of the {target.name}: " + _summary(reasons))
     if chosen is None:  # after the block: the stage is logged when it ends
         return done()
     yaw, grasp_q, pregrasp_q = chosen
@@ -160,7 +149,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
     if not plan.ok:
         return done(yaw)
 
-    robot.set_gripper(robot.profile.gripper_open, teleport=False)
+    robot.set_gripper(robot.gripper_for_width(target.opening), teleport=False)
     with log.timed(Stage.PREGRASP) as stage:
         result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed))
         stage.report(result.status, result.message)
@@ -205,6 +194,82 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return done(yaw)
     robot.ignore_held_contacts()
     return done(yaw)
+
+
+def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: PickSettings) -> Iterator[np.ndarray]:
+    """IK solutions of `pose` in distinct branches: first the one from the usual seeds (the current configuration
+    first), then one per further seed (the profile's, then `branch_seeds` random ones) that lands in a new branch;
+    none when the usual seeds find none."""
+    first = solve_ik(kin, pose, seeds=[current, *kin.seeds], settings=settings.ik)
+    if not first.success:  # not from a dozen seeds: out of reach, no other branch is looked for
+        return
+    found = [first.q]
+    yield first.q
+    one = replace(settings.ik, random_seeds=0)
+    rng = np.random.default_rng(settings.ik.seed + 1)
+    for seed in [*kin.seeds, *(rng.uniform(kin.lower, kin.upper) for _ in range(settings.branch_seeds))]:
+        solution = solve_ik(kin, pose, seeds=[seed], settings=one)
+        if solution.success and not any(same_branch(solution.q, other) for other in found):
+            found.append(solution.q)
+            yield solution.q
+
+
+def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, everything: list[int],
+                 around: list[int], current: np.ndarray) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, list[str]]:
+    """The first (yaw, grasp q, pre-grasp q) that is collision-free, and why the others were not.
+
+    Pass one takes each yaw (best first) in the branch its usual IK seeds give; only when none of
+    them is free does pass two try the other IK branches of each yaw (a 7-DoF arm reaching close
+    to its own base folds its elbow either way, and one way its links meet). The pre-grasp pose is
+    solved from the grasp pose, and the descent between them must be a short joint motion free of
+    everything but the object itself. Moves `checker`: call inside its `saved_state()`.
+    """
+    kin = checker.kinematics
+    grasp = settings.grasp
+    margin = settings.margin
+    free = get_collision_fn(checker, everything, margin=margin)
+    free_around = get_collision_fn(checker, around, margin=margin)
+    extend = get_extend_fn(settings.resolution)
+    one = replace(settings.ik, random_seeds=0)
+    position = np.array([*target.center, target.tcp_z])
+    reasons: list[str] = []
+    branches = {yaw: _branches(kin, top_down_pose(position, yaw), current, settings) for yaw in target.yaws}
+    for first_pass in (True, False):
+        for yaw in target.yaws:
+            for at in branches[yaw]:
+                label = f"yaw {math.degrees(yaw):.0f}"
+                above = solve_ik(kin, top_down_pose(position + [0, 0, grasp.approach_height], yaw), seeds=[at],
+                                 settings=one if not first_pass else settings.ik)
+                if not above.success:
+                    reasons.append(f"{label}: pre-grasp pose out of reach")
+                elif float(np.max(np.abs(above.q - at))) > settings.max_descent_joint:
+                    reasons.append(f"{label}: the descent swings a joint by more than "
+                                   f"{settings.max_descent_joint:.1f} rad")
+                elif free(above.q):
+                    culprit = describe_collision(checker, everything, above.q, margin=margin)
+                    reasons.append(f"{label}: pre-grasp pose in collision ({culprit})")
+                else:
+                    hit = next((i for i, q in enumerate([at, *extend(above.q, at)]) if free_around(q)), None)
+                    if hit is None:
+                        return (yaw, at, above.q), reasons
+                    waypoints = [at, *extend(above.q, at)]
+                    culprit = describe_collision(checker, around, waypoints[hit], margin=margin)
+                    where = "at the grasp pose" if hit == 0 else f"at descent waypoint {hit}/{len(waypoints) - 1}"
+                    reasons.append(f"{label}: descent in collision {where} ({culprit})")
+                if first_pass:
+                    break
+            else:
+                if first_pass:
+                    reasons.append(f"yaw {math.degrees(yaw):.0f}: grasp pose out of reach")
+    return None, reasons
+
+
+def _summary(reasons: list[str], limit: int = 6) -> str:
+    """The distinct reasons, the most frequent first, at most `limit` of them."""
+    counts = Counter(r.split(": ", 1)[1] if ": " in r else r for r in reasons)
+    parts = [f"{text} (x{n})" if n > 1 else text for text, n in counts.most_common(limit)]
+    more = len(counts) - limit
+    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
 
 
 def _let_go(robot: Robot) -> None:

@@ -41,7 +41,7 @@ import numpy as np
 
 from assistant.errors import SimulationError
 from assistant.motion.execution import execute, time_parameterize
-from assistant.motion.ik import IKSettings, solve_ik, solve_top_down, top_down_pose, top_down_yaws, wrap_angle
+from assistant.motion.ik import IKSettings, same_branch, solve_ik, solve_top_down, top_down_pose, top_down_yaws
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
     MotionStatus,
@@ -235,7 +235,7 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
     for yaw in candidate_yaws(robot, yaw_hint):
         for seed in seeds:
             solution = solve_ik(kin, top_down_pose(poses.tcp, yaw), seeds=[seed], settings=one_seed)
-            if not solution.success or any(_same_branch(solution.q, other.place) for other in found):
+            if not solution.success or any(same_branch(solution.q, other.place) for other in found):
                 continue
             approach = solve_ik(kin, top_down_pose(poses.tcp + np.array([0, 0, settings.approach_height]), yaw),
                                 seeds=[solution.q], settings=one_seed)
@@ -244,10 +244,6 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
                 continue
             found.append(PlacePoses(solution.q, approach.q, yaw, poses.tcp))
     return sorted(found[1:], key=lambda other: float(np.linalg.norm(other.approach - current)))
-
-
-def _same_branch(a: np.ndarray, b: np.ndarray) -> bool:
-    return bool(np.all(np.abs([wrap_angle(float(d)) for d in (a - b)[:3]]) < 0.5))
 
 
 def way_home_after(robot: Robot, poses: PlacePoses, target_xyz: np.ndarray, settings: PlaceSettings) -> PlanResult:

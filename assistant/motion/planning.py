@@ -191,6 +191,31 @@ def get_collision_fn(robot: Robot, obstacles: Sequence[int], *, margin: float = 
     return collision
 
 
+def describe_collision(robot: Robot, obstacles: Sequence[int], q: Configuration, *, margin: float = 0.01,
+                       held_margin: float = 0.005, self_margin: float = 0.0) -> str:
+    """What `get_collision_fn` with these settings finds at q, in words ("panda_rightfinger within 1.0 cm of the
+    box", "panda_link1 touches panda_link5"); "" when nothing. For failure messages: it moves the robot, call it
+    inside `robot.saved_state()`."""
+    client, body = robot.client, robot.body
+    names = {handle.body: f"the {name}" for name, handle in robot.world.objects.items()}
+    names.update({robot.world.floor: "the floor", robot.world.table: "the table"})
+    robot.set_configuration(q)
+    for obstacle in obstacles:
+        for link in robot.moving_links():
+            if robot.has_collision_shape(link) and p.getClosestPoints(body, obstacle, margin, linkIndexA=link,
+                                                                      physicsClientId=client):
+                return f"{robot.link_name[link]} within {margin * 100:.1f} cm of {names.get(obstacle, obstacle)}"
+    for a, b in self_collision_pairs(robot, self_margin):
+        if p.getClosestPoints(body, body, self_margin, linkIndexA=a, linkIndexB=b, physicsClientId=client):
+            return f"{robot.link_name[a]} touches {robot.link_name[b]}"
+    held = robot.held
+    if held is not None:
+        for obstacle in obstacles:
+            if p.getClosestPoints(held.body, obstacle, held_margin, physicsClientId=client):
+                return f"the held {held.name} within {held_margin * 100:.1f} cm of {names.get(obstacle, obstacle)}"
+    return ""
+
+
 # -- OMPL ---------------------------------------------------------------------------------------
 def _quiet_ompl() -> None:
     from ompl import util as ou

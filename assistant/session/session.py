@@ -261,7 +261,8 @@ class Session:
             if robot.held is None:
                 otype = workspace.world.objects[move.name].otype
                 target = grasp_target(scene.require(move.name), otype.shape, workspace.profile, scene.plane,
-                                      graspable=otype.graspable)
+                                      graspable=otype.graspable,
+                                      neighbours=[o.footprint for o in scene.obstacles(exclude=(move.name,))])
                 picked = pick(robot, target, PickSettings(), planning)
                 log.extend(picked.stages)
                 if not picked.success:
