@@ -92,8 +92,10 @@ class Executor:
 
     name = "local"
 
-    def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any],
-            setup: Callable[[], Any] | None = None) -> Iterator[tuple[int, Any]]:
+    def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any], setup: Callable[[], Any] | None = None,
+            cpus: int = 1) -> Iterator[tuple[int, Any]]:
+        """`(position, fn(state, item))` for every item, in completion order; `cpus`: the cores one item uses
+        (its torch threads), which Ray reserves for it."""
         raise NotImplementedError
 
     def describe(self) -> str:
@@ -116,7 +118,7 @@ class LocalExecutor(Executor):
         self.workers = max(1, workers)
         self.name = "local" if self.workers == 1 else f"local pool of {self.workers} processes"
 
-    def map(self, fn, items, setup=None):
+    def map(self, fn, items, setup=None, cpus=1):
         items = list(items)
         if self.workers == 1 or len(items) <= 1:
             state = setup() if setup is not None else None
@@ -182,15 +184,16 @@ class RayExecutor(Executor):
         cpus = int(self.ray.cluster_resources().get("CPU", 1))
         self.cpus = cpus
         self.window = window or max(4, 2 * cpus)
-        self._remote = self.ray.remote(_ray_item).options(max_retries=settings.max_retries, retry_exceptions=False,
-                                                          num_cpus=1)
+        self._remote = self.ray.remote(_ray_item)
 
     def describe(self) -> str:
         where = self.settings.address or "a local Ray instance"
         return f"ray ({self.cpus} CPUs, {where})"
 
-    def map(self, fn, items, setup=None):
+    def map(self, fn, items, setup=None, cpus=1):
         ray = self.ray
+        remote = self._remote.options(num_cpus=min(max(1, cpus), self.cpus), max_retries=self.settings.max_retries,
+                                      retry_exceptions=False)
         token = uuid.uuid4().hex
         setup_ref, fn_ref = ray.put(setup), ray.put(fn)
         queue = iter(enumerate(items))
@@ -198,7 +201,7 @@ class RayExecutor(Executor):
 
         def submit() -> None:
             for position, item in queue:
-                pending[self._remote.remote(token, setup_ref, fn_ref, item)] = position
+                pending[remote.remote(token, setup_ref, fn_ref, item)] = position
                 if len(pending) >= self.window:
                     return
 

@@ -151,7 +151,7 @@ def build_teacher_cache(request: CacheRequest, progress: bool = True, executor: 
         raise UsageError(f"--dtype {request.dtype}: use float16 or float32")
     check_teacher(request.teacher, request.mask_mode, request.slice_size, request.implant_op)
     if request.teacher in ORACLE_TEACHERS and request.checkpoint is not None:
-        raise UsageError(f"--teacher {request.teacher} asks no RelNet; leave out --checkpoint")
+        raise UsageError(f"--teacher {request.teacher} asks no RelNet; leave out --relnet-weights")
     setup = _CacheSetup(replace(request, data=Path(request.data).resolve(), out=Path(request.out).resolve(),
                                 checkpoint=Path(request.checkpoint).resolve() if request.checkpoint else None))
     state = setup.keep(_cache_state(request))  # here too, with the paths as given: the manifest names them
@@ -271,7 +271,8 @@ def _fill_cache(request: CacheRequest, state: _CacheState, setup: _CacheSetup, m
     if executor.name != "local":
         bar.set_postfix_str(executor.describe())
     try:
-        for _, pairs in executor.map(_cache_image, [(worker_request, i) for i in todo], setup=setup):
+        for _, pairs in executor.map(_cache_image, [(worker_request, i) for i in todo], setup=setup,
+                                     cpus=request.threads):
             pairs_total += pairs
             bar.update(1)
     finally:
