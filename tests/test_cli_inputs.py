@@ -60,3 +60,26 @@ def test_a_dataset_image_size_out_of_range_is_refused(size, tmp_path, capsys):
     """Width 0 was an OpenCV traceback and -5 killed the process (bad_alloc): now one message naming both sizes."""
     assert main(["dataset", "generate", "--scenes", "1", "--workers", "1", "--out", str(tmp_path / "d"), *size]) == 2
     assert "each must lie in 32..2048 pixels" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["cache", "teacher", "--data", "DATA", "--out", "OUT", "--limit", "0"],
+    ["train", "spatial", "--data", "DATA", "--cache", "DATA", "--out", "OUT", "--limit", "0"],
+    ["train", "relnet", "--data", "DATA", "--out", "OUT", "--limit", "-1"],
+    ["eval", "spatial", "--data", "DATA", "--limit", "0"],
+])
+def test_a_limit_below_one_is_refused_alike_by_every_command(argv, tmp_path, capsys):
+    """`--limit N` keeps the first N items everywhere; 0 or less is refused (not read as "all" or "none")."""
+    argv = [a.replace("DATA", str(tmp_path)).replace("OUT", str(tmp_path / "out")) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--limit is " in err and "1 or more" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_eval_spatial_refuses_two_weights_files_under_one_label(tmp_path, capsys):
+    """Two checkpoints of one run folder would both be labelled by the folder and pooled into one row."""
+    assert main(["eval", "spatial", "--data", str(tmp_path), "--spatial-weights", "runs/a/last.pt",
+                 "--spatial-weights", "runs/a/step_000500.pt"]) == 2
+    err = capsys.readouterr().err
+    assert "the label a names more than one file" in err and "Traceback" not in err

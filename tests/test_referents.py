@@ -144,3 +144,13 @@ def test_run_listens_for_referring_words_only_where_a_type_appears_twice():
 
     assert listening_context(parse_scene(THREE_MUGS)).referring
     assert not listening_context(default_scene()).referring
+
+
+def test_look_alikes_nothing_tells_apart_are_offered_by_distinct_ordinals():
+    """Four mugs alike in colour, size and place: each is named by its place in the question, and no two alike."""
+    from assistant.perception.referents import ObjectFacts, _labels
+
+    pool = [ObjectFacts(f"mug_{i}", "mug", {"red": 1.0}, 0.001, 0.0, 0.5) for i in range(4)]
+    phrases = [candidate.label.phrase("mug") for candidate in _labels(pool)]
+    assert len(set(phrases)) == 4, phrases
+    assert phrases[3] == "the fourth mug"

@@ -127,16 +127,23 @@ def _quiet(quiet: bool) -> Iterator[None]:
         yield
 
 
+LIMITS = {"limit": "--limit", "max_images": "--limit", "max_examples": "--limit", "val_limit": "--val-limit"}
+"""The options that keep only the first N items (destination -> flag): N is 1 or more, never 0 for "all"."""
+
+
 def _check_numbers(args: argparse.Namespace) -> None:
     """Checks every command's numeric options share, before any work: a number option is finite (argparse reads
     "nan" and "inf" as floats, which then poison a draw or a mean), and a seed option (`--seed`, `--scene-seed`,
-    `--first-scene`) is zero or positive (NumPy refuses negative seeds deep inside the work)."""
+    `--first-scene`) is zero or positive (NumPy refuses negative seeds deep inside the work), and a `--limit` is 1 or
+    more (0 would read as "all" in one command and "none" in another)."""
     for name, value in sorted(vars(args).items()):
         option = f"--{name.replace('_', '-')}"
         if isinstance(value, float) and not math.isfinite(value):
             raise UsageError(f"{option} is {value}; give a finite number")
         if (name in ("seed", "first_scene") or name.endswith("_seed")) and isinstance(value, int) and value < 0:
             raise UsageError(f"{option} is {value}; a seed must be zero or positive")
+        if name in LIMITS and isinstance(value, int) and value < 1:
+            raise UsageError(f"{LIMITS[name]} is {value}; give 1 or more, or leave it out for all of them")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -34,8 +34,6 @@ def _eval_referring(args: argparse.Namespace) -> int:
 
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
-    if args.first_scene < 0:
-        raise UsageError("--first-scene must be zero or positive")
     report = evaluate_referring(args.scenes, args.first_scene, sensor_from_args(args), progress=not args.json,
                                 speech=args.speech).to_json()
     if args.json:

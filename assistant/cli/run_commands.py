@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "run",
         help="carry out one spoken or typed instruction with the simulated arm",
         description="Understand an instruction, predict where the held object should go, place it with the arm "
-        "and rate the result. Without --scene or --seed, a default scene (box, bowl, book, plate, can) is used "
+        "and rate the result. Without --scene or --scene-seed, a default scene (box, bowl, book, plate, can) is used "
         "and the instruction's subject starts in the gripper.",
     )
     source = run.add_mutually_exclusive_group(required=True)
@@ -185,6 +185,9 @@ def _run(args: argparse.Namespace) -> int:
         spec, label = scene_from_seed(args.scene_seed), f"seed {args.scene_seed}"
     else:
         spec, label = default_scene(), "default"
+        if args.seed:  # a seed without a scene is easily meant as a generated scene: say which it is
+            print(f"assistant: note: --seed {args.seed} seeds the placement draw in the default scene; "
+                  f"generated scene {args.seed} is --scene-seed {args.seed}", file=sys.stderr)
     sensor = sensor_from_args(args)
     check_named_weights(args.heatmaps, args.spatial_weights)
     instruction, transcript = _instruction(args, spec)
@@ -214,10 +217,17 @@ def _run(args: argparse.Namespace) -> int:
     else:
         _print_summary(trial.to_json())
     if args.out is not None:
-        print(f"assistant: wrote {args.out}/before.png, heatmap.png, after.png, trial.json", file=sys.stderr)
+        if not (args.out / "trial.json").exists():  # a trial that ended before its images (a failed pick)
+            write_text(args.out / "trial.json", json.dumps(trial.to_json(), indent=1) + "\n", "--out")
+        written = [name for name in TRIAL_FILES if (args.out / name).exists()]
+        print(f"assistant: wrote {args.out}/{', '.join(written)}", file=sys.stderr)
     if failure is not None:
         raise reported(failure) if args.json else failure
     return 0
+
+
+TRIAL_FILES = ("before.png", "heatmap.png", "after.png", "trial.json")
+"""What `run --out` may hold, in the order they are made."""
 
 
 def _record_failure(args: argparse.Namespace, request, error: AssistantError) -> None:

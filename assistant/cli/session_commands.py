@@ -1,7 +1,7 @@
 """`assistant session`: talk to the assistant for a while, in one world; `eval chains` and `bench session`.
 
     assistant session                                    # type instructions, one a line (Ctrl-D ends)
-    assistant session --script tests/data/session.txt --json --out runs/s1
+    assistant session --script my_session.txt --json --out runs/s1  # one utterance a line
     assistant session --mic --speak --confirm
     assistant eval chains --chains 10 --length 5 --robot panda --json
     assistant bench session --steps 6

@@ -127,6 +127,12 @@ def _eval(args: argparse.Namespace) -> int:
         check_output_file(args.markdown, "--markdown")
     if args.figure:
         check_output_file(args.figure, "--figure")
+    labels = [label for label, _ in args.spatial_weights or []]
+    twice = sorted({label for label in labels if labels.count(label) > 1})
+    if twice:
+        raise UsageError(f"--spatial-weights: the label {', '.join(twice)} names more than one file, so their rows "
+                         "would be pooled; name each, e.g. --spatial-weights last=runs/a/last.pt "
+                         "--spatial-weights s500=runs/a/step_000500.pt")
 
     from assistant.dataset.format import Dataset
     from assistant.evaluation.spatial_eval import (ModelMaps, OracleGridMaps, OracleRegionMaps, ResprayMaps,

@@ -306,7 +306,7 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     unknown = [f for f in wanted if f not in families]
     if unknown or len(families) < 2:
         where = args.recordings or "recordings/voices"
-        raise UsageError(f"--hold-out {' '.join(unknown) or wanted[0]}: {where} has the families "
+        raise UsageError(f"--hold-out {' '.join(unknown or wanted) or 'each'}: {where} has the families "
                          f"{', '.join(families) or 'none'}; hold out one of them or 'each' "
                          "(regenerate with: python scripts/make_voice_corpus.py)")
     recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,

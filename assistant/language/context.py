@@ -24,8 +24,8 @@ class SceneContext:
     """Listen for the session's control words too ("undo", "stop", "again", "yes", "no")."""
     referring: bool = False
     """Listen for the words that tell objects of one type apart ("the red mug", "the mug on the left"): only
-    where a type appears more than once. They make the decoder about 2.8 times slower and it gets fewer
-    instructions right (open grammar on 40 recordings: 14 exact transcripts with them, 25 without)."""
+    where a type appears more than once. They make the decoder several times slower and it gets fewer
+    instructions right (docs/referring.md has the measurement)."""
 
     @staticmethod
     def restricted(subjects: Iterable[str] | None, references: Iterable[str] | None) -> SceneContext:

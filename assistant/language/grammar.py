@@ -181,8 +181,8 @@ SIZE_TERMS = ("big", "small")
 """The size terms the resolver knows (`assistant.perception.referents`)."""
 PLACE_TERMS = ("left", "right", "front", "back", "middle")
 """The place terms the resolver knows."""
-ORDINAL_INDEX = {"first": 0, "second": 1, "third": 2, "last": -1}
-"""Candidate index an ordinal answer picks."""
+ORDINAL_INDEX = {"first": 0, "second": 1, "third": 2, "fourth": 3, "fifth": 4, "last": -1}
+"""Candidate index an ordinal answer picks (the ordinals of the vocabulary's [answers] table)."""
 _PREPOSITIONS = ("in", "on", "at")
 
 

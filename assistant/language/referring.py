@@ -64,7 +64,7 @@ class Description:
         noun = self.kind or kind or "one"
         words = ["the"]
         if self.ordinal is not None:
-            words.append({v: k for k, v in ORDINAL_INDEX.items()}.get(self.ordinal, "first"))
+            words.append({v: k for k, v in ORDINAL_INDEX.items()}.get(self.ordinal, f"number {self.ordinal + 1}"))
         words += [*([self.size] if self.size else []), *self.colors, noun]
         words += [PLACE_WORDS.get(p, p) for p in self.places]
         if self.landmark is not None and self.relation is not None:

@@ -9,8 +9,8 @@ of each of the eleven basic colour terms (Berlin and Kay's, the terms every full
 language has).
 
 The comparison weighs lightness less than hue and chroma (the light's brightness varies from
-room to room, its hue much less), except between the achromatic terms (white, grey, black), which
-differ only in lightness, and for brown, a dark orange.
+room to room, its hue much less), the same for every term: the achromatic terms (white, grey,
+black) and brown, a dark orange, are still told apart, by lightness at that lower weight.
 
     names = color_distances(rgb_pixels)      # term -> distance in weighted CIELAB, smallest first
     best = color_name(rgb_pixels)             # "red"

@@ -40,7 +40,7 @@ from functools import lru_cache
 import numpy as np
 
 from assistant.language.errors import NotUnderstoodError
-from assistant.language.grammar import load_vocabulary
+from assistant.language.grammar import ORDINAL_INDEX, load_vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.language.referring import NEXT_TO, Description
@@ -391,8 +391,9 @@ def _labels(pool: Sequence[ObjectFacts]) -> tuple[Candidate, ...]:
     labels = []
     for i, f in enumerate(pool):
         attributes = _attributes(f, pool)
+        ordinal = i if i in ORDINAL_INDEX.values() or i < len(pool) - 1 else -1  # past "fifth": "the last"
         labels.append(Candidate(f.object_id, Description(None, **attributes) if attributes else
-                                Description(None, ordinal=i)))
+                                Description(None, ordinal=ordinal)))
     return tuple(labels)
 
 

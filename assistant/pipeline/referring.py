@@ -9,7 +9,7 @@ table. Words that fit several objects, or none, raise `ClarificationNeeded` (exi
 question and its candidates: `assistant run` prints it and stops; `assistant session` asks it
 and answers with `assistant.perception.referents.answer`, then passes the chosen ids back in the
 request (`RunRequest.reference_id`, `subject_id`). A type the scene holds but the camera does not
-show is a `CannotSeeError` (exit 8), as before: "I cannot see the box from here".
+show is a `CannotSeeError` (exit 8): "I cannot see the box from here".
 """
 
 from __future__ import annotations

@@ -85,12 +85,12 @@ class PocketSphinxConfig:
     # recordings and holds on the odd ones; 1.0 turns it off. It is a mild global
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
     warp: float = 0.92
-    # The three refusal thresholds, calibrated on all three synthesizer families of recordings/voices/
-    # (in a 4-object scene); calibrated on two, each held-out third got 0-1 wrong moves in 14 and
-    # refused all of its negatives (docs/speech.md, "Voices nothing was tuned on").
-    min_confidence: float = 0.87
-    max_inner_pause_seconds: float = 0.5
-    min_runner_up_margin: float = 0.0
+    # The three refusal thresholds (one definition: `Thresholds`), calibrated on all three synthesizer
+    # families of recordings/voices/ in a 4-object scene, each family also held out in turn
+    # (docs/speech.md, "Voices nothing was tuned on").
+    min_confidence: float = Thresholds.min_confidence
+    max_inner_pause_seconds: float = Thresholds.max_inner_pause_seconds
+    min_runner_up_margin: float = Thresholds.min_runner_up_margin
     """0: no runner-up decodes. On the calibration families every margin above 0 refused right
     instructions without saving a wrong one, so the check is measured (`bench asr --hold-out`) and
     available (`PocketSphinxConfig(min_runner_up_margin=...)`), not on by default."""

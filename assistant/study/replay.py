@@ -29,7 +29,7 @@ Parallel: each trial is one item of an `assistant.executors.Executor` (`--execut
 task; every trial draws from its own seed, so where it runs does not change its record). The
 driver alone writes the log, in study order: a trial that finishes early is held until those
 before it are logged, so a killed driver loses at most the trials in flight, as above. A local
-pool is not offered: trials take about 2 s each on two cores, and PyBullet worlds are per-process.
+pool is not offered: a trial takes seconds, and PyBullet worlds are per-process.
 """
 
 from __future__ import annotations

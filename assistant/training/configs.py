@@ -13,7 +13,7 @@ must agree with it on the fields of `RESUME_MUST_MATCH` (`run_state.start_or_res
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 from assistant.errors import UsageError
@@ -49,10 +49,26 @@ def option(help: str, **kwargs: Any) -> dict[str, Option]:
     return {"option": Option(help, **kwargs)}
 
 
+def _flag(config: Any, name: str) -> str:
+    """The command-line spelling of a config field (`--limit` for `max_images`)."""
+    for spec in fields(config):
+        if spec.name == name and "option" in spec.metadata and spec.metadata["option"].flag:
+            return spec.metadata["option"].flag
+    return f"--{name.replace('_', '-')}"
+
+
 def _positive(config: Any, *names: str) -> None:
+    """Each named field, where set (an optional limit may be None: no limit), is above zero."""
     for name in names:
-        if getattr(config, name) <= 0:
-            raise UsageError(f"--{name.replace('_', '-')} must be positive (got {getattr(config, name)})")
+        value = getattr(config, name)
+        if value is not None and value <= 0:
+            raise UsageError(f"{_flag(config, name)} must be positive (got {value})")
+
+
+def _not_negative(config: Any, *names: str) -> None:
+    for name in names:
+        if getattr(config, name) < 0:
+            raise UsageError(f"{_flag(config, name)} must be zero or more (got {getattr(config, name)})")
 
 
 def _probability(config: Any, *names: str) -> None:
@@ -136,7 +152,9 @@ class TrainConfig:
         _one_of("backbone", self.backbone, BACKBONES)
         _one_of("optimizer", self.optimizer, OPTIMIZERS)
         _one_of("device", self.device, DEVICES)
-        _positive(self, "steps", "batch", "checkpoint_every", "log_every")
+        _positive(self, "steps", "batch", "lr", "checkpoint_every", "log_every", "keep", "threads", "val_limit",
+                  "max_images")
+        _not_negative(self, "momentum", "weight_decay", "warmup")
         if self.width <= 0 or self.height <= 0 or self.width % 8 or self.height % 8:
             raise UsageError(f"--size {self.width}x{self.height}: width and height must be positive multiples of 8")
         if self.base_width < 8:
@@ -206,7 +224,9 @@ class SpatialTrainConfig:
     def __post_init__(self) -> None:
         _one_of("loss", self.loss, LOSSES)
         _one_of("device", self.device, DEVICES)
-        _positive(self, "steps", "batch", "samples_per_map", "checkpoint_every", "log_every")
+        _positive(self, "steps", "batch", "lr", "samples_per_map", "checkpoint_every", "log_every", "keep", "threads",
+                  "val_limit", "max_examples", "width_multiplier")
+        _not_negative(self, "sobel_weight")
         _probability(self, "uniform_mix")
         if (self.val is None) != (self.val_cache is None):
             raise UsageError("--val and --val-cache go together: give both or neither")

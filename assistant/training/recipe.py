@@ -60,7 +60,8 @@ class RecipeScale:
 
 
 QUICK_SCALE = RecipeScale(train_scenes=6, val_scenes=3, test_scenes=2, relnet_steps=4, relnet_batch=8,
-                          relnet_warmup=1, imagenet_relnet_steps=2, imagenet_relnet_warmup=1, finetune_steps=2, finetune_warmup=1, relnet_checkpoint_every=2,
+                          relnet_warmup=1, imagenet_relnet_steps=2, imagenet_relnet_warmup=1, finetune_steps=2,
+                          finetune_warmup=1, relnet_checkpoint_every=2,
                           relnet_val_limit=16, cache_images=3, shapes_cache_images=3, val_cache_images=2,
                           spatial_steps=6, shapes_spatial_steps=4, spatial_batch=2, spatial_checkpoint_every=2)
 """Every stage at toy size: the same commands and hand-overs, for tests and a first try (minutes)."""

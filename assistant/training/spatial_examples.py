@@ -66,7 +66,7 @@ class SpatialExamples:
             fields.append(cache.field(image_id, reference, subject).astype(np.float16))
         if not self.examples:
             raise DatasetError(f"the teacher cache {cache.folder} holds no examples; build it with: "
-                               "assistant cache teacher --data DIR --checkpoint RELNET --out DIR")
+                               "assistant cache teacher --data DIR --relnet-weights RELNET --out DIR")
         self.image_index = np.array([images[e.image_id] for e in self.examples])
         self.images = np.stack(rgb)
         self.fields = np.stack(fields)
