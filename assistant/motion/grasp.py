@@ -1,7 +1,7 @@
 """Choose a top-down grasp from the perceived object: where the fingers go, how wide, at what yaw.
 
     target = grasp_target(perceived.require("can"), "cylinder", profile, plane,   # TooBigToGraspError if it is
-                          neighbours=[o.footprint for o in perceived.obstacles(exclude=("can",))])
+                          neighbours=perceived.obstacles(exclude=("can",)))
     target.center, target.tcp_z, target.width, target.opening, target.yaws
 
 Everything comes from the camera's scene model (`assistant.perception.scene_model`): the top
@@ -39,8 +39,9 @@ class TooBigToGraspError(AssistantError):
 class GraspSettings:
     grasp_depth: float = 0.025
     """Fingertip centre below the object's top, metres (at most half its height)."""
-    min_tcp_height: float = 0.012
-    """Lowest TCP height above the table plane (the fingertips must not touch it), metres."""
+    min_tcp_height: float = 0.015
+    """Lowest TCP height above the table plane, metres: the Panda's fingertips reach 1.05 cm below its TCP, so
+    they stay 4.5 mm above the table (the pick's descent keeps `PickSettings.table_margin`, 3 mm, from it)."""
     clearance: float = 0.006
     """Free width the open fingers need beyond the object, metres (perception error, finger pads)."""
     open_margin: float = 0.015
@@ -69,7 +70,7 @@ class GraspTarget:
     width: float
     """The object's extent across the fingers, metres."""
     height: float
-    """Its top above the table, metres."""
+    """Its top above what it stands on (the table, or its `support`), metres."""
     bottom_z: float
     """The table (or support) height under it: where it stood (world z)."""
     yaws: tuple[float, ...]
@@ -78,6 +79,8 @@ class GraspTarget:
     """How wide the fingers open for the descent, metres."""
     clearances: tuple[float, ...] = ()
     """Per yaw: the gap between the open fingers and the nearest perceived neighbour, metres (inf: none)."""
+    support: str | None = None
+    """The object it stands on, as seen (None: the table); the fingers may come as close to it as to the table."""
 
 
 def _rect(outline: np.ndarray) -> tuple[np.ndarray, float, float, float]:
@@ -115,12 +118,14 @@ def finger_clearance(center: np.ndarray, yaw: float, opening: float, neighbours:
 
 def grasp_target(obj: PerceivedObject, shape: str, profile: RobotProfile, plane: TablePlane,
                  settings: GraspSettings = GraspSettings(), graspable: bool = True,
-                 neighbours: Sequence[np.ndarray] = ()) -> GraspTarget:
+                 neighbours: Sequence[PerceivedObject] = ()) -> GraspTarget:
     """The grasp of `obj` (of catalog `shape`); a TooBigToGraspError naming it when the hand cannot take it.
 
-    `neighbours`: the other objects' perceived footprints (world x, y), which rank the yaws: those
-    whose open fingers clear every neighbour by `clear_enough` in their order, then the others,
-    the widest gap first."""
+    `neighbours`: the other perceived objects. Their footprints rank the yaws: those whose open
+    fingers clear every neighbour by `clear_enough` in their order, then the others, the widest
+    gap first. The one the object stands on (its footprint under the object's middle, its top at
+    the object's foot) is its `support`: the fingers stop `min_tcp_height` above that, not above
+    the table."""
     if not graspable:
         raise TooBigToGraspError(f"the {obj.name} is not something the gripper can pick up; move something smaller")
     top = obj.top if len(obj.top) >= 3 else obj.seen_footprint
@@ -141,14 +146,20 @@ def grasp_target(obj: PerceivedObject, shape: str, profile: RobotProfile, plane:
                                  f"{profile.name} gripper takes at most {limit * 100:.1f} cm")
     opening = min(profile.gripper_max_width, width + 2 * settings.open_margin)
     table_z = float(plane.z_at(center[None])[0])
-    depth = obj.height / 2 if shape == "sphere" else min(settings.grasp_depth, obj.height / 2)
-    tcp_z = max(obj.top_z - depth, table_z + settings.min_tcp_height)
-    bottom = float(obj.top_z - obj.height)
+    foot = float(np.percentile(obj.points[:, 2], 1.0)) if len(obj.points) else float(obj.top_z - obj.height)
+    support = next((n for n in neighbours if len(n.footprint) >= 3 and n.top_z <= foot + 0.02 and n.top_z > table_z
+                    + 0.005 and _distance_to_polygon(center, n.footprint) == 0.0), None)
+    under = max(table_z, support.top_z) if support is not None else table_z
+    height = obj.top_z - under
+    depth = height / 2 if shape == "sphere" else min(settings.grasp_depth, height / 2)
+    tcp_z = max(obj.top_z - depth, under + settings.min_tcp_height)
+    bottom = float(under)
     wrapped = [math.atan2(math.sin(y), math.cos(y)) for y in yaws]
-    gaps = {y: finger_clearance(center, y, opening, neighbours, settings.finger_pad) for y in wrapped}
+    around = [n.footprint for n in neighbours if n is not support]
+    gaps = {y: finger_clearance(center, y, opening, around, settings.finger_pad) for y in wrapped}
     # yaws whose fingers clear every neighbour well keep their order (across the narrow side first); then the rest,
     # the widest gap first
     ranked = sorted(wrapped, key=lambda y: (0.0, 0.0) if gaps[y] >= settings.clear_enough else (1.0, -gaps[y]))
     return GraspTarget(obj.name, obj.segment, (float(center[0]), float(center[1])), float(tcp_z), float(width),
-                       float(obj.height), bottom, tuple(ranked), float(opening),
-                       tuple(round(gaps[y], 4) for y in ranked))
+                       float(height), bottom, tuple(ranked), float(opening),
+                       tuple(round(gaps[y], 4) for y in ranked), support.name if support is not None else None)

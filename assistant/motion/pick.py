@@ -41,7 +41,7 @@ from assistant.motion.place import collision_robot
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
     MotionStatus,
-    describe_collision,
+    first_collision,
     get_collision_fn,
     get_extend_fn,
     plan_joint_motion,
@@ -58,6 +58,12 @@ class PickSettings:
     grasp: GraspSettings = GraspSettings()
     margin: float = 0.01
     """Clearance the arm keeps from the table and the objects while moving, metres."""
+    hand_margin: float = 0.005
+    """Clearance the hand keeps from the objects around the one it takes (the pre-grasp pose, the way there and
+    the descent), metres: the perceived footprints already reach behind what the camera sees."""
+    table_margin: float = 0.003
+    """Clearance the fingers keep from the table on the slow, straight descent, metres: a flat object is taken
+    with the fingertips just above the table, as a person takes a domino."""
     planner: str = DEFAULT_PLANNER
     plan_timeout: float = 2.0
     resolution: float = 0.02
@@ -68,8 +74,10 @@ class PickSettings:
     min_open: float = 0.15
     """Fraction of the object's perceived width the fingers must still stand open by after closing
     (less: they shut past it, on nothing or on a sliver)."""
-    branch_seeds: int = 8
+    branch_seeds: int = 6
     """Random IK seeds tried for other branches of a grasp pose when every yaw's first branch collides."""
+    branch_iterations: int = 60
+    """Damped least-squares iterations per seed of that search (a seed that converges does so well within)."""
     max_descent_joint: float = 1.0
     """Largest joint change of the straight descent from the pre-grasp pose, radians (more: another branch)."""
     ik: IKSettings = IKSettings()
@@ -141,7 +149,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
 
     with log.timed(Stage.PLAN_PREGRASP) as stage:
         with checker.saved_state():
-            collision = get_collision_fn(checker, everything, margin=settings.margin)
+            collision = get_collision_fn(checker, everything, margin=settings.margin, hand_margin=settings.hand_margin)
             plan = plan_joint_motion(robot.configuration(), pregrasp_q, lower=kin.lower, upper=kin.upper,
                                      collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
                                      resolution=settings.resolution)
@@ -205,7 +213,7 @@ def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: 
         return
     found = [first.q]
     yield first.q
-    one = replace(settings.ik, random_seeds=0)
+    one = replace(settings.ik, random_seeds=0, max_iterations=settings.branch_iterations)
     rng = np.random.default_rng(settings.ik.seed + 1)
     for seed in [*kin.seeds, *(rng.uniform(kin.lower, kin.upper) for _ in range(settings.branch_seeds))]:
         solution = solve_ik(kin, pose, seeds=[seed], settings=one)
@@ -218,49 +226,77 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
                  around: list[int], current: np.ndarray) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, list[str]]:
     """The first (yaw, grasp q, pre-grasp q) that is collision-free, and why the others were not.
 
-    Pass one takes each yaw (best first) in the branch its usual IK seeds give; only when none of
-    them is free does pass two try the other IK branches of each yaw (a 7-DoF arm reaching close
-    to its own base folds its elbow either way, and one way its links meet). The pre-grasp pose is
-    solved from the grasp pose, and the descent between them must be a short joint motion free of
-    everything but the object itself. Moves `checker`: call inside its `saved_state()`.
+    Pass one takes each yaw (best first) in the branch its usual IK seeds give. Only when none of
+    them is free does pass two try the other IK branches, of the yaws where the arm was in the
+    way (a 7-DoF arm reaching close to its own base folds its elbow either way, and one way its
+    links meet): where the hand itself came too close to something, the yaw fixes the hand's pose
+    whatever the branch. The pre-grasp pose is solved from the grasp pose, and the descent
+    between them must be a short joint motion free of everything but the object itself. Moves
+    `checker`: call inside its `saved_state()`.
     """
     kin = checker.kinematics
     grasp = settings.grasp
     margin = settings.margin
-    free = get_collision_fn(checker, everything, margin=margin)
-    free_around = get_collision_fn(checker, around, margin=margin)
+    hand = settings.hand_margin
+    free = get_collision_fn(checker, everything, margin=margin, hand_margin=hand)
+    support = [b for b in (checker.world.floor, checker.world.table) if b >= 0]
+    if target.support is not None and target.support in checker.world.objects:  # it stands on that: a table to it
+        support.append(checker.world.objects[target.support].body)
+    objects = [b for b in around if b not in support]
+    near_objects = get_collision_fn(checker, objects, margin=margin, hand_margin=hand)
+    near_table = get_collision_fn(checker, support, margin=settings.table_margin, self_collisions=False)
+
+    def free_around(q: np.ndarray) -> bool:  # in collision, on the way down: the table is allowed closer
+        return near_objects(q) or near_table(q)
+
     extend = get_extend_fn(settings.resolution)
-    one = replace(settings.ik, random_seeds=0)
+    hand_links = {checker.link_name[link] for link in checker.gripper_link_ids | set(checker.gripper)}
     position = np.array([*target.center, target.tcp_z])
     reasons: list[str] = []
+    hand_blocked: set[float] = set()
+
+    def check(yaw: float, at: np.ndarray, first_pass: bool) -> tuple[float, np.ndarray, np.ndarray] | None:
+        label = f"yaw {math.degrees(yaw):.0f}"
+        ik = settings.ik if first_pass else replace(settings.ik, random_seeds=0)
+        above = solve_ik(kin, top_down_pose(position + [0, 0, grasp.approach_height], yaw), seeds=[at], settings=ik)
+        if not above.success:
+            reasons.append(f"{label}: pre-grasp pose out of reach")
+            return None
+        if float(np.max(np.abs(above.q - at))) > settings.max_descent_joint:
+            reasons.append(f"{label}: the descent swings a joint by more than {settings.max_descent_joint:.1f} rad")
+            return None
+        if free(above.q):
+            culprit = first_collision(checker, everything, above.q, margin=margin, hand_margin=hand) or ("?", "")
+            where = "pre-grasp pose in collision"
+        else:
+            waypoints = [at, *extend(above.q, at)]
+            hit = next((i for i, q in enumerate(waypoints) if free_around(q)), None)
+            if hit is None:
+                return yaw, at, above.q
+            culprit = (first_collision(checker, objects, waypoints[hit], margin=margin, hand_margin=hand)
+                       or first_collision(checker, support, waypoints[hit], margin=settings.table_margin)
+                       or ("?", ""))
+            where = ("descent in collision at the grasp pose" if hit == 0 else
+                     f"descent in collision at waypoint {hit}/{len(waypoints) - 1}")
+        if culprit[0] in hand_links:
+            hand_blocked.add(yaw)
+        reasons.append(f"{label}: {where} ({culprit[0]} {culprit[1]})")
+        return None
+
     branches = {yaw: _branches(kin, top_down_pose(position, yaw), current, settings) for yaw in target.yaws}
-    for first_pass in (True, False):
-        for yaw in target.yaws:
-            for at in branches[yaw]:
-                label = f"yaw {math.degrees(yaw):.0f}"
-                above = solve_ik(kin, top_down_pose(position + [0, 0, grasp.approach_height], yaw), seeds=[at],
-                                 settings=one if not first_pass else settings.ik)
-                if not above.success:
-                    reasons.append(f"{label}: pre-grasp pose out of reach")
-                elif float(np.max(np.abs(above.q - at))) > settings.max_descent_joint:
-                    reasons.append(f"{label}: the descent swings a joint by more than "
-                                   f"{settings.max_descent_joint:.1f} rad")
-                elif free(above.q):
-                    culprit = describe_collision(checker, everything, above.q, margin=margin)
-                    reasons.append(f"{label}: pre-grasp pose in collision ({culprit})")
-                else:
-                    hit = next((i for i, q in enumerate([at, *extend(above.q, at)]) if free_around(q)), None)
-                    if hit is None:
-                        return (yaw, at, above.q), reasons
-                    waypoints = [at, *extend(above.q, at)]
-                    culprit = describe_collision(checker, around, waypoints[hit], margin=margin)
-                    where = "at the grasp pose" if hit == 0 else f"at descent waypoint {hit}/{len(waypoints) - 1}"
-                    reasons.append(f"{label}: descent in collision {where} ({culprit})")
-                if first_pass:
-                    break
-            else:
-                if first_pass:
-                    reasons.append(f"yaw {math.degrees(yaw):.0f}: grasp pose out of reach")
+    for yaw in target.yaws:
+        at = next(branches[yaw], None)
+        if at is None:
+            reasons.append(f"yaw {math.degrees(yaw):.0f}: grasp pose out of reach")
+            branches.pop(yaw)
+        elif (chosen := check(yaw, at, True)) is not None:
+            return chosen, reasons
+    for yaw in [y for y in target.yaws if y in branches and y not in hand_blocked]:
+        for at in branches[yaw]:
+            if (chosen := check(yaw, at, False)) is not None:
+                return chosen, reasons
+            if yaw in hand_blocked:
+                break
     return None, reasons
 
 

@@ -156,8 +156,12 @@ def world_obstacles(robot: Robot, exclude: Sequence[str] = ()) -> list[int]:
 
 
 def get_collision_fn(robot: Robot, obstacles: Sequence[int], *, margin: float = 0.01, held_margin: float = 0.005,
-                     self_collisions: bool = True, self_margin: float = 0.0) -> CollisionFn:
+                     self_collisions: bool = True, self_margin: float = 0.0,
+                     hand_margin: float | None = None) -> CollisionFn:
     """`collision(q)`: does configuration q collide? It moves the robot: call it inside `robot.saved_state()`.
+
+    `hand_margin`: the gripper links' own margin (default: `margin`), for a hand that comes down
+    slowly between objects to take one.
 
     The held object (as held when this is called) is checked against the obstacles with
     `held_margin` and against the arm links that do not hold it.
@@ -169,12 +173,14 @@ def get_collision_fn(robot: Robot, obstacles: Sequence[int], *, margin: float = 
     not_holding = [link for link in [-1, *robot.link_parent]
                    if link not in robot.gripper_link_ids and robot.has_collision_shape(link)]
     obstacles = list(obstacles)
+    margins = {link: (hand_margin if hand_margin is not None and link in robot.gripper_link_ids else margin)
+               for link in moving}
 
     def collision(q: Configuration) -> bool:
         robot.set_configuration(q)
         for obstacle in obstacles:
             for link in moving:
-                if p.getClosestPoints(body, obstacle, margin, linkIndexA=link, physicsClientId=client):
+                if p.getClosestPoints(body, obstacle, margins[link], linkIndexA=link, physicsClientId=client):
                     return True
         for a, b in pairs:
             if p.getClosestPoints(body, body, self_margin, linkIndexA=a, linkIndexB=b, physicsClientId=client):
@@ -191,29 +197,31 @@ def get_collision_fn(robot: Robot, obstacles: Sequence[int], *, margin: float = 
     return collision
 
 
-def describe_collision(robot: Robot, obstacles: Sequence[int], q: Configuration, *, margin: float = 0.01,
-                       held_margin: float = 0.005, self_margin: float = 0.0) -> str:
-    """What `get_collision_fn` with these settings finds at q, in words ("panda_rightfinger within 1.0 cm of the
-    box", "panda_link1 touches panda_link5"); "" when nothing. For failure messages: it moves the robot, call it
-    inside `robot.saved_state()`."""
+def first_collision(robot: Robot, obstacles: Sequence[int], q: Configuration, *, margin: float = 0.01,
+                    held_margin: float = 0.005, self_margin: float = 0.0,
+                    hand_margin: float | None = None) -> tuple[str, str] | None:
+    """What `get_collision_fn` with these settings finds at q: (the robot link, or "held", and what it meets, in
+    words: "within 1.0 cm of the box", "touches panda_link5"); None when nothing. For failure messages and
+    choices after a failure: it moves the robot, call it inside `robot.saved_state()`."""
     client, body = robot.client, robot.body
     names = {handle.body: f"the {name}" for name, handle in robot.world.objects.items()}
     names.update({robot.world.floor: "the floor", robot.world.table: "the table"})
     robot.set_configuration(q)
     for obstacle in obstacles:
         for link in robot.moving_links():
-            if robot.has_collision_shape(link) and p.getClosestPoints(body, obstacle, margin, linkIndexA=link,
+            m = hand_margin if hand_margin is not None and link in robot.gripper_link_ids else margin
+            if robot.has_collision_shape(link) and p.getClosestPoints(body, obstacle, m, linkIndexA=link,
                                                                       physicsClientId=client):
-                return f"{robot.link_name[link]} within {margin * 100:.1f} cm of {names.get(obstacle, obstacle)}"
+                return robot.link_name[link], f"within {m * 100:.1f} cm of {names.get(obstacle, obstacle)}"
     for a, b in self_collision_pairs(robot, self_margin):
         if p.getClosestPoints(body, body, self_margin, linkIndexA=a, linkIndexB=b, physicsClientId=client):
-            return f"{robot.link_name[a]} touches {robot.link_name[b]}"
+            return robot.link_name[a], f"touches {robot.link_name[b]}"
     held = robot.held
     if held is not None:
         for obstacle in obstacles:
             if p.getClosestPoints(held.body, obstacle, held_margin, physicsClientId=client):
-                return f"the held {held.name} within {held_margin * 100:.1f} cm of {names.get(obstacle, obstacle)}"
-    return ""
+                return "held", f"within {held_margin * 100:.1f} cm of {names.get(obstacle, obstacle)}"
+    return None
 
 
 # -- OMPL ---------------------------------------------------------------------------------------

@@ -375,7 +375,7 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
         if how == "pick":  # from the camera: "I cannot see the can", "the box is too big to grasp"
             otype = world.objects[subject].otype
             grasp = grasp_target(scene.require(subject), otype.shape, profile, scene.plane, graspable=otype.graspable,
-                                 neighbours=[o.footprint for o in scene.obstacles(exclude=(subject,))])
+                                 neighbours=scene.obstacles(exclude=(subject,)))
     if request.scene_knowledge == "oracle":
         notes.append("scene knowledge: oracle (the simulator's exact geometry, an upper bound)")
 

@@ -4,13 +4,17 @@
     report.success_after    # [fraction of chains whose first k instructions all succeeded, k = 1..length]
     report.average_length   # mean number of instructions done in a row before the first failure
 
-Chain `i` runs in the generated scene of seed `first_seed + i` (the scene `assistant run --seed`
-shows, the subject the generator would hand over left out). Its instructions are drawn, one at
-a time, from what the table holds then: a subject the gripper can take (its class is one a hand
+Chain `i` runs in the `i`-th generated scene from seed `first_seed` on (the scene `assistant run
+--seed` shows, the subject the generator would hand over left out) in which a first instruction
+can be drawn; a scene with none (nothing on it the gripper can take, or nothing of that in the
+camera's view: a domino lying in a basket) is no chain task, is skipped and listed in the report.
+Its instructions are drawn, one at a time, from what the assistant's camera sees on the table
+then (the session's last look; the simulator's truth only rates): a subject the gripper can take (its class is one a hand
 lifts, its narrow side fits the open fingers), a reference among the others, a relation that
 reference affords (on top: it is a support; inside: a container; the four sides: any). An
 object something was put on or into is not picked again (it carries a load), nor is one taken
-as a reference while it stands on or in another. Each instruction goes through a `Session`: the
+as a reference while it stands on or in another; nor is one seen lying in a container with its
+top below the rim (`below_a_rim`: a domino in a bowl, where a top-down hand meets the rim). Each instruction goes through a `Session`: the
 subject is picked from the table, then placed. The chain ends at its first failure.
 
 Conditions: "text" types each instruction; "speech" synthesizes it with espeak-ng and the
@@ -36,6 +40,7 @@ from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.motion.grasp import GraspSettings
 from assistant.motion.profiles import get_profile
+from assistant.perception.scene_model import PerceivedScene
 from assistant.pipeline.run import Workspace, make_provider
 from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
@@ -75,10 +80,33 @@ def next_instruction(rng: np.random.Generator, names: list[str], loaded: set[str
     return None
 
 
+def below_a_rim(scene: PerceivedScene) -> set[str]:
+    """Objects seen lying in a container (the middle of their top inside its opening) with their top below its rim:
+    a top-down hand, wider than the opening, cannot come down to them."""
+    import cv2
+
+    buried = set()
+    for name, obj in scene.objects.items():
+        top = obj.top if len(obj.top) >= 3 else obj.seen_footprint
+        if not len(top):
+            continue
+        x, y = (top.min(axis=0) + top.max(axis=0)) / 2
+        for other, container in scene.objects.items():
+            interior = container.interior
+            if other == name or interior is None or len(interior.opening) < 3:
+                continue
+            opening = interior.opening.astype(np.float32).reshape(-1, 1, 2)
+            if cv2.pointPolygonTest(opening, (float(x), float(y)), False) >= 0 and obj.top_z < interior.rim_z:
+                buried.add(name)
+    return buried
+
+
 @dataclass
 class ChainResult:
     seed: int
     steps: list[dict] = field(default_factory=list)
+    skipped: bool = False
+    """No first instruction could be drawn in this scene: it is no chain task (see the module docstring)."""
 
     @property
     def length(self) -> int:
@@ -99,6 +127,8 @@ class ChainsReport:
     length: int
     chains: list[ChainResult]
     seconds: float
+    skipped: tuple[int, ...] = ()
+    """Scene seeds skipped: no first instruction could be drawn in them."""
 
     @property
     def success_after(self) -> list[float]:
@@ -135,7 +165,7 @@ class ChainsReport:
             "average_length": round(self.average_length, 4),
             "picks": tried, "pick_success": round(succeeded / tried, 4) if tried else None,
             "pick_failures": dict(failures), "step_failures": dict(statuses),
-            "seconds": round(self.seconds, 1),
+            "seconds": round(self.seconds, 1), "skipped_scenes": list(self.skipped),
             "per_chain": [{"seed": c.seed, "length": c.length,
                            "steps": [{"utterance": s.get("utterance"), "heard": s.get("heard"),
                                       "status": s.get("status"), "success": bool(s.get("success")),
@@ -155,18 +185,33 @@ def evaluate_chains(chains: int, length: int, robot: str = "panda", condition: s
     if condition == "speech":
         setup.keep(setup.build())  # the recognizer loads here first: a missing one fails before any chain runs
     here = executor.name == "local"
-    jobs = [_ChainJob(index, chains, first_seed + index, length, robot, condition, heatmaps, scene_for,
-                      progress and here) for index in range(chains)]
-    results: list[ChainResult | None] = [None] * chains
+    results: list[ChainResult] = []
+    skipped: list[int] = []
     started = time.perf_counter()
-    for position, result in executor.map(_chain_item, jobs, setup=setup):
-        results[position] = result
-        if progress and not here:  # a worker's lines do not reach this terminal: say what the chain did
-            for k, step in enumerate(result.steps, 1):
-                print(f"chain {position + 1}/{chains} (seed {result.seed}) step {k}: {step.get('utterance')}: "
-                      f"{step.get('status')}", flush=True)
-    return ChainsReport(profile.name, condition, heatmaps, length, [r for r in results if r is not None],
-                        time.perf_counter() - started)
+    next_seed = first_seed
+    while len(results) < chains:  # rounds: a skipped scene is replaced by the next seed
+        wanted = chains - len(results)
+        jobs = [_ChainJob(len(results) + k, chains, next_seed + k, length, robot, condition, heatmaps, scene_for,
+                          progress and here) for k in range(wanted)]
+        next_seed += wanted
+        found: list[ChainResult | None] = [None] * wanted
+        for position, result in executor.map(_chain_item, jobs, setup=setup):
+            found[position] = result
+            if progress and not here:  # a worker's lines do not reach this terminal: say what the chain did
+                for k, step in enumerate(result.steps, 1):
+                    print(f"chain {jobs[position].index + 1}/{chains} (seed {result.seed}) step {k}: "
+                          f"{step.get('utterance')}: {step.get('status')}", flush=True)
+        for result in found:
+            if result is None:
+                continue
+            if result.skipped:
+                skipped.append(result.seed)
+            else:
+                results.append(result)
+        if len(skipped) > 10 * chains + 10:
+            break  # a generator that yields no chain task: report what there is
+    return ChainsReport(profile.name, condition, heatmaps, length, results[:chains], time.perf_counter() - started,
+                        tuple(skipped))
 
 
 @dataclass(frozen=True)
@@ -229,8 +274,14 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
         loaded: set[str] = set()
         resting_on: dict[str, str] = {}
         for _ in range(job.length):
-            instruction = next_instruction(rng, workspace.on_table(), loaded, resting_on, profile.gripper_max_width)
+            seen = session.view.scene.objects if session.view is not None else {}
+            on_table = [name for name in workspace.on_table() if name in seen]  # what the camera sees there
+            buried = below_a_rim(session.view.scene) if session.view is not None else set()
+            instruction = next_instruction(rng, on_table, loaded | buried, resting_on, profile.gripper_max_width)
             if instruction is None:
+                if not result.steps:
+                    result.skipped = True
+                    break
                 result.steps.append({"utterance": None, "status": "no_instruction", "success": False})
                 break
             if condition == "speech":

@@ -262,7 +262,7 @@ class Session:
                 otype = workspace.world.objects[move.name].otype
                 target = grasp_target(scene.require(move.name), otype.shape, workspace.profile, scene.plane,
                                       graspable=otype.graspable,
-                                      neighbours=[o.footprint for o in scene.obstacles(exclude=(move.name,))])
+                                      neighbours=scene.obstacles(exclude=(move.name,)))
                 picked = pick(robot, target, PickSettings(), planning)
                 log.extend(picked.stages)
                 if not picked.success:
