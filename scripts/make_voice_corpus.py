@@ -40,12 +40,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_recordings import NEAR_MISS, NOISES, OFF_TOPIC, PITCHES, SPEEDS, VOICES, mix, noise  # noqa: E402
 
 from assistant.language import load_vocabulary  # noqa: E402
+from assistant.speech import synthesis  # noqa: E402
 from assistant.speech.prompts import instruction_sentences  # noqa: E402
 
 SEED = 20261217
 SAMPLE_RATE = 16000
-FAMILIES = ("espeak", "festival-ked", "festival-slt")
-FESTIVAL_VOICES = {"festival-ked": "ked_diphone", "festival-slt": "cmu_us_slt_arctic_hts"}
+FAMILIES = synthesis.FAMILIES
 FESTIVAL_TEMPOS = (0.85, 1.0, 1.15)
 FESTIVAL_PITCH_CENTS = (-200, 0, 0, 200)
 # The far-field channel: (reverberance %, level dB, clipped). A third of files have none.
@@ -64,21 +64,15 @@ def run(*cmd: str) -> None:
 
 def synthesize(family: str, text: str, rng: random.Random, tmp: Path) -> tuple[np.ndarray, str]:
     """One utterance of `family` in a voice drawn from `rng`: (int16 16 kHz samples, voice label)."""
-    raw, out = tmp / "raw.wav", tmp / "speech.wav"
+    out = tmp / "speech.wav"
     if family == "espeak":
         voice, speed, pitch = rng.choice(VOICES), rng.choice(SPEEDS), rng.choice(PITCHES)
-        run("espeak-ng", "-v", voice, "-s", str(speed), "-p", str(pitch), "-w", str(raw), text)
-        label, effects = f"{voice} s{speed} p{pitch}", []
+        synthesis.espeak(text, voice, speed, pitch, out)
+        label = f"{voice} s{speed} p{pitch}"
     else:
-        voice = FESTIVAL_VOICES[family]
         tempo, cents = rng.choice(FESTIVAL_TEMPOS), rng.choice(FESTIVAL_PITCH_CENTS)
-        (tmp / "text.txt").write_text(text + "\n")
-        run("text2wave", "-eval", f"(voice_{voice})", "-o", str(raw), str(tmp / "text.txt"))
-        label = f"{voice} t{tempo:g} p{cents:+d}"
-        effects = (["tempo", "-s", f"{tempo:g}"] if tempo != 1.0 else []) + (["pitch", str(cents)] if cents else [])
-    run("sox", "-R", str(raw), "-r", str(SAMPLE_RATE), "-c", "1", "-b", "16", str(out), *effects,
-        "silence", "1", "0.02", "0.5%", "reverse", "silence", "1", "0.02", "0.5%", "reverse",
-        "pad", "0.25", "0.25")
+        synthesis.festival(text, family, tempo, cents, out)
+        label = f"{synthesis.FESTIVAL_VOICES[family]} t{tempo:g} p{cents:+d}"
     return wavfile.read(out)[1], label
 
 

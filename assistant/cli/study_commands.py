@@ -54,6 +54,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "0..2 (default 2)"))
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
+    lazy_choices(replay.add_argument("--voice", default="espeak", metavar="FAMILY",
+                                     help="--speech audio: the synthesizer family that speaks (default espeak; "
+                                     "festival-ked, festival-slt: voices the speech settings were not tuned on)"),
+                 "assistant.speech.synthesis", "FAMILIES")
     add_executor_options(replay, "trial")
     add_output_options(replay, "print a summary as JSON")
     replay.set_defaults(handler=_replay)
@@ -106,6 +110,8 @@ def _replay(args: argparse.Namespace) -> int:
 
     if not 0 <= args.retries < len(REPEAT_SPEED_STEPS):
         raise UsageError(f"--retries {args.retries}: give 0..{len(REPEAT_SPEED_STEPS) - 1}")
+    if args.voice != "espeak" and args.speech != "audio":
+        raise UsageError(f"--voice {args.voice} says the instructions aloud: add --speech audio")
     check_output_folder(args.out, "--out")
     study = load_study(args.study)
     vocabulary = load_vocabulary()
@@ -113,7 +119,7 @@ def _replay(args: argparse.Namespace) -> int:
     model = None if model is None else str(model.resolve())
     settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.retries, model,
                               sensor=sensor_from_args(args, default=study.sensor),
-                              scene_knowledge=args.scene_knowledge or study.scene_knowledge)
+                              scene_knowledge=args.scene_knowledge or study.scene_knowledge, voice=args.voice)
     with executor_from_args(args) as executor:  # before anything is written: a missing Ray is exit 6
         result = replay_study(study, args.out, settings, vocabulary,
                               recognizer_factory=partial(make_recognizer, "pocketsphinx", vocabulary,

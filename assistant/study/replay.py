@@ -16,7 +16,9 @@ interrupted write is cut away), and every trial whose (participant, index) is lo
 A record is appended and fsynced only when its trial is complete, so a kill loses at most the
 trial in flight, which the rerun does again from scratch.
 
-Speech (`--speech audio`): the participant's phrasing is synthesized in their voice, recognized
+Speech (`--speech audio`): the participant's phrasing is synthesized in their voice (`--voice
+festival-slt`: in a synthesizer family the speech settings were never tuned on, with the
+participant's speed and pitch as a variant), recognized
 by PocketSphinx and parsed (`assistant.speech.understanding.understand`), listening for the
 objects of the trial's scene only (`assistant.pipeline.run.listening_context`: the held subject
 and the objects on the table), as `assistant run --wav/--mic` does. When the assistant does
@@ -86,6 +88,9 @@ class ReplaySettings:
     """The sensor model every trial is perceived through; None: the study file's `sensor`."""
     scene_knowledge: str | None = None
     """What the decisions know of the scene (`--scene-knowledge`); None: the study file's `scene_knowledge`."""
+    voice: str = "espeak"
+    """--speech audio: the synthesizer family that says the phrasings (`assistant.speech.synthesis.FAMILIES`);
+    a festival family says them with each participant's speed and pitch as a variant of its one voice."""
 
     def to_json(self) -> dict:
         settings = {"speech": self.speech, "robot": self.robot, "heatmaps": self.heatmaps, "repeats": self.repeats}
@@ -95,6 +100,8 @@ class ReplaySettings:
             settings["sensor"] = self.sensor.to_json()
         if self.scene_knowledge not in (None, "perceived"):  # likewise
             settings["scene_knowledge"] = self.scene_knowledge
+        if self.voice != "espeak":  # likewise
+            settings["voice"] = self.voice
         return settings
 
 
@@ -131,7 +138,7 @@ def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary
                    executor: Executor) -> ReplayResult:
     setup = _TrialSetup(vocabulary, recognizer_factory if settings.speech == "audio" else None)
     if settings.speech == "audio":
-        check_tools()
+        check_tools(settings.voice)
         if recognizer_factory is None:
             raise UsageError("--speech audio needs a recognizer")
     setup.keep(setup.build())  # the recognizer loads here first: a failed start claims nothing
@@ -234,7 +241,8 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
             return failed("parsing", str(error))
     else:
         assert recognizer is not None
-        instruction, tries, error = _hear(participant, trial, settings.repeats, parser, recognizer, out)
+        instruction, tries, error = _hear(participant, trial, settings.repeats, parser, recognizer, out,
+                                          settings.voice)
         transcript = tries[-1].transcript
         if instruction is None:
             stage = "speech" if isinstance(error, (NoSpeechError, RejectedSpeechError)) else "parsing"
@@ -272,14 +280,14 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
 
 
 def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Parser, recognizer: Recognizer,
-          out: Path) -> tuple[Instruction | None, tuple[SpeechTry, ...], NotUnderstoodError | None]:
+          out: Path, family: str = "espeak") -> tuple[Instruction | None, tuple[SpeechTry, ...], NotUnderstoodError | None]:
     voice = participant.voice or DEFAULT_VOICE
     tries = []
     error: NotUnderstoodError | None = None
     for attempt in range(repeats + 1):
         speed = voice.speed + REPEAT_SPEED_STEPS[attempt]
         relative = Path("audio") / f"{participant.id}_{trial.index:02d}_try{attempt}.wav"
-        synthesize(trial.text, voice, speed, out / relative)
+        synthesize(trial.text, voice, speed, out / relative, family)
         heard = understand(read_wav(out / relative), recognizer, parser, listening_context(trial.scene))
         transcript = heard.recognition.transcript if heard.recognition else None
         tries.append(SpeechTry(str(relative), speed, transcript, heard.ok, "" if heard.ok else str(heard.error),
