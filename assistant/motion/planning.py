@@ -175,12 +175,13 @@ def get_collision_fn(robot: Robot, obstacles: Sequence[int], *, margin: float = 
     obstacles = list(obstacles)
     margins = {link: (hand_margin if hand_margin is not None and link in robot.gripper_link_ids else margin)
                for link in moving}
+    widest = max(margins.values(), default=margin)
 
     def collision(q: Configuration) -> bool:
         robot.set_configuration(q)
-        for obstacle in obstacles:
-            for link in moving:
-                if p.getClosestPoints(body, obstacle, margins[link], linkIndexA=link, physicsClientId=client):
+        for obstacle in obstacles:  # one query per obstacle for all links (the same answer as one per link, faster)
+            for point in p.getClosestPoints(body, obstacle, widest, physicsClientId=client):
+                if point[3] in margins and point[8] <= margins[point[3]]:
                     return True
         for a, b in pairs:
             if p.getClosestPoints(body, body, self_margin, linkIndexA=a, linkIndexB=b, physicsClientId=client):

@@ -166,12 +166,12 @@ class PlanningScene:
         try:
             # a CollisionWorld is world enough; never rendered, so without the visual meshes
             self.robot = Robot(self.world, profile, visuals=False)  # type: ignore[arg-type]
+            self._obstacles: list[int] = []
             if held is not None:
                 self._add_held(held)
         except BaseException:
             self.world.close()
             raise
-        self._obstacles: list[int] = []
 
     @property
     def client(self) -> int:
@@ -184,6 +184,17 @@ class PlanningScene:
         self.world.objects[held.name] = ObjectHandle(held.name, body, held.otype, held.otype.colors[0],
                                                      tuple(float(e) for e in extents))
         self.robot.hold(held.name)
+
+    def hold(self, held: HeldShape | None) -> None:
+        """Hang an exact copy of `held` from the tool (or nothing), as a scene made anew with it would: every earlier
+        held copy, still held or let go by a place, is removed, and the fingers open first."""
+        if self.robot.held is not None:
+            self.robot.release()
+        for name in [n for n, h in self.world.objects.items() if h.body not in self._obstacles]:
+            p.removeBody(self.world.objects.pop(name).body, physicsClientId=self.client)
+        self.robot.set_gripper(self.robot.profile.gripper_open)
+        if held is not None:
+            self._add_held(held)
 
     def update(self, scene: PerceivedScene, exclude: tuple[str, ...] = ()) -> PlanningSceneReport:
         """Replace the perceived obstacles with those of `scene` (objects in `exclude` are left out)."""

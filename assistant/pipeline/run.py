@@ -242,13 +242,16 @@ class Workspace:
         self._planning: PlanningScene | None = None
 
     def planning(self, scene: PerceivedScene) -> PlanningScene:
-        """A planning scene made from `scene`, holding an exact copy of the held object (the last one is closed)."""
+        """The planning scene brought up to `scene`, holding an exact copy of the held object.
+
+        One scene is kept (its client and robot copy); each call replaces the held copy and the
+        perceived obstacles, which is what building it anew gave, without loading the robot again."""
         held = self.robot.held.name if self.robot.held is not None else None
-        if self._planning is not None:  # made anew each time (cheap: its robot has no visual meshes)
-            self._planning.close()
-            self._planning = None
-        self._planning = PlanningScene(self.profile, HeldShape(held, self.world.objects[held].otype)
-                                       if held is not None else None)
+        shape = HeldShape(held, self.world.objects[held].otype) if held is not None else None
+        if self._planning is None:
+            self._planning = PlanningScene(self.profile, shape)
+        else:
+            self._planning.hold(shape)
         self._planning.sync(self.robot.configuration())
         self._planning.update(scene, exclude=(held,) if held else ())
         return self._planning
