@@ -67,9 +67,10 @@ def add_spatial_weights_option(parser: argparse.ArgumentParser) -> argparse.Acti
                                help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
 
 
-def add_recognizer_options(parser: argparse.ArgumentParser) -> None:
-    """`--engine`, `--vosk-model DIR`, `--acoustic-model DIR`: which recognizer hears --wav/--mic input."""
-    lazy_choices(parser.add_argument("--engine", default="auto", help="speech engine for --wav/--mic"),
+def add_recognizer_options(parser: argparse.ArgumentParser,
+                           engine_help: str = "speech engine for --wav/--mic") -> None:
+    """`--engine`, `--vosk-model DIR`, `--acoustic-model DIR`: which recognizer hears the audio input."""
+    lazy_choices(parser.add_argument("--engine", default="auto", help=engine_help),
                  "assistant.speech.engines", "ENGINES")
     parser.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
     parser.add_argument("--acoustic-model", type=Path, metavar="DIR",

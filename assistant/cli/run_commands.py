@@ -21,7 +21,7 @@ from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, 
                                    add_recognizer_options, add_robot_option, add_scene_options,
                                    add_spatial_weights_option, lazy_choices, renamed)
 from assistant.cli.output import print_json, reported
-from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
+from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, OutputError, UsageError
 from assistant.placement.settings import SamplerSettings
 
@@ -55,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     renamed(run, "--sample-seed", run.add_argument("--seed", type=int, default=0,
                                                    help="seed of the placement draw and the sensor noise (default 0)"))
     add_sensor_arguments(run)
-    add_scene_knowledge_argument(run)
+    add_scene_knowledge_option(run)
     run.add_argument("--out", type=Path, help="write before/heatmap/after images and trial.json here")
     run.add_argument("--rate", action="store_true", help="ask me for a Likert score and success after the place")
     run.add_argument("--gui", action="store_true", help="watch it in PyBullet's window (needs a display)")
@@ -77,7 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                             "test-only distractors, a held-out tablecloth and the camera turned 8-25 degrees and "
                             "raised to 32-62 degrees (default standard)"), "assistant.pipeline.evaluate", "TASK_SETS")
     add_sensor_arguments(placements)
-    add_scene_knowledge_argument(placements)
+    add_scene_knowledge_option(placements)
     add_executor_options(placements, "task")
     add_output_options(placements, "print the report as JSON")
     placements.set_defaults(handler=_eval_placement)
@@ -99,7 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           help=f"metres of the nearness weight (default {defaults.near_scale})")
     sampling.add_argument("--no-nearness", action="store_true", help="the map alone: no nearness weight, no 35 cm limit")
     sampling.add_argument("--draw-order", action="store_true", help="hand candidates on in draw order, not best first")
-    add_scene_knowledge_argument(sampling)
+    add_scene_knowledge_option(sampling)
     add_output_options(sampling, "print the report as JSON")
     sampling.set_defaults(handler=_eval_sampling)
 
@@ -125,14 +125,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     plan.add_argument("--seed", type=int, default=0, help="seed of the random places (default 0)")
     add_output_options(plan, "print the report as JSON")
     plan.set_defaults(handler=_bench_plan)
-
-
-def add_scene_knowledge_argument(parser: argparse.ArgumentParser) -> None:
-    """`--scene-knowledge`: what the decisions know of the scene (one meaning on every command)."""
-    lazy_choices(parser.add_argument("--scene-knowledge", default="perceived",
-                                     help="perceived (default): decide from the camera's scene model and plan in a "
-                                     "collision world built from it; oracle: the simulator's exact geometry, an upper "
-                                     "bound only"), "assistant.pipeline.scene_knowledge", "SCENE_KNOWLEDGE_CHOICES")
 
 
 

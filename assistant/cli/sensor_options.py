@@ -43,10 +43,13 @@ def sensor_from_args(args: argparse.Namespace, default: SensorSettings | None = 
     return SensorSettings(noise, calibration)
 
 
-def add_scene_knowledge_option(parser: argparse.ArgumentParser, default_help: str) -> None:
-    """`--scene-knowledge` left out as None, so `study replay` can fall back on the study file's."""
+def add_scene_knowledge_option(parser: argparse.ArgumentParser, default: str | None = "perceived",
+                               default_help: str | None = None) -> None:
+    """`--scene-knowledge`, one meaning on every command: what the decisions know of the scene. `default=None`
+    leaves it out as None, so `study replay` can fall back on the study file's (`default_help` says so)."""
     lazy_choices(parser.add_argument(
-        "--scene-knowledge", default=None,
-        help="what the decisions know of the scene: perceived (the camera's scene model) or oracle (the simulator's "
-        f"exact geometry, an upper bound; docs/perception.md) (default {default_help})"),
+        "--scene-knowledge", default=default,
+        help="what the decisions know of the scene: perceived (decide from the camera's scene model and plan in a "
+        "collision world built from it) or oracle (the simulator's exact geometry, an upper bound only; "
+        f"docs/perception.md) (default {default_help or default})"),
         "assistant.pipeline.scene_knowledge", "SCENE_KNOWLEDGE_CHOICES")

@@ -23,8 +23,8 @@ from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, 
                                    add_recognizer_options, add_robot_option, add_scene_options,
                                    add_spatial_weights_option)
 from assistant.cli.output import print_json
-from assistant.cli.run_commands import HEATMAP_HELP, add_scene_knowledge_argument
-from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
+from assistant.cli.run_commands import HEATMAP_HELP
+from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, UsageError
 
 LOG_NAME = "session.jsonl"
@@ -56,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     session.add_argument("--seed", type=int, default=0,
                          help="seed of the first step's draw and sensor noise; step k uses seed + k (default 0)")
     add_sensor_arguments(session)
-    add_scene_knowledge_argument(session)
+    add_scene_knowledge_option(session)
     session.add_argument("--out", type=Path, help=f"write step_NNN/ images and the session log ({LOG_NAME}) here")
     session.add_argument("--confirm", action="store_true", help="say what it will do and wait for yes or no")
     session.add_argument("--speak", action="store_true", help="also speak the replies (espeak-ng)")

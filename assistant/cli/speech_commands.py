@@ -20,23 +20,17 @@ import sys
 from pathlib import Path
 
 from assistant.cli.groups import command_group
-from assistant.cli.options import add_output_options
+from assistant.cli.options import add_output_options, add_recognizer_options
 from assistant.cli.output import print_json
 from assistant.errors import AssistantError, UsageError
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
-from assistant.speech.engines import (
-    ACOUSTIC_MODEL_ENV,
-    ENGINES,
-    VOSK_MODEL_ENV,
-    acoustic_model_of,
-    describe_recognizer,
-    make_recognizer,
-)
+from assistant.speech.engines import acoustic_model_of, describe_recognizer, make_recognizer
 from assistant.speech.prompts import EnrolmentSettings
 
 NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
+ENGINE_HELP = "recognizer (auto: vosk when a model is given, else pocketsphinx)"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     audio = listen.add_mutually_exclusive_group(required=True)
     audio.add_argument("--wav", type=Path, nargs="+", metavar="FILE", help="WAV files (any rate, mono or stereo)")
     audio.add_argument("--mic", action="store_true", help="listen on the default microphone until you stop speaking")
-    _add_engine_arguments(listen)
+    add_recognizer_options(listen, ENGINE_HELP)
     listen.add_argument("--timeout", type=float, default=8.0, help="--mic: seconds to wait for speech (default 8)")
     _add_wake_argument(listen)
     add_output_options(listen, "one JSON object per utterance")
@@ -93,7 +87,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr = bench.add_parser("asr", help="real-time factor, latency and accuracy over recordings/")
     asr.add_argument("--recordings", type=Path, default=None, help="folder with manifest.jsonl (default: recordings/)")
-    _add_engine_arguments(asr)
+    add_recognizer_options(asr, ENGINE_HELP)
     asr.add_argument("--scene-objects", type=int, metavar="N",
                      help="hear each file in a simulated scene: the subject held, the reference among N objects on "
                      "the table (as `run --wav` and study replays listen); default: every object")
@@ -111,15 +105,6 @@ def _add_wake_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wake", metavar="WORD",
                         help="act only on instructions that start with this address (e.g. robot: "
                         "'robot put the mug in the box'); PocketSphinx only")
-
-
-def _add_engine_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--engine", choices=ENGINES, default="auto",
-                        help="recognizer (auto: vosk when a model is given, else pocketsphinx)")
-    parser.add_argument("--vosk-model", type=Path, metavar="DIR",
-                        help=f"Vosk model directory (default: ${VOSK_MODEL_ENV})")
-    parser.add_argument("--acoustic-model", type=Path, metavar="DIR",
-                        help=f"adapted PocketSphinx model from `assistant train asr` (default: ${ACOUSTIC_MODEL_ENV})")
 
 
 # --- parse -----------------------------------------------------------------------------------

@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     make.add_argument("--gripper-width", type=float, default=0.08, help="metres (default 0.08)")
     add_required_renamed(make, "--out", "--out-file", type=Path, metavar="FILE", help="study file to write (JSON)")
     add_sensor_arguments(make)  # written into the study file's `sensor`
-    add_scene_knowledge_option(make, "perceived")  # written into the study file's `scene_knowledge`
+    add_scene_knowledge_option(make, None, "perceived")  # written into the study file's `scene_knowledge`
     add_output_options(make, "print what was written as JSON")
     make.set_defaults(handler=_make)
 
@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_robot_option(replay)
     add_heatmaps_option(replay, help="placement maps: model, oracle, uniform (a flat map) or auto")
     add_sensor_arguments(replay, default_help="the study file's sensor, else none")
-    add_scene_knowledge_option(replay, "the study file's scene_knowledge, else perceived")
+    add_scene_knowledge_option(replay, None, "the study file's scene_knowledge, else perceived")
     renamed(replay, "--repeats", replay.add_argument(
         "--retries", type=int, default=2, help="times a participant says a not-understood instruction again, "
         "0..2 (default 2)"))
