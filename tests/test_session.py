@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -117,6 +118,27 @@ def test_a_grasp_closes_across_the_narrow_side_of_the_perceived_top():
     yaw = target.yaws[0] % math.pi  # the TCP x axis (the fingers close along y) lies along the long side
     assert min(abs(yaw - math.radians(30)), math.pi - abs(yaw - math.radians(30))) < 0.02
     assert target.tcp_z == pytest.approx(0.625 + 0.05 - 0.025) and target.bottom_z == pytest.approx(0.625)
+
+
+def test_grasp_yaws_put_the_fingers_away_from_a_perceived_neighbour_and_open_no_wider_than_needed():
+    """A can with a box just beside it along world y: the first yaw closes the fingers along x, clear of the box."""
+    can = _perceived("can", _rectangle((0.5, 0.0), 0.05, 0.05, 0.0), 0.12)
+    box = _perceived("box", _rectangle((0.5, 0.075), 0.12, 0.05, 0.0), 0.10)
+    target = grasp_target(can, "cylinder", get_profile("panda"), PLANE, neighbours=[box])
+    across = np.array([math.sin(target.yaws[0]), -math.cos(target.yaws[0])])  # the fingers' closing direction
+    assert abs(across[1]) < 0.75 and target.clearances[0] >= 0.02 > target.clearances[-1]
+    assert target.opening == pytest.approx(0.05 + 2 * 0.015, abs=1e-3)
+
+
+def test_a_grasp_of_an_object_standing_on_another_stops_above_that_one():
+    """A ball on a book: the book is its support (the fingers may come as close to it as to the table), and the
+    grasp depth is measured from the book's top, not the table."""
+    book = _perceived("book", _rectangle((0.6, 0.2), 0.20, 0.14, 0.0), 0.04)
+    ball = _perceived("ball", _rectangle((0.6, 0.2), 0.06, 0.06, 0.0), 0.10)  # top 10 cm above the table
+    ball = replace(ball, points=np.array([[0.6, 0.2, 0.625 + 0.04], [0.6, 0.2, 0.625 + 0.10]]))  # foot on the book
+    target = grasp_target(ball, "sphere", get_profile("panda"), PLANE, neighbours=[book])
+    assert target.support == "book" and target.bottom_z == pytest.approx(0.665)
+    assert target.tcp_z == pytest.approx(0.665 + 0.03) and target.height == pytest.approx(0.06)
 
 
 def test_objects_too_big_to_grasp_are_refused_by_name():
