@@ -12,7 +12,8 @@ Its instructions are drawn, one at a time, from what the assistant's camera sees
 then (the session's last look; the simulator's truth only rates): a subject the gripper can take (its class is one a hand
 lifts, its narrow side fits the open fingers), a reference among the others, a relation that
 reference affords (on top: it is a support; inside: a container; the four sides: any). An
-object something was put on or into is not picked again (it carries a load), nor is one taken
+object something was put on or into, or is seen on or in (`holding`), is not picked again (it
+carries a load) nor offered for on top or inside again, nor is one taken
 as a reference while it stands on or in another; nor is one seen lying in a container with its
 top below the rim (`below_a_rim`: a domino in a bowl, where a top-down hand meets the rim). Each instruction goes through a `Session`: the
 subject is picked from the table, then placed. The chain ends at its first failure.
@@ -70,14 +71,47 @@ def next_instruction(rng: np.random.Generator, names: list[str], loaded: set[str
         reference = references[int(rng.integers(len(references)))]
         otype = CATALOG[reference]
         relations = [Relation.LEFT, Relation.RIGHT, Relation.IN_FRONT, Relation.BEHIND]
-        if otype.support:
+        if otype.support and reference not in loaded:
             relations.append(Relation.ON_TOP)
-        if otype.container and min(otype.interior_size[:2]) >= max(CATALOG[subject].size[:2]) + 0.01:
+        if (otype.container and reference not in loaded
+                and min(otype.interior_size[:2]) >= max(CATALOG[subject].size[:2]) + 0.01):
             relations.append(Relation.INSIDE)
         relation = relations[int(rng.integers(len(relations)))]
         text = f"put the {subject} {relation.phrase} the {reference}"
         return Instruction(subject, reference, relation, text)
     return None
+
+
+def _middle(obj) -> tuple[float, float]:
+    top = obj.top if len(obj.top) >= 3 else obj.seen_footprint
+    x, y = (top.min(axis=0) + top.max(axis=0)) / 2
+    return float(x), float(y)
+
+
+def holding(scene: PerceivedScene) -> set[str]:
+    """Objects seen carrying another: its middle inside their opening (a container) or on their top (a support,
+    its foot at that top). They are not picked, nor offered for "on top" or "inside" again."""
+    import cv2
+
+    loaded = set()
+    for name, obj in scene.objects.items():
+        if not len(obj.top) and not len(obj.seen_footprint):
+            continue
+        middle = _middle(obj)
+        foot = float(np.percentile(obj.points[:, 2], 1.0)) if len(obj.points) else float(obj.top_z - obj.height)
+        for other, carrier in scene.objects.items():
+            if other == name:
+                continue
+            interior = carrier.interior
+            if interior is not None and len(interior.opening) >= 3:
+                outline, fits = interior.opening, True
+            elif len(carrier.top) >= 3:
+                outline, fits = carrier.top, abs(foot - carrier.top_z) < 0.02
+            else:
+                continue
+            if fits and cv2.pointPolygonTest(outline.astype(np.float32).reshape(-1, 1, 2), middle, False) >= 0:
+                loaded.add(other)
+    return loaded
 
 
 def below_a_rim(scene: PerceivedScene) -> set[str]:
@@ -276,8 +310,9 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
         for _ in range(job.length):
             seen = session.view.scene.objects if session.view is not None else {}
             on_table = [name for name in workspace.on_table() if name in seen]  # what the camera sees there
-            buried = below_a_rim(session.view.scene) if session.view is not None else set()
-            instruction = next_instruction(rng, on_table, loaded | buried, resting_on, profile.gripper_max_width)
+            scene = session.view.scene if session.view is not None else None
+            seen_loaded = (holding(scene) | below_a_rim(scene)) if scene is not None else set()
+            instruction = next_instruction(rng, on_table, loaded | seen_loaded, resting_on, profile.gripper_max_width)
             if instruction is None:
                 if not result.steps:
                     result.skipped = True
