@@ -49,3 +49,30 @@ def test_festival_slt_says_an_instruction_as_16khz_speech(tmp_path):
     audio = read_wav(out)
     assert audio.sample_rate == 16000 and 0.8 < audio.seconds < 3.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.wav"]  # the raw take and text file are gone
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("text2wave") is None or shutil.which("sox") is None,
+                    reason="needs festival festvox-us-slt-hts sox")
+def test_audio_replay_in_a_held_out_family_says_and_hears_festival(tmp_path):
+    """`study replay --speech audio --voice festival-slt`: the phrasing is said by festival's HTS voice,
+    recognized with the default model, and the replay's settings record the family."""
+    from functools import partial
+
+    from assistant.language.grammar import load_vocabulary
+    from assistant.speech.engines import make_recognizer
+    from assistant.study.log import read_log
+    from assistant.study.make import MakeSettings, make_study
+    from assistant.study.replay import replay_study
+
+    vocabulary = load_vocabulary()
+    study = make_study(MakeSettings(1, 1, 7), vocabulary)
+    settings = ReplaySettings(speech="audio", heatmaps="oracle", voice="festival-slt")
+    result = replay_study(study, tmp_path, settings, vocabulary, progress=False,
+                          recognizer_factory=partial(make_recognizer, "pocketsphinx", vocabulary))
+    assert result.ran == 1
+    assert '"voice": "festival-slt"' in (tmp_path / "replay.json").read_text()
+    record = read_log(tmp_path / "trials.jsonl").records[0]
+    tries = record.speech_tries
+    assert tries and all((tmp_path / t.audio).is_file() for t in tries)
+    assert tries[0].transcript  # festival's speech was decoded to words, whatever the decision

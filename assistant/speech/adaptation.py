@@ -94,8 +94,10 @@ class AdaptedModel:
     """Whom the model is for: the voices it was adapted on, no one else (the card says so)."""
 
     def recognizer_config(self, base: PocketSphinxConfig = PocketSphinxConfig()) -> PocketSphinxConfig:
-        """Decoder settings for this model: its features' warp and its calibrated threshold."""
-        return replace(base, acoustic_model=self.path, warp=self.warp, min_confidence=self.min_confidence)
+        """Decoder settings for this model: its features' warp and its calibrated threshold (calibrated
+        without the runner-up check, so that check stays off, as it was when the card was written)."""
+        return replace(base, acoustic_model=self.path, warp=self.warp, min_confidence=self.min_confidence,
+                       min_runner_up_margin=0.0)
 
     def describe(self) -> str:
         return (f"acoustic model {self.path} ({self.method}-adapted on {self.utterances} utterances, "
