@@ -147,11 +147,12 @@ def test_old_names_are_hidden_from_help():
         assert not flags(parser) & {"--sample-seed", "--first-seed", "--frames", "--tasks", "--max-images"}, words
         hidden = {s for a in parser._actions if a.help == argparse.SUPPRESS for s in a.option_strings}
         assert hidden <= {"--seed", "--out", "--sample-seed", "--first-seed", "--frames", "--tasks", "--trials",
-                          "--repeats", "--checkpoint", "--max-images", "--max-examples"}, words
+                          "--repeats", "--checkpoint", "--max-images", "--max-examples", "--condition"}, words
 
 
 def _vocabulary_rows() -> list[tuple[list[str], list[tuple[str, ...]]]]:
-    """(flags, commands) of each row of docs/cli.md's vocabulary table; `train *` and prose cells are skipped."""
+    """(flags, commands, groups, described) of each row of docs/cli.md's vocabulary table: the commands named, the
+    groups named as `train *`, and whether the cell describes its commands in prose ("every command that prints")."""
     table = CLI_DOC.read_text().split("## The vocabulary", 1)[1].split("\n## ", 1)[0]
     rows = []
     for line in table.splitlines()[4:]:
@@ -160,7 +161,9 @@ def _vocabulary_rows() -> list[tuple[list[str], list[tuple[str, ...]]]]:
         flag_cell, _, commands_cell = line.strip("|").split(" | ")
         names = re.findall(r"`(--[a-z-]+)", flag_cell)
         commands = [tuple(c.split()) for c in re.findall(r"`([a-z]+(?: [a-z]+)?)`", commands_cell)]
-        rows.append((names, commands))
+        groups = re.findall(r"`([a-z]+) \*`", commands_cell)  # `train *`: every command of the group
+        described = bool(re.search(r"every|likewise|the network", commands_cell))  # a prose cell
+        rows.append((names, commands, groups, described))
     return rows
 
 
@@ -170,10 +173,23 @@ def test_the_vocabulary_table_is_what_the_commands_take():
     rows = _vocabulary_rows()
     assert len(rows) >= 20
     wrong = []
-    for names, commands in rows:
+    for names, commands, _, _ in rows:
         for command in commands:
             if command in leaves:
                 wrong += [f"{' '.join(command)} {n}" for n in names if n not in flags(leaves[command])]
             else:
                 wrong.append(f"no command {' '.join(command)}")
     assert not wrong, wrong
+
+
+def test_the_vocabulary_table_names_every_command_that_takes_a_flag():
+    """A row that lists its commands lists all of them: a command with the flag is in the row or its group."""
+    leaves = dict(leaf_commands())
+    missing = []
+    for names, commands, groups, described in _vocabulary_rows():
+        if described:
+            continue
+        for name in names:
+            missing += [f"{' '.join(c)} {name}" for c, parser in leaves.items()
+                        if name in flags(parser) and c not in commands and c[0] not in groups]
+    assert not missing, missing

@@ -21,7 +21,7 @@ from assistant.cli.executor_options import add_executor_options, executor_from_a
 from assistant.cli.groups import command_group
 from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options,
                                    add_recognizer_options, add_robot_option, add_scene_options,
-                                   add_spatial_weights_option)
+                                   add_spatial_weights_option, renamed)
 from assistant.cli.output import print_json
 from assistant.cli.run_commands import HEATMAP_HELP
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
@@ -73,8 +73,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     chains.add_argument("--chains", type=int, default=50, help="number of chains, one generated scene each (default 50)")
     chains.add_argument("--length", type=int, default=5, help="instructions per chain (default 5)")
     add_robot_option(chains)
-    chains.add_argument("--condition", default="text", choices=("text", "speech"),
-                        help="text: typed; speech: synthesized by espeak-ng and recognized (default text)")
+    renamed(chains, "--condition", chains.add_argument(
+        "--speech", default="text", choices=("text", "audio"),
+        help="text: typed; audio: said by espeak-ng and heard by PocketSphinx (default text; as in eval referring "
+        "and study replay)"))
     add_heatmaps_option(chains, help=HEATMAP_HELP)
     add_first_scene_option(chains, 0)
     add_executor_options(chains, "chain")
@@ -221,7 +223,8 @@ def _eval_chains(args: argparse.Namespace) -> int:
     if args.chains < 1 or args.length < 1:
         raise UsageError("--chains and --length must be at least 1")
     with executor_from_args(args) as executor:  # a missing Ray is exit 6 before any chain runs
-        report = evaluate_chains(args.chains, args.length, args.robot, args.condition, args.first_scene,
+        condition = "speech" if args.speech in ("audio", "speech") else "text"  # "speech": --condition's spelling
+        report = evaluate_chains(args.chains, args.length, args.robot, condition, args.first_scene,
                                  args.heatmaps, progress=not args.json, executor=executor).to_json()
     if args.json:
         print_json(report)
