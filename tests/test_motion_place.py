@@ -85,3 +85,29 @@ def test_place_next_to_another_object():
         assert outcome.error < 0.02
         after, _ = world.pose("box")
         assert np.linalg.norm(after - before) < 0.005
+
+
+def test_no_higher_release_where_the_held_object_does_not_fit():
+    """A cube whose footprint overlaps a bowl's wall at the target is not dropped from above the rim
+    (it would land on the wall, tilted): no release height is offered there, while at the bowl's
+    centre a higher release (the hand clears the rim) is."""
+    from assistant.motion.place import PlaceSettings, place_poses, place_tcp_position
+    from assistant.motion.planning import world_obstacles
+
+    world, robot = _held_world()
+    with world:
+        world.add_object("bowl", (0.55, 0.0))
+        floor = world.geometry("bowl").interior.z_min
+        obstacles = world_obstacles(robot)
+        settings = PlaceSettings(try_branches=False)
+        with robot.saved_state():
+            over_wall, status, message = place_poses(robot, np.array([0.55 + 0.065, 0.0, floor]), None, settings,
+                                                     obstacles)
+        assert over_wall is None and status is MotionStatus.IN_COLLISION
+        assert "does not fit where it would land" in message
+        with robot.saved_state():
+            centre, status, _ = place_poses(robot, np.array([0.55, 0.0, floor]), None, settings, obstacles)
+        assert centre is not None
+        usual = place_tcp_position(robot, np.array([0.55, 0.0, floor]), settings.release_clearance,
+                                   settings.min_tcp_height)
+        assert centre.tcp[2] > usual[2]

@@ -93,6 +93,8 @@ class PlaceSettings:
     settle_seconds: float = 2.0
     check_home: bool = True
     """Plan the way home past the placed object before moving (`way_home_after`)."""
+    try_branches: bool = True
+    """When every yaw of the local IK branch collides, try the place in the other IK branches (`place_poses`)."""
     ik: IKSettings = IKSettings()
 
 
@@ -181,37 +183,101 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
                 obstacles: list[int]) -> tuple[PlacePoses | None, MotionStatus, str]:
     """Collision-free place and approach configurations for the held object, best yaw first.
 
-    When every yaw collides at the usual release height (the hand hits the walls of a deep
-    container, say), the release is tried higher up (`settings.drop_heights`): the object then
-    drops the extra height, as a person drops a small thing into a basket.
+    Local IK from the current configuration settles in one branch per yaw; when every yaw of it
+    collides (a UR5's upper arm, elbow up, over a bottle by its base), the same release in the
+    other IK branches (`branch_solutions`) is tried before anything else. When every yaw collides
+    at the usual release height (the hand hits the walls of a deep container, say), the release is
+    tried higher up (`settings.drop_heights`): the object then drops the extra height, as a person
+    drops a small thing into a basket. A higher release is only taken where the held object
+    itself is clear at the height it lands on (`lands_clear`): where the object does not fit (a
+    cube's corner over a bowl's wall), dropping it from higher lands it on what it would hit,
+    tilted.
     """
     kin = robot.kinematics
     extend = get_extend_fn(settings.resolution)
     collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+    current = robot.configuration()
+    yaws = candidate_yaws(robot, yaw_hint)
     reasons = []
+
+    def checked(q: np.ndarray, yaw: float, tcp: np.ndarray, drop: float) -> PlacePoses | None:
+        approach_pose = top_down_pose(tcp + np.array([0, 0, settings.approach_height]), yaw)
+        approach = solve_ik(kin, approach_pose, seeds=[q], settings=settings.ik)
+        if not approach.success:
+            reasons.append("approach out of reach")
+            return None
+        if collision(q):
+            reasons.append("place pose in collision")
+            return None
+        if drop > 0 and not lands_clear(robot, q, drop, obstacles, settings.held_margin):
+            reasons.append("the held object does not fit where it would land")
+            return None
+        if not segment_is_free(approach.q, q, extend, collision):
+            reasons.append("descent in collision")
+            return None
+        return PlacePoses(q, approach.q, yaw, tcp)
+
     for drop in settings.drop_heights:
         tcp = place_tcp_position(robot, target_xyz, settings.release_clearance + drop, settings.min_tcp_height + drop)
-        solutions = solve_top_down(kin, tcp, candidate_yaws(robot, yaw_hint), prefer=robot.configuration(),
-                                   settings=settings.ik)
+        solutions = solve_top_down(kin, tcp, yaws, prefer=current, settings=settings.ik)
         if not solutions:
             reasons.append("place pose out of reach")
             continue
         for solution in solutions[:settings.max_yaws]:
-            approach_pose = top_down_pose(tcp + np.array([0, 0, settings.approach_height]), solution.yaw)
-            approach = solve_ik(kin, approach_pose, seeds=[solution.q], settings=settings.ik)
-            if not approach.success:
-                reasons.append("approach out of reach")
-                continue
-            if collision(solution.q):
-                reasons.append("place pose in collision")
-                continue
-            if not segment_is_free(approach.q, solution.q, extend, collision):
-                reasons.append("descent in collision")
-                continue
-            return PlacePoses(solution.q, approach.q, solution.yaw, tcp), MotionStatus.OK, ""
+            poses = checked(solution.q, solution.yaw, tcp, drop)
+            if poses is not None:
+                return poses, MotionStatus.OK, ""
+        if not settings.try_branches:
+            continue
+        tried = [solution.q for solution in solutions]
+        for yaw, q in branch_solutions(robot, tcp, yaws, settings, tried, current):
+            poses = checked(q, yaw, tcp, drop)
+            if poses is not None:
+                return poses, MotionStatus.OK, ""
     if all(r.endswith("out of reach") for r in reasons):
         return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution above {np.round(target_xyz, 3).tolist()}"
     return None, MotionStatus.IN_COLLISION, "; ".join(sorted(set(reasons)))
+
+
+def branch_solutions(robot: Robot, tcp: np.ndarray, yaws: list[float], settings: PlaceSettings,
+                     tried: list[np.ndarray], current: np.ndarray) -> list[tuple[float, np.ndarray]]:
+    """Top-down IK solutions (yaw, q) at `tcp` in IK branches other than those of `tried`, nearest `current` first.
+
+    Each profile seed and random seed converges to its own branch; two solutions are the same
+    branch when the first three joints agree within 0.5 rad (`same_branch`). One solution per yaw
+    and branch.
+    """
+    kin = robot.kinematics
+    rng = np.random.default_rng(settings.ik.seed)
+    seeds = [*kin.seeds, *(rng.uniform(kin.lower, kin.upper) for _ in range(settings.ik.random_seeds))]
+    one_seed = replace(settings.ik, random_seeds=0)
+    found: list[tuple[float, np.ndarray]] = []
+    for yaw in yaws:
+        for seed in seeds:
+            solution = solve_ik(kin, top_down_pose(tcp, yaw), seeds=[seed], settings=one_seed)
+            if (not solution.success or any(same_branch(solution.q, other) for other in tried)
+                    or any(y == yaw and same_branch(solution.q, q) for y, q in found)):
+                continue
+            found.append((yaw, solution.q))
+    return sorted(found, key=lambda item: float(np.linalg.norm(item[1] - current)))
+
+
+def lands_clear(robot: Robot, q: np.ndarray, drop: float, obstacles: list[int], margin: float) -> bool:
+    """Is the held object, released at `q`, clear of `obstacles` (within `margin`) once it has fallen `drop`?
+
+    A probe: the held object is moved straight down by `drop` from where `q` holds it and put back
+    by the next `set_configuration`; the fall itself is the release stage's.
+    """
+    held = robot.held
+    robot.set_configuration(q)
+    position, orientation = p.getBasePositionAndOrientation(held.body, physicsClientId=robot.client)
+    p.resetBasePositionAndOrientation(held.body, (position[0], position[1], position[2] - drop), orientation,
+                                      physicsClientId=robot.client)
+    try:
+        return not any(p.getClosestPoints(held.body, obstacle, margin, physicsClientId=robot.client)
+                       for obstacle in obstacles)
+    finally:
+        robot.set_configuration(q)
 
 
 def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, settings: PlaceSettings,

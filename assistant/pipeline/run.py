@@ -520,17 +520,35 @@ def _phrase(instruction: Instruction) -> str:
 
 def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings,
               planning: PlanningScene | None = None) -> Iterator[PlacementCandidate]:
-    """The candidates, in draw order, with collision-free place and approach poses (checked as asked for).
+    """The candidates with collision-free place and approach poses (checked as asked for), cheapest release first.
 
+    In draw order, first those the arm releases at the usual height in its current IK branch,
+    then those it releases there in another branch (`PlaceSettings.try_branches`: slower to find),
+    then those that need a higher release (`PlaceSettings.drop_heights`: the hand would hit
+    something lower down). A higher release drops the object: into a deep container that is what
+    a person does, but an object dropped on the table beside a neighbour can land tilted; a spot
+    the hand reaches down to is the better one. `place` finds the same release for the candidate.
     Collisions are checked in `planning` when given (perceived knowledge), else in the physics world.
     """
     checker = collision_robot(robot, planning)
     obstacles = world_obstacles(checker)
-    for candidate in candidates:
-        with checker.saved_state():
-            poses, _, _ = place_poses(checker, np.asarray(candidate.point), None, settings, obstacles)
-        if poses is not None:
-            yield candidate
+    usual = replace(settings, drop_heights=settings.drop_heights[:1])
+    passes = [replace(usual, try_branches=False)]
+    if settings.try_branches:
+        passes.append(usual)
+    if len(settings.drop_heights) > 1:
+        passes.append(replace(settings, drop_heights=settings.drop_heights[1:]))
+    remaining = list(candidates)
+    for step in passes:
+        left = []
+        for candidate in remaining:
+            with checker.saved_state():
+                poses, _, _ = place_poses(checker, np.asarray(candidate.point), None, step, obstacles)
+            if poses is not None:
+                yield candidate
+            else:
+                left.append(candidate)
+        remaining = left
 
 
 def _failed_rating(rating):
