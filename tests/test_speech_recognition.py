@@ -137,8 +137,8 @@ def test_pocketsphinx_in_a_scene(pocketsphinx_scene_evaluation, pocketsphinx_eva
     assert scene.slot_accuracy()["full"] >= open_grammar.slot_accuracy()["full"] + 0.05
     assert scene.slot_accuracy()["full"] >= 0.87
     rates = scene.accepted_rates()
-    # measured 0.446 / 0 / 38 of 38 under the shipped thresholds (confidence 0.91, runner-up margin 0.05)
-    assert rates["accepted_correct"] >= 0.42
+    # measured 0.452 / 0 / 38 of 38 under the shipped thresholds (confidence 0.92, inner pause 0.5 s)
+    assert rates["accepted_correct"] >= 0.43
     assert rates["accepted_wrong"] <= 0.01
     assert rates["negatives_rejected"] >= 0.97
 

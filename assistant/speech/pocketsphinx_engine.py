@@ -56,9 +56,9 @@ class Thresholds:
     """When a decode is refused; one function (`rejection_reason`) applies them at run time and in
     the held-out calibration, which re-decides recorded decodes under other thresholds."""
 
-    min_confidence: float = 0.91
+    min_confidence: float = 0.92
     max_inner_pause_seconds: float = 0.5
-    min_runner_up_margin: float = 0.05  # 0 turns the runner-up decodes off
+    min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
 
 
 def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None,
@@ -91,9 +91,11 @@ class PocketSphinxConfig:
     min_confidence: float = Thresholds.min_confidence
     max_inner_pause_seconds: float = Thresholds.max_inner_pause_seconds
     min_runner_up_margin: float = Thresholds.min_runner_up_margin
-    """0: no runner-up decodes. Calibrated on the three families (grammar with referring words only
-    where a scene has look-alikes) the check is on: a reading whose runner-up scores within 0.05 of
-    it is asked about, not acted on. It costs up to two more grammar decodes per accepted utterance."""
+    """0: no runner-up decodes. Held out, the check never helped: on each split, thresholds calibrated
+    with it accepted as many or fewer of the held-out family's instructions rightly (festival-slt:
+    6 of 40 instead of 17) and no fewer wrongly, and it costs up to two more grammar decodes. So it
+    is measured (`bench asr --hold-out`) and available (`PocketSphinxConfig(min_runner_up_margin=...)`),
+    not on by default."""
     wake: str | None = None
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
     dither_seed: int = 0  # +-1 LSB deterministic dither: digital silence otherwise upsets CMN
