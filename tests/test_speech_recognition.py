@@ -55,15 +55,15 @@ def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
     summary = pocketsphinx_evaluation.summary()
     print("\nPocketSphinx over recordings/:", summary)
     accuracy = pocketsphinx_evaluation.slot_accuracy()
-    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786; accepted right / wrong 0.393 / 0.042
-    # (the shipped refusal threshold, calibrated on held-out synthesizer families, trades right for wrong)
+    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786; accepted right / wrong 0.226 / 0.018
+    # (the shipped refusal threshold 0.92, calibrated on three synthesizer families, trades right for wrong)
     assert accuracy["relation"] >= 0.87
     assert accuracy["subject"] >= 0.91
     assert accuracy["reference"] >= 0.84
     assert accuracy["full"] >= 0.77
     rates = pocketsphinx_evaluation.accepted_rates()
-    assert rates["accepted_correct"] >= 0.38
-    assert rates["accepted_wrong"] <= 0.05
+    assert rates["accepted_correct"] >= 0.21
+    assert rates["accepted_wrong"] <= 0.03
 
 
 def test_pocketsphinx_rejects_the_original_negatives(pocketsphinx_evaluation):
