@@ -48,6 +48,9 @@ CARD_VERSION = 1
 MODEL_FILES = ("mdef", "means", "variances", "mixture_weights", "transition_matrices", "feat.params", "noisedict")
 MIN_UTTERANCES = 20
 MAX_THRESHOLD = 0.99
+MIN_THRESHOLD = 0.80
+"""The floor of an adapted model's threshold, its own: the unadapted default is calibrated on other
+voices (three synthesizer families) and says nothing about one speaker's model."""
 THRESHOLD_MARGIN = 0.005
 TOOLS = {
     "sphinx_fe": "sphinxbase-utils",
@@ -250,7 +253,7 @@ def adapt_acoustic_model(
         (model / CARD).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
         if negatives:
             report(f"calibrating the rejection threshold on {len(negatives)} negatives")
-            threshold = calibrate_threshold(AdaptedModel.load(model), negatives, vocabulary, config.min_confidence)
+            threshold = calibrate_threshold(AdaptedModel.load(model), negatives, vocabulary, MIN_THRESHOLD)
             card.update(min_confidence=threshold, calibration_negatives=len(negatives))
             (model / CARD).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
         if out.exists():
