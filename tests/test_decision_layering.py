@@ -26,6 +26,8 @@ WORLD_FIELDS = {"objects", "table", "floor"}
 ALLOWED = {
     ("placement/heatmaps.py", "OracleHeatmaps"): "--heatmaps oracle: the relation oracle's map, an upper bound",
     ("motion/planning.py", "world_obstacles"): "--scene-knowledge oracle: the exact bodies as obstacles",
+    ("motion/planning.py", "first_collision"): "names what a collision met, for the failure message, in the collision "
+    "robot's own world (the planning scene's; the exact bodies only under --scene-knowledge oracle)",
     ("motion/planning_scene.py", "PlanningScene"): "its `world` is its own collision world, built from perception",
     ("motion/place.py", "place_tcp_position"): "the held object's size: the robot knows what it was handed",
     ("motion/place.py", "candidate_yaws"): "the held object's shape: the robot knows what it was handed",

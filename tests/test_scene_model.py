@@ -274,7 +274,22 @@ def test_rays_that_hit_nothing_are_no_table():
     assert (truth.depth > 3.9).any()  # the top rows see past the floor's end
     lo = np.asarray(TABLE_TOP_CENTER) - np.asarray(TABLE_TOP_SIZE) / 2 - 0.02
     hi = np.asarray(TABLE_TOP_CENTER) + np.asarray(TABLE_TOP_SIZE) / 2 + 0.02
-    outline = perceive(truth, labels).table_outline
-    assert (outline >= lo).all() and (outline <= hi).all()
-    unlimited = perceive(truth, labels, settings=replace(PerceptionSettings(), max_depth=10.0)).table_outline
-    assert (unlimited > hi + 1.0).any()
+    scene = perceive(truth, labels)
+    assert (scene.table_outline >= lo).all() and (scene.table_outline <= hi).all()
+    assert (scene.points[scene.table_pixels][:, :2] <= hi).all()
+    unlimited = perceive(truth, labels, settings=replace(PerceptionSettings(), max_depth=10.0))
+    assert (unlimited.points[unlimited.table_pixels][:, :2] > hi + 1.0).any()  # the band that would join it
+
+
+def test_a_few_noisy_points_past_the_table_edge_do_not_move_its_outline():
+    """The outline comes from the interior of the table's mask: a border pixel whose noisy depth lands
+    centimetres past the edge (where a robot may stand) leaves the outline on the table."""
+    from assistant.perception.scene_model import table_outline_of
+
+    rows, cols = np.mgrid[0:40, 0:60]
+    points = np.stack([cols * 0.01, rows * 0.01, np.zeros_like(rows, float)], axis=-1)  # 1 cm a pixel
+    table = (rows >= 5) & (rows < 35) & (cols >= 5) & (cols < 55)
+    points[20, 54, 0] = 0.60  # a border pixel 6 cm past the edge (x = 0.54)
+    outline = table_outline_of(table, points)
+    assert outline[:, 0].max() <= 0.54 and outline[:, 0].min() >= 0.05
+    assert outline[:, 1].max() >= 0.33  # one pixel in from the border, no more

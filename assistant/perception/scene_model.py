@@ -407,7 +407,7 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
     free_heights = np.full(len(segmentation), np.inf)
     free_heights[free] = plane.height(flat_points[free])
     table = free & (np.abs(free_heights) < settings.surface_tolerance)
-    table_outline = convex_hull(flat_points[table, :2]) if table.any() else np.zeros((0, 2))
+    table_outline = table_outline_of(table.reshape(depth.shape), points)
 
     camera = np.asarray(observation.world_T_camera[:3, 3], float)
     objects: dict[str, PerceivedObject] = {}
@@ -440,6 +440,20 @@ def perceive(observation: Observation, labels: Mapping[int, str], ignore: Collec
         objects[name] = candidate
     return PerceivedScene(plane, objects, points, table.reshape(depth.shape), table_outline, camera, unusable,
                           unusable_depth=unusable_depth)
+
+
+def table_outline_of(table: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The table's outline (convex, world x-y) from the pixels of the interior of its mask.
+
+    A pixel on the mask's border is left out: at the table's edge a depth sensor's noise and its
+    mixed pixels place a few points centimetres past the edge, and one such point is enough to move
+    a convex hull there (and the planning scene's table slab into a robot standing at that edge).
+    The interior of the mask is one pixel in from its border, a few millimetres on the table."""
+    if not table.any():
+        return np.zeros((0, 2))
+    interior = ndimage.binary_erosion(table, structure=np.ones((3, 3), bool))
+    keep = interior if interior.sum() >= 3 else table
+    return convex_hull(points[keep][:, :2])
 
 
 def depth_outliers(observation: Observation, valid: np.ndarray, labelled: np.ndarray, limit: float) -> np.ndarray:

@@ -518,6 +518,12 @@ def _phrase(instruction: Instruction) -> str:
     return f"{instruction.relation.phrase} the {instruction.reference}"
 
 
+BRANCH_CANDIDATES = 8
+"""The most likely candidates searched in the arm's other IK branches at the usual release height
+(each search tries several branches and yaws, seconds where all collide): past them, a candidate
+goes on to the higher-release pass."""
+
+
 def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: PlaceSettings,
               planning: PlanningScene | None = None) -> Iterator[PlacementCandidate]:
     """The candidates with collision-free place and approach poses (checked as asked for), cheapest release first.
@@ -533,22 +539,23 @@ def _feasible(robot: Robot, candidates: list[PlacementCandidate], settings: Plac
     checker = collision_robot(robot, planning)
     obstacles = world_obstacles(checker)
     usual = replace(settings, drop_heights=settings.drop_heights[:1])
-    passes = [replace(usual, try_branches=False)]
+    passes = [(replace(usual, try_branches=False), None)]  # (settings, how many candidates it searches)
     if settings.try_branches:
-        passes.append(usual)
+        passes.append((usual, BRANCH_CANDIDATES))
     if len(settings.drop_heights) > 1:
-        passes.append(replace(settings, drop_heights=settings.drop_heights[1:]))
+        passes.append((replace(settings, drop_heights=settings.drop_heights[1:]), None))
     remaining = list(candidates)
-    for step in passes:
+    for step, limit in passes:
         left = []
-        for candidate in remaining:
+        searched = remaining[:limit]
+        for candidate in searched:
             with checker.saved_state():
                 poses, _, _ = place_poses(checker, np.asarray(candidate.point), None, step, obstacles)
             if poses is not None:
                 yield candidate
             else:
                 left.append(candidate)
-        remaining = left
+        remaining = left + remaining[len(searched):]  # those not searched in other branches go on, in draw order
 
 
 def _failed_rating(rating):
