@@ -30,7 +30,7 @@ class Stage(StrEnum):
     """A stage of one instruction's run, in the order they run (each value is its serialized name)."""
 
     SCENE = "scene"
-    """Build the world and hand the robot its subject."""
+    """Plan how the robot gets its subject (held, handed over or picked from the table) in the world built."""
     PERCEPTION = "perception"
     """Render, sense through the sensor model, build the scene model, find the reference."""
     HEATMAPS = "heatmaps"

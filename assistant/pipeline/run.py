@@ -134,7 +134,7 @@ def held_object_for(instruction: Instruction, scene: SceneSpec) -> str:
 
 
 def listening_context(scene: SceneSpec) -> SceneContext:
-    """What an instruction may name in `scene`, by the rules of `held_object_for`.
+    """What an instruction may name in `scene`, by the rules of `held_object_for` and `subject_plan`.
 
     The reference stands on the table; the subject is the held object, or, when the scene names
     none, any graspable object: one on the table is picked (`subject_plan`), any other handed over.
@@ -211,17 +211,6 @@ def seen_box(world: World, observation: Observation, reference: str, held: str) 
     if reference not in visible:
         raise CannotSeeError(reference)
     return visible[reference][0]
-
-
-def planning_scene_for(robot: Robot, scene: PerceivedScene, held: str) -> PlanningScene:
-    """The perceived planning scene: the robot's copy holding an exact copy of `held`, the rest from `scene`."""
-    planning = PlanningScene(robot.profile, HeldShape(held, robot.world.objects[held].otype))
-    try:
-        planning.update(scene, exclude=(held,))
-    except BaseException:
-        planning.close()
-        raise
-    return planning
 
 
 class Workspace:
