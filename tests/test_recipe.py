@@ -136,3 +136,14 @@ def test_dry_run_prints_every_command_and_runs_nothing(tmp_path, capsys):
     assert out.count("\nassistant ") + out.startswith("assistant ") == 19
     assert "assistant export spatial --checkpoint '<best kept checkpoint of" in out
     assert not (tmp_path / "w").exists()
+
+
+def test_a_marker_written_under_old_flag_names_counts_as_the_same_settings():
+    """A work folder begun before the flag renames resumes: its markers' old spellings are read as the new."""
+    from assistant.training.recipe import current_spelling
+
+    old = ["cache", "teacher", "--data", "d", "--checkpoint", "r.pt", "--max-images", "600", "--out", "c"]
+    assert current_spelling(old) == ["cache", "teacher", "--data", "d", "--relnet-weights", "r.pt", "--limit", "600",
+                                     "--out", "c"]
+    assert current_spelling(["export", "spatial", "--checkpoint", "b.pt", "--out", "w.pt"]) == \
+        ["export", "spatial", "--checkpoint", "b.pt", "--out-file", "w.pt"]  # export's --checkpoint is still its input

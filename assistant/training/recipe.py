@@ -110,6 +110,21 @@ class Stage:
         return argv
 
 
+OLD_SPELLINGS = {("cache", "teacher"): {"--checkpoint": "--relnet-weights", "--max-images": "--limit"},
+                 ("train", "relnet"): {"--max-images": "--limit"},
+                 ("train", "spatial"): {"--max-examples": "--limit"},
+                 ("export", "relnet"): {"--out": "--out-file"},
+                 ("export", "spatial"): {"--out": "--out-file"}}
+"""Per command, the flags a stage marker may hold under an earlier name (docs/cli.md, "Old names")."""
+
+
+def current_spelling(settings: list[str]) -> list[str]:
+    """A marker's settings with each renamed flag under its current name, so a work folder begun before a
+    rename resumes (the stage would make the same thing) instead of being refused as done otherwise."""
+    renames = OLD_SPELLINGS.get(tuple(settings[:2]), {})
+    return [renames.get(a, a) for a in settings]
+
+
 def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threads: int = 2,
                            shipped: Path | None = None, executor: tuple[str, ...] = ()) -> list[Stage]:
     """The model card's chain under `work`: datasets, teachers, caches, Spatial-RelNet, export, evaluation.
@@ -246,7 +261,7 @@ def run_recipe(stages: list[Stage], work: Path, invoke: Callable[[list[str]], in
         marker = markers / f"{stage.name}.json"
         if marker.exists():
             done = json.loads(marker.read_text())
-            if done.get("settings") != stage.settings():
+            if current_spelling(done.get("settings") or []) != stage.settings():
                 raise UsageError(f"{work}: stage {stage.name} was done with other settings "
                                  f"(assistant {shlex.join(done['settings'])}); use another --work for these")
             reports.append(StageReport(stage.name, "skipped", 0.0))
