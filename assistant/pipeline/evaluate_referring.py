@@ -68,8 +68,9 @@ TRUE_MARGIN = 0.06
 TRUE_SIZE_RATIO = 1.6
 """Volume ratio that makes "the bigger one" true."""
 DIRECTION_WORDS = ("left of", "right of", "in front of", "behind")
-WORKSPACE = ((0.28, 0.74), (-0.30, 0.30))
-"""Where the objects are laid out: the table's workspace, in view of the camera."""
+LAYOUT_AREA = ((0.28, 0.74), (-0.30, 0.30))
+"""Where the look-alike scenes lay their objects out (x and y ranges, m): a little wider than the generator's
+`assistant.scene.world.WORKSPACE`, to fit two or three objects of one type beside the others, still in view."""
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,7 @@ def _layout(objects: list[PlacedObject], rng: np.random.Generator) -> list[Place
             for _ in range(40):
                 hx, hy, _h = footprint_half_extents(obj)
                 r = max(hx, hy)
-                (x0, x1), (y0, y1) = WORKSPACE
+                (x0, x1), (y0, y1) = LAYOUT_AREA
                 if x0 + r >= x1 - r or y0 + r >= y1 - r:
                     return None
                 xy = (float(rng.uniform(x0 + r, x1 - r)), float(rng.uniform(y0 + r, y1 - r)))
