@@ -167,3 +167,21 @@ def test_bench_hold_out_calibrates_without_the_held_out_family(tmp_path, capsys)
     assert held["positives"] == 2 and held["negatives"] == 1
     assert held["accepted_right"] + held["accepted_wrong"] + held["refused"] == 2
     assert len(summary["decodes"]) == 9 and held["median_rtf"] > 0
+
+
+def test_calibration_with_the_runner_up_check_off_never_uses_it():
+    parser = Parser(load_vocabulary())
+    close = Ambiguity("subject", "bowl", "ball", 0.02)
+    outcomes = [
+        _outcome("a", ("ball", "box", "inside"), "put the bowl in the box", 0.95, runner_up=close),  # wrong, close
+        _outcome("a", ("mug", "box", "inside"), "put the mug in the box", 0.9),
+        _outcome("a", None, "put the can on the plate", 0.85),
+    ]
+    assert calibrate(outcomes, parser).min_runner_up_margin > 0  # the check refuses the close wrong reading
+    off = calibrate(outcomes, parser, margins=(0.0,))
+    assert off.min_runner_up_margin == 0.0 and off.min_confidence > 0.95  # only confidence is left to refuse it
+
+
+def test_no_runner_up_without_hold_out_is_refused(capsys):
+    code = main(["bench", "asr", "--recordings", str(REGRESSION), "--no-runner-up"])
+    assert code == 2 and "--hold-out" in capsys.readouterr().err

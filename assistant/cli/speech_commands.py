@@ -96,6 +96,8 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
                      "recordings/voices, python scripts/make_voice_corpus.py), then for each FAMILY calibrate "
                      "the rejection thresholds on the other families and report FAMILY; 'each' holds out every "
                      "family in turn")
+    asr.add_argument("--no-runner-up", action="store_true",
+                     help="--hold-out: calibrate with the runner-up check off, as shipped (no runner-up decodes)")
     _add_wake_argument(asr)
     add_output_options(asr, "print the summary as one JSON object")
     asr.set_defaults(handler=run_bench_asr)
@@ -265,6 +267,8 @@ def run_bench_asr(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
     if args.scene_objects is not None and not 1 <= args.scene_objects < len(vocabulary.objects):
         raise UsageError(f"--scene-objects must be 1..{len(vocabulary.objects) - 1}")
+    if args.no_runner_up and not args.hold_out:
+        raise UsageError("--no-runner-up is a --hold-out calibration choice: add --hold-out FAMILY|each")
     if args.hold_out:
         return _bench_hold_out(args, vocabulary, load_manifest(args.recordings or default_recordings_dir() / "voices"))
     recognizer = _recognizer(args, vocabulary)
@@ -284,7 +288,7 @@ def run_bench_asr(args: argparse.Namespace) -> int:
 
 def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
-    from assistant.speech.holdout import MEASURING, decode_rows, hold_out
+    from assistant.speech.holdout import MEASURING, RUNNER_UP_MARGINS, decode_rows, hold_out
 
     families = sorted({r.family for r in recordings if r.family})
     wanted = families if args.hold_out == ["each"] else args.hold_out
@@ -294,16 +298,18 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
         raise UsageError(f"--hold-out {' '.join(unknown or wanted) or 'each'}: {where} has the families "
                          f"{', '.join(families) or 'none'}; hold out one of them or 'each' "
                          "(regenerate with: python scripts/make_voice_corpus.py)")
+    margins = (0.0,) if args.no_runner_up else RUNNER_UP_MARGINS
     recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,
                              max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
-                             min_runner_up_margin=MEASURING.min_runner_up_margin)
+                             min_runner_up_margin=0.0 if args.no_runner_up else MEASURING.min_runner_up_margin)
     parser = Parser(vocabulary)
     evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects)
     outcomes = list(evaluation.outcomes)
     summary = {"engine": recognizer.name, "acoustic_model": None if recognizer.config.acoustic_model is None
                else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects,
                "wake": args.wake, "families": families,
-               "results": [hold_out(outcomes, family, parser) for family in wanted],
+               "runner_up_margins": list(margins),
+               "results": [hold_out(outcomes, family, parser, margins) for family in wanted],
                "decodes": decode_rows(outcomes)}
     if args.json:
         print_json(summary)

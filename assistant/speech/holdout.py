@@ -91,12 +91,14 @@ def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> 
     }
 
 
-def calibrate(outcomes: list[Outcome], parser: Parser) -> Thresholds:
+def calibrate(outcomes: list[Outcome], parser: Parser,
+              margins: tuple[float, ...] = RUNNER_UP_MARGINS) -> Thresholds:
     """The thresholds that accept the most calibration instructions rightly while refusing every
     calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
-    stricter thresholds). With no such thresholds: the strictest of the grid."""
-    best_key, best = None, Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], RUNNER_UP_MARGINS[-1])
-    for c, pause, margin in itertools.product(CONFIDENCES, INNER_PAUSES, RUNNER_UP_MARGINS):
+    stricter thresholds). With no such thresholds: the strictest of the grid. `margins`: the
+    runner-up margins tried ((0.0,): the check off, as shipped)."""
+    best_key, best = None, Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1])
+    for c, pause, margin in itertools.product(CONFIDENCES, INNER_PAUSES, margins):
         t = Thresholds(c, pause, margin)
         f = figures(outcomes, t, parser)
         if f["accepted_wrong_rate"] > MAX_WRONG or f["negatives_refused_rate"] < MIN_NEGATIVES_REFUSED:
@@ -145,13 +147,14 @@ def calibration_families(outcomes: list[Outcome]) -> set[str]:
     return {o.recording.family for o in outcomes if o.recording.expected is not None and o.recording.family}
 
 
-def hold_out(outcomes: list[Outcome], family: str, parser: Parser) -> dict[str, object]:
+def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
+             margins: tuple[float, ...] = RUNNER_UP_MARGINS) -> dict[str, object]:
     """Calibrate on every family but `family` (and but negatives-only ones); score `family` (held out)
     and, marked as in-family, the families calibrated on."""
     held = [o for o in outcomes if o.recording.family == family]
     rest = [o for o in outcomes if o.recording.family != family
             and o.recording.family in calibration_families(outcomes)]
-    thresholds = calibrate(rest, parser)
+    thresholds = calibrate(rest, parser, margins)
     return {
         "held_out": family,
         "calibrated_on": sorted({o.recording.family or "?" for o in rest}),
