@@ -152,9 +152,8 @@ class TrainConfig:
         _one_of("backbone", self.backbone, BACKBONES)
         _one_of("optimizer", self.optimizer, OPTIMIZERS)
         _one_of("device", self.device, DEVICES)
-        _positive(self, "steps", "batch", "lr", "checkpoint_every", "log_every", "keep", "threads", "val_limit",
-                  "max_images")
-        _not_negative(self, "momentum", "weight_decay", "warmup")
+        _positive(self, "steps", "batch", "checkpoint_every", "log_every", "keep", "threads", "val_limit", "max_images")
+        _not_negative(self, "lr", "momentum", "weight_decay", "warmup")  # lr 0: the weights stay as loaded
         if self.width <= 0 or self.height <= 0 or self.width % 8 or self.height % 8:
             raise UsageError(f"--size {self.width}x{self.height}: width and height must be positive multiples of 8")
         if self.base_width < 8:
@@ -224,9 +223,9 @@ class SpatialTrainConfig:
     def __post_init__(self) -> None:
         _one_of("loss", self.loss, LOSSES)
         _one_of("device", self.device, DEVICES)
-        _positive(self, "steps", "batch", "lr", "samples_per_map", "checkpoint_every", "log_every", "keep", "threads",
+        _positive(self, "steps", "batch", "samples_per_map", "checkpoint_every", "log_every", "keep", "threads",
                   "val_limit", "max_examples", "width_multiplier")
-        _not_negative(self, "sobel_weight")
+        _not_negative(self, "lr", "sobel_weight")
         _probability(self, "uniform_mix")
         if (self.val is None) != (self.val_cache is None):
             raise UsageError("--val and --val-cache go together: give both or neither")
