@@ -61,6 +61,21 @@ def add_scene_options(parser: argparse.ArgumentParser) -> None:
                        help="a generated scene (the one `assistant scene show --scene-seed N` draws)")
 
 
+def scene_from_args(args: argparse.Namespace, seed_label: str = "seed") -> tuple[Any, str]:
+    """The scene `add_scene_options` asked for, with its label: the file, generated scene N, or the default one."""
+    if args.scene is not None:
+        from assistant.scene.scene_file import load_scene
+
+        return load_scene(args.scene), str(args.scene)
+    if args.scene_seed is not None:
+        from assistant.scene.generator import scene_from_seed
+
+        return scene_from_seed(args.scene_seed), f"{seed_label} {args.scene_seed}"
+    from assistant.pipeline.run import default_scene
+
+    return default_scene(), "default"
+
+
 def add_spatial_weights_option(parser: argparse.ArgumentParser) -> argparse.Action:
     """`--spatial-weights FILE`: the Spatial-RelNet the model maps come from (default: the shipped one)."""
     return parser.add_argument("--spatial-weights", type=Path, metavar="FILE",

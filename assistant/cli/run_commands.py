@@ -19,7 +19,7 @@ from assistant.cli.executor_options import add_executor_options, executor_from_a
 from assistant.cli.groups import command_group
 from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options,
                                    add_recognizer_options, add_robot_option, add_scene_options,
-                                   add_spatial_weights_option, lazy_choices, renamed)
+                                   add_spatial_weights_option, lazy_choices, renamed, scene_from_args)
 from assistant.cli.output import print_json, reported
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
 from assistant.errors import AssistantError, OutputError, UsageError
@@ -158,11 +158,9 @@ def _instruction(args: argparse.Namespace, spec):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from assistant.scene.generator import scene_from_seed
     from assistant.outputs import check_output_folder, write_text
-    from assistant.pipeline.run import RunRequest, check_named_weights, default_scene, run_instruction
+    from assistant.pipeline.run import RunRequest, check_named_weights, run_instruction
     from assistant.scene.rating import ask_human_rating
-    from assistant.scene.scene_file import load_scene
     from assistant.scene.world import check_display
 
     if args.rate and args.quiet:
@@ -171,13 +169,8 @@ def _run(args: argparse.Namespace) -> int:
         check_output_folder(args.out, "--out")  # before the arm moves, so no result is lost to a bad path
     if args.gui:
         check_display()  # in seconds, before any work: PyBullet would wait forever for a missing display
-    if args.scene is not None:
-        spec, label = load_scene(args.scene), str(args.scene)
-    elif args.scene_seed is not None:
-        spec, label = scene_from_seed(args.scene_seed), f"seed {args.scene_seed}"
-    else:
-        spec, label = default_scene(), "default"
-        if args.seed:  # a seed without a scene is easily meant as a generated scene: say which it is
+    spec, label = scene_from_args(args)
+    if args.scene is None and args.scene_seed is None and args.seed:  # easily meant as generated scene N
             print(f"assistant: note: --seed {args.seed} seeds the placement draw in the default scene; "
                   f"generated scene {args.seed} is --scene-seed {args.seed}", file=sys.stderr)
     sensor = sensor_from_args(args)

@@ -21,7 +21,7 @@ from assistant.cli.executor_options import add_executor_options, executor_from_a
 from assistant.cli.groups import command_group
 from assistant.cli.options import (add_first_scene_option, add_heatmaps_option, add_output_options,
                                    add_recognizer_options, add_robot_option, add_scene_options,
-                                   add_spatial_weights_option, renamed)
+                                   add_spatial_weights_option, renamed, scene_from_args)
 from assistant.cli.output import print_json
 from assistant.cli.run_commands import HEATMAP_HELP
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
@@ -118,8 +118,7 @@ def _session(args: argparse.Namespace) -> int:
     from assistant.language.grammar import load_vocabulary
     from assistant.language.parser import Parser
     from assistant.outputs import check_output_folder, make_folder
-    from assistant.pipeline.run import Workspace, check_named_weights, default_scene, make_provider
-    from assistant.scene.scene_file import load_scene
+    from assistant.pipeline.run import Workspace, check_named_weights, make_provider
     from assistant.session.log import SessionLog, read_log
     from assistant.session.session import Session, SessionSettings
     from assistant.session.sources import AudioUtterances, TextSource
@@ -138,14 +137,7 @@ def _session(args: argparse.Namespace) -> int:
         for note in speaker.notes:
             print(f"assistant: note: {note}", file=sys.stderr)
     utterances = _utterances(args)  # before the world loads: "no microphone" costs a second
-    if args.scene is not None:
-        spec, label = load_scene(args.scene), str(args.scene)
-    elif args.scene_seed is not None:
-        from assistant.scene.generator import scene_from_seed
-
-        spec, label = scene_from_seed(args.scene_seed), f"scene seed {args.scene_seed}"
-    else:
-        spec, label = default_scene(), "default"
+    spec, label = scene_from_args(args, "scene seed")
     vocabulary = load_vocabulary()
     parser = Parser(vocabulary)
     recognizer = None
