@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +40,7 @@ from assistant.motion.grasp import grasp_target
 from assistant.motion.pick import PickSettings, pick
 from assistant.motion.place import place
 from assistant.pipeline.run import RunRequest, View, Workspace, carry_out, go_home, look
+from assistant.perception.fusion import fuse
 from assistant.perception.scene_model import PerceivedScene
 from assistant.placement.heatmaps import HeatmapProvider
 from assistant.scene.catalog import CATALOG
@@ -113,14 +114,21 @@ class Session:
         self.step = 0
         self.view: View | None = None
         """The last look, taken when the scene last changed (the next instruction starts from it)."""
+        self.known: PerceivedScene | None = None
+        """The scene as the looks so far show it: each new frame fused with this one (`perception.fusion`)."""
+        self.touched: set[str] = set()
+        """What the arm moved since the last look: taken from the next frame alone."""
         self.state.positions = object_positions(self._look(settings.seed).scene)
 
     # -- looking -------------------------------------------------------------------------------
     def _look(self, seed: int) -> View:
         request = RunRequest(None, self.workspace.spec, self.workspace.label, seed=seed,  # type: ignore[arg-type]
                              sensor=self.settings.sensor, scene_knowledge=self.settings.scene_knowledge)
-        self.view = look(self.workspace, request)
-        return self.view
+        view = look(self.workspace, request)
+        if self.known is not None:
+            view = replace(view, scene=fuse(self.known, view.scene, self.touched))
+        self.known, self.touched, self.view = view.scene, set(), view
+        return view
 
     def table(self) -> dict[str, list[float] | str]:
         """The log's account of the table: each object's perceived position, "gripper" for the held one."""
@@ -216,8 +224,10 @@ class Session:
                              heatmaps=settings.heatmaps, spatial_weights=settings.spatial_weights,
                              seed=settings.seed + self.step, out=out, transcript=utterance.text,
                              sensor=settings.sensor, scene_knowledge=settings.scene_knowledge)
+        view = self.view or self._look(settings.seed + self.step)  # before `started`: a look it waits for counts
         started = time.perf_counter()
-        view, self.view = self.view, None  # used once: the step changes the scene
+        self.view = None  # used once: the step changes the scene
+        self.touched.add(instruction.subject)
         try:
             trial = carry_out(workspace, request, self.provider, view)
         except AssistantError as error:
@@ -256,6 +266,7 @@ class Session:
         started = time.perf_counter()
         scene = (self.view or self._look(self.settings.seed + self.step)).scene
         self.view = None
+        self.touched.add(move.name)
         planning = workspace.planning(scene) if self.settings.scene_knowledge == "perceived" else None
         try:
             if robot.held is None:

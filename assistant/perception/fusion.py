@@ -1,0 +1,88 @@
+"""Two looks at one table: the footprint of an object that stayed put, narrowed by what both frames saw.
+
+    known = fuse(earlier.scene, now.scene, touched={"sponge"})
+
+A footprint from one frame is conservative (`scene_model`): it reaches behind what the camera
+saw, by the shadow of each visible point and, where a nearer object cuts the outline, by up to
+`PerceptionSettings.occluded_depth` behind that object. Each frame's footprint contains the
+object, so where the object has not moved, the intersection of the two contains it too, and is
+no larger than either. This is what a robot that works at one table for a while knows: the mug
+it saw whole before it put the sponge in front of it does not grow behind the sponge.
+
+An object is taken to have stayed put only when the two frames agree on it: what each frame saw
+of it (its seen footprint) lies inside the other frame's footprint, within `tolerance`, and its
+top is at the same height. An object the robot touched since the earlier look (`touched`: the
+one it moved, and every object of that class, since an instruction names a class and the
+camera resolves which one) is taken from the new frame alone, as is any object seen in only one
+of the frames. Only footprints are narrowed; the rest of each object (its points, its top, its
+interior) is the new frame's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from assistant.perception.polygons import points_in_polygon_by, polygon_area
+from assistant.perception.scene_model import PerceivedObject, PerceivedScene
+
+TOLERANCE = 0.005
+"""How far (metres) a seen point may lie outside the other frame's footprint for the object to count as unmoved:
+the depth noise at a border and a nudge too small to matter to the hand."""
+TOP_TOLERANCE = 0.01
+"""How far (metres) the top may differ between the frames for the object to count as unmoved."""
+MIN_KEPT = 0.5
+"""An intersection smaller than this fraction of the new footprint is not trusted (the frames disagree): the new
+frame's footprint is kept."""
+
+
+def stayed_put(earlier: PerceivedObject, now: PerceivedObject, tolerance: float = TOLERANCE) -> bool:
+    """Do both frames agree that this object has not moved (see the module docstring)?"""
+    if len(earlier.footprint) < 3 or len(now.footprint) < 3 or abs(earlier.top_z - now.top_z) > TOP_TOLERANCE:
+        return False
+    for seen, other in ((now.seen_footprint, earlier.footprint), (earlier.seen_footprint, now.footprint)):
+        if len(seen) and float(np.min(points_in_polygon_by(np.asarray(seen, float), other))) < -tolerance:
+            return False
+    return True
+
+
+def intersect_convex(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The intersection of two convex polygons (K, 2), counter-clockwise; empty (0, 2) when they do not overlap."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    origin = a[0].copy()  # OpenCV works in float32: shifted, millimetres keep their digits
+    area, polygon = cv2.intersectConvexConvex((a - origin).astype(np.float32).reshape(-1, 1, 2),
+                                              (b - origin).astype(np.float32).reshape(-1, 1, 2))
+    if polygon is None or area <= 0.0:
+        return np.zeros((0, 2))
+    polygon = polygon.reshape(-1, 2).astype(float) + origin
+    if polygon_area(polygon) < 0:
+        polygon = polygon[::-1]
+    return polygon
+
+
+def fuse(earlier: PerceivedScene, now: PerceivedScene, touched: Collection[str] = (),
+         tolerance: float = TOLERANCE) -> PerceivedScene:
+    """`now`, with the footprint of every object that stayed put since `earlier` narrowed to what both allow."""
+    if earlier.source != "perceived" or now.source != "perceived":
+        return now
+
+    def kind(name: str) -> str:
+        obj = now.objects.get(name) or earlier.objects.get(name)
+        return obj.type_name if obj is not None else name
+
+    touched_kinds = {kind(name) for name in touched}
+    objects = dict(now.objects)
+    for name, seen_now in now.objects.items():
+        seen_before = earlier.objects.get(name)
+        if seen_before is None or seen_now.type_name in touched_kinds:
+            continue
+        if not stayed_put(seen_before, seen_now, tolerance):
+            continue
+        narrowed = intersect_convex(seen_before.footprint, seen_now.footprint)
+        if len(narrowed) < 3 or abs(polygon_area(narrowed)) < MIN_KEPT * abs(polygon_area(seen_now.footprint)):
+            continue
+        objects[name] = replace(seen_now, footprint=narrowed)
+    return replace(now, objects=objects)
