@@ -16,7 +16,8 @@ from assistant.motion.planning import (
     segment_is_free,
     world_obstacles,
 )
-from assistant.motion.planning_scene import HeldShape, PlanningScene, container_boxes
+from assistant.motion.planning_scene import HeldShape, PlanningScene, prisms_body, container_prisms
+from assistant.perception.polygons import points_in_polygon_by
 from assistant.motion.profiles import get_profile
 from assistant.pipeline.run import robot_holding
 from assistant.pipeline.scene_knowledge import scene_model
@@ -88,29 +89,56 @@ def test_a_place_into_an_object_seen_only_in_depth_is_refused_before_the_arm_mov
     assert robot.held is not None and robot.held.name == "cube"
 
 
-def test_container_walls_cover_everything_outside_the_opening():
-    """A round container's outline minus its opening lies inside the wall boxes; the opening stays free
-    above the floor (the hand can reach in)."""
+def test_container_walls_cover_everything_outside_the_opening_and_nothing_outside_the_outline():
+    """A round container's outline minus its opening lies inside the wall prisms; the opening stays free
+    above the floor (the hand can reach in); and no prism reaches past the outline (the footprint is
+    already the conservative one: what lies beyond it the camera saw empty)."""
     angles = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     outer = 0.085 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     opening = 0.07 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    boxes = container_boxes(outer, opening, 0.0, 0.01, 0.07)
+    prisms = container_prisms(outer, opening, 0.0, 0.01, 0.07)
     rng = np.random.default_rng(0)
     samples = rng.uniform(-0.09, 0.09, size=(4000, 2))
     radius = np.linalg.norm(samples, axis=1)
 
     def covered(points: np.ndarray, z: float) -> np.ndarray:
         inside = np.zeros(len(points), bool)
-        for centre, half, yaw in boxes:
-            c, s = np.cos(yaw), np.sin(yaw)
-            d = points - centre[:2]
-            local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
-            inside |= (np.abs(local) <= half[:2] + 1e-9).all(axis=1) & (abs(z - centre[2]) <= half[2])
+        for outline, low, high in prisms:
+            inside |= (points_in_polygon_by(points, outline) >= -1e-9) & (low <= z <= high)
         return inside
 
     wall = (radius > 0.0715) & (radius < 0.084)
     assert covered(samples[wall], 0.05).all()
     assert not covered(samples[radius < 0.06], 0.05).any()
+    assert covered(samples[radius < 0.06], 0.005).all()  # the floor
+    assert not covered(samples[radius > 0.0851], 0.05).any() and not covered(samples[radius > 0.0851], 0.005).any()
+
+
+def test_a_container_body_stays_inside_its_outline():
+    """The body built from the prisms (a base and fixed links) meets a probe inside a wall, not one just
+    past the outline, nor one in the opening above the floor; its links' boxes stay within the outline's."""
+    import pybullet as p
+
+    outer = np.array([[0.0, 0.0], [0.30, 0.0], [0.30, 0.20], [0.0, 0.20]]) + np.array([0.5, 0.1])
+    opening = np.array([[0.015, 0.015], [0.285, 0.015], [0.285, 0.185], [0.015, 0.185]]) + np.array([0.5, 0.1])
+    client = p.connect(p.DIRECT)
+    try:
+        body = prisms_body(client, container_prisms(outer, opening, 0.0, 0.005, 0.035))
+        probe = p.createMultiBody(0, p.createCollisionShape(p.GEOM_SPHERE, radius=0.002, physicsClientId=client),
+                                  -1, [0, 0, 0], physicsClientId=client)
+
+        def touches(x: float, y: float, z: float) -> bool:
+            p.resetBasePositionAndOrientation(probe, [x, y, z], [0, 0, 0, 1], physicsClientId=client)
+            return bool(p.getClosestPoints(probe, body, 0.0, physicsClientId=client))
+
+        assert touches(0.507, 0.2, 0.02) and touches(0.793, 0.2, 0.02) and touches(0.65, 0.293, 0.02)
+        assert not touches(0.65, 0.2, 0.02) and touches(0.65, 0.2, 0.003)  # the opening, the floor
+        assert not touches(0.81, 0.2, 0.02) and not touches(0.65, 0.31, 0.02) and not touches(0.81, 0.31, 0.02)
+        for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+            low, high = p.getAABB(body, link, physicsClientId=client)
+            assert low[0] > 0.5 - 0.01 and high[0] < 0.8 + 0.01 and low[1] > 0.1 - 0.01 and high[1] < 0.3 + 0.01
+    finally:
+        p.disconnect(physicsClientId=client)
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "pr2"])

@@ -13,9 +13,10 @@ bodies. The planning scene holds three kinds of geometry:
   hangs from the tool exactly as in the physics world (`Robot.hold` computes the same grasp);
 - **everything else, perceived**: the table as a slab under the seen part of the fitted plane;
   each object as a convex prism, its conservative footprint extruded from the plane to its
-  height; containers as a floor slab up to the lowest interior point seen and one wall box per
-  edge of the opening, from the opening outwards to the footprint and up to the rim, so the
-  hand can reach in. The floor is the plane the robot stands on (its own mount, z = 0).
+  height; containers as a floor prism up to the lowest interior point seen and one wall prism
+  per edge of the opening, the footprint beyond that edge up to the rim, so the hand can reach
+  in (`container_prisms`: all inside the footprint). The floor is the plane the robot stands on
+  (its own mount, z = 0).
 
 Prisms, not voxels: one convex body per object keeps a collision check as cheap as the exact
 world's (one `getClosestPoints` per obstacle and link), and a prism of the conservative
@@ -24,7 +25,6 @@ footprint covers what a voxel grid of the seen points would leave open behind th
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -33,7 +33,7 @@ import numpy as np
 from assistant.errors import SimulationError
 from assistant.motion.profiles import RobotProfile
 from assistant.motion.robot import Robot
-from assistant.perception.polygons import simplify_convex
+from assistant.perception.polygons import clip_polygon, polygon_area, simplify_convex
 from assistant.perception.scene_model import PerceivedObject, PerceivedScene
 from assistant.scene.assets import body_extents, build_body
 from assistant.scene.bullet import p
@@ -93,56 +93,43 @@ def _convex_body(client: int, outline: np.ndarray, bottom: float, top: float) ->
     return p.createMultiBody(0, shape, -1, [0, 0, 0], physicsClientId=client)
 
 
-def container_boxes(outer: np.ndarray, opening: np.ndarray, bottom: float, floor: float,
-                    rim: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """Boxes (centre (3,), half extents (3,), yaw) that cover a container: its floor and its walls.
+def container_prisms(outer: np.ndarray, opening: np.ndarray, bottom: float, floor: float,
+                     rim: float) -> list[tuple[np.ndarray, float, float]]:
+    """Convex prisms (outline (K, 2), bottom z, top z) that cover a container: its floor and its walls.
 
-    The floor is the outer outline's bounding rectangle up to `floor`. Each edge of the opening
-    gets a wall box from the edge outwards to the outer outline's support in that direction,
-    lengthened at both ends by the largest wall thickness, up to `rim`: together they cover
-    everything of the outer outline that lies outside the opening (a point outside the opening
-    lies beyond one of the edge lines, within the outline's support and within the thickness of
-    that edge's ends).
+    The floor is the outer outline up to `floor`. Each edge of the opening gets a wall: the part
+    of the outer outline beyond that edge's line, up to `rim`. A point of the outline outside the
+    (convex) opening lies beyond one of its edge lines, so the walls cover everything of the
+    outline outside the opening; and nothing outside the outline, which is already the conservative
+    footprint: a shape past it would block room the camera saw empty (next to a robot's base, the
+    sweep of its shoulder).
     """
-    boxes = []
-    mid_floor = 0.5 * (bottom + floor)
-    centre, (w, h), angle = _min_area_rect(outer)
-    yaw = math.radians(angle)
-    boxes.append((np.array([centre[0], centre[1], mid_floor]), np.array([w / 2, h / 2, max(floor - bottom, 1e-3) / 2]),
-                  yaw))
+    prisms = [(outer, bottom, max(floor, bottom + 1e-3))]
     edges = np.roll(opening, -1, axis=0) - opening
     lengths = np.linalg.norm(edges, axis=1)
-    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1) / np.maximum(lengths, 1e-12)[:, None]  # outwards (CCW)
-    thickness = np.maximum((outer @ normals.T).max(axis=0) - (opening * normals).sum(axis=1), 0.0)
-    extra = float(thickness.max()) if len(thickness) else 0.0
-    mid_wall = 0.5 * (bottom + rim)
-    for a, edge, length, normal, t in zip(opening, edges, lengths, normals, thickness):
-        if length < 1e-6 or t <= 1e-4:
+    for a, edge, length in zip(opening, edges, lengths):
+        if length < 1e-6:
             continue
-        middle = a + edge / 2 + normal * t / 2
-        boxes.append((np.array([middle[0], middle[1], mid_wall]),
-                      np.array([length / 2 + extra, t / 2, (rim - bottom) / 2]),
-                      math.atan2(edge[1], edge[0])))
-    return boxes
+        outward = np.array([edge[1], -edge[0]]) / length  # right of the edge is outside for CCW
+        wall = clip_polygon(outer, -outward, -float(outward @ a))  # where outward . x >= outward . a
+        if len(wall) >= 3 and polygon_area(wall) > 1e-7:
+            prisms.append((wall, bottom, rim))
+    return prisms
 
 
-def _min_area_rect(outline: np.ndarray) -> tuple[tuple[float, float], tuple[float, float], float]:
-    import cv2
-
-    origin = outline.mean(axis=0)
-    (cx, cy), size, angle = cv2.minAreaRect((outline - origin).astype(np.float32))
-    return (float(cx + origin[0]), float(cy + origin[1])), (float(size[0]), float(size[1])), float(angle)
-
-
-def _compound_body(client: int, boxes: list[tuple[np.ndarray, np.ndarray, float]]) -> int:
-    shape = p.createCollisionShapeArray(
-        [p.GEOM_BOX] * len(boxes),
-        halfExtents=[b[1].tolist() for b in boxes],
-        collisionFramePositions=[b[0].tolist() for b in boxes],
-        collisionFrameOrientations=[p.getQuaternionFromEuler((0.0, 0.0, b[2])) for b in boxes],
-        physicsClientId=client,
-    )
-    return p.createMultiBody(0, shape, -1, [0, 0, 0], physicsClientId=client)
+def prisms_body(client: int, prisms: list[tuple[np.ndarray, float, float]]) -> int:
+    """One static body of convex prisms: the first its base, the others fixed links (a query without a link
+    index meets them all, so the body is one obstacle as a single shape is)."""
+    shapes = [p.createCollisionShape(p.GEOM_MESH, vertices=_prism_vertices(outline, low, high), physicsClientId=client)
+              for outline, low, high in prisms]
+    links = len(shapes) - 1
+    origin, identity = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+    return p.createMultiBody(0, shapes[0], -1, origin, linkMasses=[0.0] * links, linkCollisionShapeIndices=shapes[1:],
+                             linkVisualShapeIndices=[-1] * links, linkPositions=[origin] * links,
+                             linkOrientations=[identity] * links, linkInertialFramePositions=[origin] * links,
+                             linkInertialFrameOrientations=[identity] * links, linkParentIndices=[0] * links,
+                             linkJointTypes=[p.JOINT_FIXED] * links, linkJointAxis=[[0.0, 0.0, 1.0]] * links,
+                             physicsClientId=client)
 
 
 def obstacle_body(client: int, scene: PerceivedScene, obstacle: PerceivedObject) -> int:
@@ -154,7 +141,7 @@ def obstacle_body(client: int, scene: PerceivedScene, obstacle: PerceivedObject)
     if interior is not None and len(interior.opening) >= 3 and len(interior.pixels):
         opening = simplify_convex(interior.opening, SIMPLIFY)
         floor = min(max(interior.floor_z, bottom + 0.002), top)
-        return _compound_body(client, container_boxes(outline, opening, bottom, floor, top))
+        return prisms_body(client, container_prisms(outline, opening, bottom, floor, top))
     return _convex_body(client, outline, bottom, top)
 
 
