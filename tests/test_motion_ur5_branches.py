@@ -30,7 +30,7 @@ def test_other_branches_differ_in_the_arm_joints_and_are_free(ur5_holding):
         others = other_branches(robot, first, None, settings, obstacles)
     assert others, "no other IK branch found"
     for other in others:
-        assert np.max(np.abs(np.angle(np.exp(1j * (other.place[:3] - first.place[:3]))))) >= 0.5
+        assert np.max(np.abs(other.place[:3] - first.place[:3])) >= 0.5  # a full turn round counts (same_branch)
         assert np.allclose(other.tcp, first.tcp)
 
 

@@ -68,6 +68,10 @@ PANDA_TOML = (Path(__file__).parents[1] / "robots" / "panda.toml").read_text()
     ("home = [0.0, -1.5,", "home = [inf, -1.5,", "arm.home must be a list of finite numbers"),
     ("[motion]\n", "[motion_unused]\n", "missing field 'motion'"),
     ('name = "panda"', 'name = "panda"\nmotion = 3', "wrong type"),
+    ("joint_limit_margin = 0.03", "joint_limit_margin = 0.03\nlimits = { elbow = [-3.0, 3.0] }",
+     "arm.limits names 'elbow', which is not one of arm.joints"),
+    ("joint_limit_margin = 0.03", "joint_limit_margin = 0.03\nlimits = { panda_joint1 = [3.0, -3.0] }",
+     r"arm.limits.panda_joint1 is \[3, -3\]; give lower < upper"),
 ])
 def test_a_robot_file_with_a_bad_number_names_the_field(old, new, words, tmp_path):
     """NaN, infinities (TOML allows both), negatives, strings and wrong types are ProfileErrors naming the field."""

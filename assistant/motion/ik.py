@@ -130,8 +130,11 @@ def wrap_angle(angle: float) -> float:
 
 
 def same_branch(a: np.ndarray, b: np.ndarray) -> bool:
-    """Two IK solutions lie in the same branch when their first three joints agree within 0.5 rad."""
-    return bool(np.all(np.abs([wrap_angle(float(d)) for d in (a - b)[:3]]) < 0.5))
+    """Two IK solutions lie in the same branch when their first three joints agree within 0.5 rad.
+
+    Not wrapped: a joint a full turn round (a UR5's pan at -3.4 and at 2.9, `arm.limits`) reaches the
+    same pose by another way through joint space, so for the planner it is another branch."""
+    return bool(np.all(np.abs((np.asarray(a, float) - np.asarray(b, float))[:3]) < 0.5))
 
 
 def top_down_yaws(object_yaw: float | None = None, yaw_offset: float = 0.0, *, square: bool = False,

@@ -75,6 +75,9 @@ class RobotProfile:
     """Radians kept free inside each arm joint limit by IK, sampling and planning."""
     continuous_limit: float
     """Range (+-) used for joints without limits (continuous joints), radians."""
+    joint_limits: Mapping[str, tuple[float, float]]
+    """Arm joints whose (lower, upper) range replaces the URDF's, radians: the real robot's where the
+    URDF ships a narrower one (`arm.limits`); IK, planning and the simulated joint use it."""
     home: tuple[float, ...]
     """Home configuration of `arm_joints`: out of the camera's view of the workspace."""
     ik_seeds: tuple[tuple[float, ...], ...]
@@ -144,6 +147,23 @@ def _number(value: Any, field: str, where: Path, low: float, high: float) -> flo
     return float(value)
 
 
+def _joint_limits(value: Any, joints: tuple[str, ...], where: Path) -> Mapping[str, tuple[float, float]]:
+    """`arm.limits`: {joint = [lower, upper]} for arm joints, lower < upper, within +-10 rad."""
+    if not isinstance(value, dict):
+        raise ProfileError(f"{where}: arm.limits must be a table of joint = [lower, upper]")
+    limits = {}
+    for name, pair in value.items():
+        if name not in joints:
+            raise ProfileError(f"{where}: arm.limits names {name!r}, which is not one of arm.joints "
+                               f"({', '.join(joints)})")
+        lower, upper = _floats(pair, f"arm.limits.{name}", where, 2)
+        if not -10.0 <= lower < upper <= 10.0:
+            raise ProfileError(f"{where}: arm.limits.{name} is [{lower:g}, {upper:g}]; "
+                               "give lower < upper within -10..10")
+        limits[str(name)] = (lower, upper)
+    return MappingProxyType(limits)
+
+
 def load_profile(path: Path) -> RobotProfile:
     """Read one profile file; malformed fields are a `ProfileError` naming the field."""
     with open(path, "rb") as handle:
@@ -170,6 +190,7 @@ def load_profile(path: Path) -> RobotProfile:
                                            for k, v in arm.get("fixed", {}).items()}),
             joint_limit_margin=_number(arm["joint_limit_margin"], "arm.joint_limit_margin", path, 0.0, 0.5),
             continuous_limit=_number(arm.get("continuous_limit", math.pi), "arm.continuous_limit", path, 0.1, 10.0),
+            joint_limits=_joint_limits(arm.get("limits", {}), joints, path),
             home=home,
             ik_seeds=seeds,
             tool_frame=str(tool["frame"]),

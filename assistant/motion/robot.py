@@ -103,6 +103,7 @@ class Kinematics:
             hi = full.upperPositionLimit[full.joints[full.getJointId(name)].idx_q]
             if slot.continuous or not (np.isfinite(lo) and np.isfinite(hi)) or hi <= lo:
                 lo, hi = -profile.continuous_limit, profile.continuous_limit
+            lo, hi = profile.joint_limits.get(name, (lo, hi))
             lower.append(lo + profile.joint_limit_margin)
             upper.append(hi - profile.joint_limit_margin)
         self.lower = np.array(lower)
@@ -246,6 +247,9 @@ class Robot:
         self.gripper_link_ids = frozenset(self.link_index[n] for n in profile.gripper_links if n in self.link_index)
         self.disabled_pairs = srdf_disabled_pairs(robots_root(urdf), profile.srdf)
         self.held: HeldObject | None = None
+        for name, (lower, upper) in profile.joint_limits.items():  # the simulated joint stops where the real one does
+            p.changeDynamics(self.body, self.joint_index[name], jointLowerLimit=lower, jointUpperLimit=upper,
+                             physicsClientId=self.client)
         for name, value in profile.fixed_joints.items():
             if name in self.joint_index:
                 p.resetJointState(self.body, self.joint_index[name], value, physicsClientId=self.client)
