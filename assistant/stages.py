@@ -87,6 +87,9 @@ PLANNING_STAGES = frozenset({Stage.IK, Stage.PLAN_APPROACH, Stage.CHECK_HOME, St
 """Stages that decide where and how the arm moves without moving it."""
 REACH_STAGES = frozenset({Stage.SAMPLING, Stage.REACH})
 """Stages that find a place the arm can reach."""
+PICK_STAGES = (Stage.GRASP_IK, Stage.PLAN_PREGRASP, Stage.PREGRASP, Stage.GRASP_DESCEND, Stage.CLOSE,
+               Stage.GRASP_CHECK, Stage.LIFT, Stage.LIFT_CHECK)
+"""The stages of a pick from the table (`assistant.motion.pick`), in the order they run; the last one ok: picked."""
 
 
 @dataclass(frozen=True)

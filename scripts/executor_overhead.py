@@ -108,7 +108,8 @@ def main() -> int:
         return {
             "empty": (_empty, list(range(200)), None),
             "scenes": (_make_scene, [(request, i) for i in range(args.scenes)], None),
-            "trials": (_trial_item, [(p, t, replay_settings, out / "replay") for p, t in study.trials()],
+            "trials": (_trial_item, [(p, t, replay_settings, out / "replay", study.subject_start)
+                                     for p, t in study.trials()],
                        _TrialSetup(vocabulary, None)),
             "teacher": (_cache_image, [(teacher, i) for i in image_ids], _CacheSetup(teacher)),
         }

@@ -8,7 +8,7 @@ import pytest
 
 from assistant.motion.place import PlaceOutcome
 from assistant.motion.planning import MotionStatus
-from assistant.stages import PLANNING_STAGES, REACH_STAGES, Stage, StageLog, StageOutcome
+from assistant.stages import PICK_STAGES, PLANNING_STAGES, REACH_STAGES, Stage, StageLog, StageOutcome
 from assistant.study.records import failure_stage_of
 
 
@@ -62,7 +62,8 @@ def test_the_place_outcome_reads_its_status_and_the_way_home_refusal_from_its_st
 def test_every_failed_stage_has_a_study_failure_category(stage: Stage):
     """Every stage of the vocabulary maps to one failure category of the study reports."""
     record = [StageOutcome(Stage.SCENE, "ok", 0.1).to_json(), StageOutcome(stage, "no_path", 0.1).to_json()]
-    expected = ("disturbed" if stage is Stage.DISTURBANCE else "no_reachable_place" if stage in REACH_STAGES
+    expected = ("disturbed" if stage is Stage.DISTURBANCE else stage.value if stage in PICK_STAGES
+                else "no_reachable_place" if stage in REACH_STAGES
                 else "planning" if stage in PLANNING_STAGES else "execution")
     if stage is Stage.DISTURBANCE:
         record[-1]["status"] = "disturbed"

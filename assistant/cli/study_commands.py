@@ -1,6 +1,7 @@
 """`assistant study make | replay | report`: scripted user studies like the paper's (11 x 20 on a robot).
 
     assistant study make --participants 11 --trials 20 --seed 2020 --out-file studies/paper.json
+    assistant study make --pick --participants 3 --trials 10 --out-file studies/pick.json   # subjects on the table
     assistant study replay studies/paper.json --out runs/paper --speech audio --heatmaps oracle
     assistant study replay studies/paper.json --out runs/paper_kinect --depth-noise kinect
     assistant study report runs/paper              # table, failure breakdown, runs/paper/figure.png
@@ -33,6 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     make.add_argument("--trials", type=int, default=20, help="trials per participant (default 20)")
     make.add_argument("--seed", type=int, default=0, help="seed of the drawn scenes and phrasings (default 0)")
     make.add_argument("--gripper-width", type=float, default=0.08, help="metres (default 0.08)")
+    make.add_argument("--pick", action="store_true", help="each subject starts on the table, at a free spot, and is "
+                      "picked before it is placed (default: handed to the gripper, as in the paper)")
     add_required_renamed(make, "--out", "--out-file", type=Path, metavar="FILE", help="study file to write (JSON)")
     add_sensor_arguments(make)  # written into the study file's `sensor`
     add_scene_knowledge_option(make, None, "perceived")  # written into the study file's `scene_knowledge`
@@ -78,6 +81,8 @@ def _make(args: argparse.Namespace) -> int:
     command = "assistant study make " + shlex.join(
         ["--participants", str(args.participants), "--trials", str(args.trials), "--seed", str(args.seed),
          "--out-file", str(args.out_file)])
+    if args.pick:
+        command += " --pick"
     sensor = sensor_from_args(args)
     if not sensor.is_perfect:
         command += " " + shlex.join(["--depth-noise", sensor.depth_noise,
@@ -85,19 +90,20 @@ def _make(args: argparse.Namespace) -> int:
     knowledge = args.scene_knowledge or "perceived"
     if knowledge != "perceived":
         command += " " + shlex.join(["--scene-knowledge", knowledge])
-    study = make_study(MakeSettings(args.participants, args.trials, args.seed, args.gripper_width), load_vocabulary(),
-                       command=command)
+    study = make_study(MakeSettings(args.participants, args.trials, args.seed, args.gripper_width, pick=args.pick),
+                       load_vocabulary(), command=command)
     study = replace(study, sensor=sensor, scene_knowledge=knowledge)
     args.out_file.parent.mkdir(parents=True, exist_ok=True)
     args.out_file.write_text(study.to_text())
     counts: dict[str, int] = {}
     for _, trial in study.trials():
         counts[trial.relation.value] = counts.get(trial.relation.value, 0) + 1
+    where = "; subjects on the table" if study.subject_start == "table" else ""
     print(f"assistant: wrote {args.out_file}: {len(study.participants)} participants, {len(study.trials())} trials "
-          f"({', '.join(f'{k} {v}' for k, v in counts.items())})", file=sys.stderr)
+          f"({', '.join(f'{k} {v}' for k, v in counts.items())}){where}", file=sys.stderr)
     if args.json:
         print_json({"out_file": str(args.out_file), "participants": len(study.participants),
-                    "trials": len(study.trials()), "per_relation": counts})
+                    "trials": len(study.trials()), "per_relation": counts, "subject_start": study.subject_start})
     return 0
 
 
@@ -127,12 +133,31 @@ def _replay(args: argparse.Namespace) -> int:
                               progress=not args.json, executor=executor)
     if result.repaired:
         print("assistant: note: cut a torn last line (an interrupted write) from the log", file=sys.stderr)
+    summary = _replay_summary(result.log)
     if args.json:
-        print_json({"log": str(result.log), "total": result.total, "done_before": result.done_before, "ran": result.ran})
+        print_json({"log": str(result.log), "total": result.total, "done_before": result.done_before, "ran": result.ran,
+                    **summary})
     else:
+        pick = summary.get("pick")
+        picks = (f", pick success {pick['picked']}/{pick['tried']}, placed {pick['placed']}/{pick['picked']} of "
+                 "those picked" if pick else "")
         print(f"assistant: {result.total} trials in {result.log} ({result.done_before} were done before, "
-              f"{result.ran} ran now); next: assistant study report {args.out}", file=sys.stderr)
+              f"{result.ran} ran now): success {summary['successes']}/{result.total}{picks}; "
+              f"next: assistant study report {args.out}", file=sys.stderr)
     return 0
+
+
+def _replay_summary(log: Path) -> dict:
+    """Success over the log's trials, and for subjects that started on the table the picks (`study report` has more)."""
+    from assistant.study.log import read_log
+    from assistant.study.report import summarize_picks
+
+    records = read_log(log).records
+    summary: dict = {"successes": sum(r.success for r in records)}
+    pick = summarize_picks(records)
+    if pick is not None:
+        summary["pick"] = pick.to_json()
+    return summary
 
 
 def _report(args: argparse.Namespace) -> int:

@@ -15,6 +15,12 @@ own words. Here, for each trial:
 * scene: the reference at a random spot and yaw, and 2-3 distractors that overlap neither the
   reference nor the free spot the relation needs next to it; that spot lies in the workspace
   (the region every viewpoint sees and the arm reaches), so each trial is feasible in principle;
+* subject on the table (`--pick`, `MakeSettings.pick`): instead of being handed to the gripper,
+  the subject stands at a random spot and yaw in the workspace, clear of the reference, the free
+  spot and the distractors by the same rule as the distractors (their circumscribed circles
+  `SPARE` apart), and the scene holds nothing; a replay then picks it first
+  (`assistant.pipeline.run.carry_out`). Its draw comes after the reference's and before the
+  distractors', so the default study (no pick) draws exactly what it drew before;
 * phrasing: a verb, optional fillers, an article, a synonym of each object and one of the
   relation's phrases, drawn from grammar/vocabulary.toml; each phrasing is parsed back and must
   give the trial's slots.
@@ -58,6 +64,8 @@ class MakeSettings:
     gripper_width: float = 0.08
     distractors: tuple[int, int] = (2, 3)
     filler_probability: float = 0.25
+    pick: bool = False
+    """The subject starts on the table, to be picked (`subject_start` "table"), not in the gripper."""
 
 
 def footprints(names: tuple[str, ...]) -> dict[str, tuple[float, float]]:
@@ -119,12 +127,25 @@ def _half_extents(name: str, yaw: float) -> tuple[float, float]:
     return 0.5 * (c * sx + s * sy), 0.5 * (s * sx + c * sy)
 
 
+def free_spot(relation: Relation, reference: PlacedObject, subject: str) -> tuple[float, float]:
+    """Centre of the room a study scene keeps free for the subject: next to the reference, the subject's half width
+    and `SPARE` past the reference's box for a directional relation; the reference's centre for inside and on top."""
+    x, y = reference.position
+    if relation not in DIRECTIONS:
+        return (x, y)
+    hx, hy = _half_extents(reference.name, reference.yaw)
+    dx, dy = DIRECTIONS[relation]
+    gap = abs(dx) * hx + abs(dy) * hy + 0.5 * max(CATALOG[subject].size[:2]) + SPARE
+    return (x + dx * gap, y + dy * gap)
+
+
 def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
            settings: MakeSettings) -> SceneSpec | None:
-    """The reference at a random spot with room for the relation, plus distractors that leave that room free.
+    """The reference at a random spot with room for the relation, with `settings.pick` the subject at a free
+    spot, plus distractors that leave that room free.
 
-    None when 200 random spots give no room (a large reference and a relation towards a near
-    edge): the caller then picks another reference.
+    None when 200 random spots give no room (a large reference and a relation towards a near edge), or, with
+    `pick`, no spot is left for the subject: the caller then picks another reference.
     """
     r_sub = 0.5 * max(CATALOG[subject].size[:2])
     for _ in range(200):
@@ -132,24 +153,26 @@ def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
         hx, hy = _half_extents(reference, yaw)
         if not _inside_workspace(x, y, hx, hy):
             continue
-        if relation in DIRECTIONS:
-            dx, dy = DIRECTIONS[relation]
-            gap = abs(dx) * hx + abs(dy) * hy + r_sub + SPARE
-            spot = (x + dx * gap, y + dy * gap)
-            if not _inside_workspace(*spot, r_sub, r_sub):
-                continue
-        else:
-            spot = (x, y)
+        spot = free_spot(relation, PlacedObject(reference, (x, y), yaw), subject)
+        if relation in DIRECTIONS and not _inside_workspace(*spot, r_sub, r_sub):
+            continue
         break
     else:
         return None
     r_ref = math.hypot(hx, hy)
     objects = [PlacedObject(reference, (x, y), yaw, color=rng.choice(CATALOG[reference].colors))]
     taken = [((x, y), r_ref), (spot, r_sub + SPARE)]
+    if settings.pick:
+        standing = _subject_on_table(rng, subject, taken)
+        if standing is None:
+            return None
+        objects.append(standing)
+        taken.append((standing.position, _radius(subject)))
     pool = [n for n in GRAMMAR_OBJECTS if n not in (subject, reference)]
     wanted = rng.randint(*settings.distractors)
+    fixed = len(objects)  # the reference (and the subject standing on the table)
     for name in rng.sample(pool, len(pool)):
-        if len(objects) > wanted:
+        if len(objects) - fixed >= wanted:
             break
         r = _radius(name)
         for _ in range(60):
@@ -159,7 +182,24 @@ def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
                 taken.append((p, r))
                 break
     viewpoint = named_viewpoints(TABLE_HEIGHT)["oblique"]
-    return SceneSpec(objects=tuple(objects), viewpoint=viewpoint, tablecloth=rng.choice(("white", "oak")), held=subject)
+    return SceneSpec(objects=tuple(objects), viewpoint=viewpoint, tablecloth=rng.choice(("white", "oak")),
+                     held=None if settings.pick else subject)
+
+
+def _subject_on_table(rng: random.Random, subject: str, taken: list[tuple[tuple[float, float], float]],
+                      tries: int = 200) -> PlacedObject | None:
+    """The subject at a random spot and yaw: its footprint inside the workspace (seen by every viewpoint, in the
+    arm's reach), its circle `SPARE` clear of every taken one (the reference, the relation's free spot).
+
+    None when `tries` spots give no room: the caller then picks another reference.
+    """
+    r = _radius(subject)
+    for _ in range(tries):
+        p, yaw = (rng.uniform(*WORKSPACE[0]), rng.uniform(*WORKSPACE[1])), rng.uniform(-math.pi, math.pi)
+        if _inside_workspace(*p, *_half_extents(subject, yaw)) and all(math.dist(p, q) >= r + rq + SPARE
+                                                                         for q, rq in taken):
+            return PlacedObject(subject, p, yaw, color=rng.choice(CATALOG[subject].colors))
+    return None
 
 
 def phrasing(rng: random.Random, vocabulary: Vocabulary, subject: str, relation: Relation, reference: str,
@@ -221,4 +261,6 @@ def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = ""
         participants.append(Participant(f"P{p + 1:02d}", tuple(trials), voice))
     made_by = {"command": command, "seed": settings.seed, "participants": settings.participants,
                "trials": settings.trials, "gripper_width": settings.gripper_width}
-    return Study(tuple(participants), made_by)
+    if settings.pick:  # absent otherwise: the default study's file stays what it was
+        made_by["subject_start"] = "table"
+    return Study(tuple(participants), made_by, subject_start="table" if settings.pick else "gripper")

@@ -11,8 +11,12 @@ per-stage outcomes and timings), and how it was judged (success, Likert 1-10, ra
   different, well-formed instruction (which a real robot would have carried out);
 * parsing: the (typed or recognized) text is not an instruction of the grammar;
 * scene: the instruction does not fit the scene (should not happen for a made study);
-* perception: the camera cannot see the reference, or too little of it to use ("I cannot see
-  the box from here"; the arm does not move);
+* perception: the camera cannot see the reference (or a subject to pick), or too little of it
+  to use ("I cannot see the box from here"; the arm does not move);
+* grasp_ik, plan_pregrasp, pregrasp, grasp_descend, close, grasp_check, lift, lift_check: the
+  pick of a subject that started on the table (`study make --pick`) failed at that stage
+  (`assistant.stages.PICK_STAGES`, `assistant.motion.pick`); grasp_ik also when the perceived
+  subject is too wide for the gripper (no grasp is chosen); the object is then not placed;
 * no_reachable_place: no pixel of the map is free, on the table and reachable;
 * planning: IK or the motion planner failed (`assistant.stages.PLANNING_STAGES`: ik, plan_approach,
   check_home, plan_home);
@@ -29,11 +33,13 @@ from typing import Any
 
 from assistant.errors import UsageError
 from assistant.relation import Relation
-from assistant.stages import OK, PLANNING_STAGES, REACH_STAGES, Stage
+from assistant.stages import OK, PICK_STAGES, PLANNING_STAGES, REACH_STAGES, Stage
+from assistant.study.study_file import SUBJECT_STARTS
 
 RECORD_FORMAT = "assistant-study-trial/1"
-FAILURE_STAGES = ("speech", "parsing", "scene", "perception", "no_reachable_place", "planning", "execution", "wrong_relation",
-                  "disturbed")
+PICK_FAILURES = tuple(stage.value for stage in PICK_STAGES)
+FAILURE_STAGES = ("speech", "parsing", "scene", "perception", *PICK_FAILURES, "no_reachable_place", "planning",
+                  "execution", "wrong_relation", "disturbed")
 
 
 class RecordError(UsageError):
@@ -85,6 +91,9 @@ class TrialRecord:
     message: str = ""
     assistant_version: str = ""
     seed: int = 0
+    subject_start: str = "gripper"
+    """Where the subject started (the study's `subject_start`): "gripper" (handed over; older logs) or "table"
+    (picked first: `picked` says how that went)."""
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -110,6 +119,19 @@ class TrialRecord:
             raise RecordError("trial record: a failed trial names its failure_stage")
         if self.speech_mode not in ("text", "audio"):
             raise RecordError(f"trial record: speech_mode must be text or audio, got {self.speech_mode!r}")
+        if self.subject_start not in SUBJECT_STARTS:
+            raise RecordError(f"trial record: subject_start must be one of {', '.join(SUBJECT_STARTS)}, "
+                              f"got {self.subject_start!r}")
+
+    @property
+    def pick_tried(self) -> bool:
+        """A pick from the table ran (its first stage is in the record)."""
+        return any(s.get("stage") == Stage.GRASP_IK for s in self.stages) or self.failure_stage == Stage.GRASP_IK
+
+    @property
+    def picked(self) -> bool:
+        """The pick ran to its end: the subject was lifted and still felt in the hand."""
+        return any(s.get("stage") == Stage.LIFT_CHECK and s.get("status") == OK for s in self.stages)
 
     @property
     def key(self) -> tuple[str, int]:
@@ -143,11 +165,15 @@ class TrialRecord:
 def failure_stage_of(stages: list[dict[str, Any]] | tuple[dict[str, Any], ...]) -> str:
     """The failure category of a finished (unsuccessful) pipeline run, from its stage outcomes.
 
-    The last stage that did not succeed decides (earlier candidates may have failed and a later
-    one been tried); if every stage of the arm succeeded, another object was knocked about (a
-    "disturbance" stage) or the rater judged the relation wrong.
+    A failed pick stage names itself (the arm may have gone home after it; nothing was placed).
+    Otherwise the last stage that did not succeed decides (earlier candidates may have failed and a
+    later one been tried); if every stage of the arm succeeded, another object was knocked about
+    (a "disturbance" stage) or the rater judged the relation wrong.
     """
     failed = [s["stage"] for s in stages if s.get("status", OK) != OK and s["stage"] != Stage.DISTURBANCE]
+    pick = next((stage for stage in failed if stage in PICK_FAILURES), None)
+    if pick is not None:
+        return str(pick)
     if not failed:
         return "disturbed" if any(s["stage"] == Stage.DISTURBANCE for s in stages) else "wrong_relation"
     last = failed[-1]

@@ -27,6 +27,12 @@ paper: up to `repeats` more times, each at a slightly different speed (-15, +15 
 minute). A well-formed but different instruction (misheard object or relation) is what a real
 robot would carry out; it is logged as a speech failure without running the arm.
 
+Subject on the table (a study file whose `subject_start` is "table", `study make --pick`): the
+scene holds nothing, so each trial picks the subject from the table before it places it
+(`assistant.pipeline.run.carry_out`); a failed pick is the record's `failure_stage`, named by its
+stage (grasp_ik, grasp_check, ...; `assistant.study.records`), and each record says where its
+subject started.
+
 Parallel: each trial is one item of an `assistant.executors.Executor` (`--executor ray`: a Ray
 task; every trial draws from its own seed, so where it runs does not change its record). The
 driver alone writes the log, in study order: a trial that finishes early is held until those
@@ -52,6 +58,7 @@ from assistant.language.grammar import Vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.locks import folder_lock
+from assistant.motion.grasp import TooBigToGraspError
 from assistant.pipeline.run import (
     RunRequest,
     SceneMismatchError,
@@ -154,7 +161,7 @@ def _replay_locked(study: Study, out: Path, settings: ReplaySettings, vocabulary
         successes = sum(r.success for r in log.records)
         held: dict[int, TrialRecord] = {}
         following = 0
-        jobs = [(p, t, settings, out.resolve()) for p, t in todo]
+        jobs = [(p, t, settings, out.resolve(), study.subject_start) for p, t in todo]
         try:
             for position, record in executor.map(_trial_item, jobs, setup=setup):
                 held[position] = record
@@ -195,8 +202,8 @@ class _TrialSetup:
 def _trial_item(state: tuple[Parser, Recognizer | None], job) -> TrialRecord:
     """One item: one trial, its record returned to the driver, which alone appends to the log."""
     parser, recognizer = state
-    participant, trial, settings, out = job
-    return run_trial(participant, trial, settings, parser, recognizer, out)
+    participant, trial, settings, out, subject_start = job
+    return run_trial(participant, trial, settings, parser, recognizer, out, subject_start)
 
 
 def _check_or_write_manifest(out: Path, study: Study, settings: ReplaySettings) -> None:
@@ -220,12 +227,16 @@ def _check_or_write_manifest(out: Path, study: Study, settings: ReplaySettings) 
 
 
 def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySettings, parser: Parser,
-              recognizer: Recognizer | None, out: Path) -> TrialRecord:
-    """One trial, start to finish; every expected failure becomes a record, never an exception."""
+              recognizer: Recognizer | None, out: Path, subject_start: str = "gripper") -> TrialRecord:
+    """One trial, start to finish; every expected failure becomes a record, never an exception.
+
+    `subject_start`: the study's; "table" trials pick their subject first (their scene holds nothing).
+    """
     started = time.perf_counter()
     base = dict(participant=participant.id, trial=trial.index, text=trial.text, relation=trial.relation.value,
                 subject=trial.subject, reference=trial.reference, scene=trial.scene.to_json(),
-                speech_mode=settings.speech, robot=settings.robot, assistant_version=__version__, seed=trial.seed)
+                speech_mode=settings.speech, robot=settings.robot, assistant_version=__version__, seed=trial.seed,
+                subject_start=subject_start)
 
     def failed(stage: str, message: str, **more) -> TrialRecord:
         return TrialRecord(**base, heatmaps=settings.heatmaps, heatmap_model=None, success=False, likert=None,
@@ -261,6 +272,8 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
         return failed("scene", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except CannotSeeError as error:
         return failed("perception", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
+    except TooBigToGraspError as error:  # the perceived subject is wider than the open gripper: no grasp to try
+        return failed("grasp_ik", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except NoPlacementError as error:
         return failed("no_reachable_place", str(error), transcript=transcript, parsed=parsed, speech_tries=tries)
     except SimulationError as error:

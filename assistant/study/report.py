@@ -9,7 +9,11 @@ Statistics (documented choices):
   so failures before the arm moves cannot raise the mean;
 * 95 % confidence interval of a Likert mean: Student's t, mean +- t(0.975, n-1) * s / sqrt(n),
   with s the sample standard deviation (ddof 1); undefined (null) for fewer than two trials;
-* failure breakdown: the `failure_stage` of every failed trial (see `assistant.study.records`).
+* failure breakdown: the `failure_stage` of every failed trial (see `assistant.study.records`);
+* pick (trials whose subject started on the table, `study make --pick`): pick success = trials
+  picked (lifted, still in the hand) / trials whose pick ran (those that failed earlier, at speech
+  or perception, never tried it); placed = successful trials / trials picked (the placement's own
+  rate, after a good pick); success above stays over all trials.
 
 The paper's numbers (Mees et al., ICRA 2020, Table IV and Sec. V-D; PR2, 11 participants x 20
 instructions) are printed next to ours. The paper reports only the overall Likert mean (8.1), not
@@ -27,7 +31,7 @@ import numpy as np
 from scipy import stats
 
 from assistant.relation import Relation
-from assistant.study.records import FAILURE_STAGES, RecordError, TrialRecord
+from assistant.study.records import FAILURE_STAGES, PICK_FAILURES, RecordError, TrialRecord
 
 PAPER_SUCCESS = {Relation.INSIDE: 0.84, Relation.LEFT: 0.87, Relation.RIGHT: 0.95, Relation.IN_FRONT: 0.84,
                  Relation.BEHIND: 0.80, Relation.ON_TOP: 0.79}
@@ -73,6 +77,48 @@ class RelationRow:
 
 
 @dataclass(frozen=True)
+class PickSummary:
+    """How the picks of the trials whose subject started on the table went."""
+
+    trials: int
+    """Trials whose subject started on the table."""
+    tried: int
+    """Of those, trials whose pick ran (the others failed before: speech, parsing, perception, ...)."""
+    picked: int
+    placed: int
+    """Trials picked and then placed successfully."""
+
+    @property
+    def success(self) -> float:
+        return self.picked / self.tried if self.tried else float("nan")
+
+    @property
+    def placed_after_pick(self) -> float:
+        return self.placed / self.picked if self.picked else float("nan")
+
+    def to_json(self) -> dict:
+        r = lambda v: None if math.isnan(v) else round(v, 4)  # noqa: E731
+        return {"trials": self.trials, "tried": self.tried, "picked": self.picked, "pick_success": r(self.success),
+                "placed": self.placed, "placement_success_after_pick": r(self.placed_after_pick)}
+
+    def to_text(self) -> str:
+        def rate(k: int, n: int) -> str:
+            return f"{k}/{n} ({k / n:.2f})" if n else f"{k}/{n}"
+
+        return (f"pick (subject on the table, {self.trials} trials): picked {rate(self.picked, self.tried)} of "
+                f"the picks tried; placed as asked {rate(self.placed, self.picked)} of those picked")
+
+
+def summarize_picks(records: list[TrialRecord] | tuple[TrialRecord, ...]) -> PickSummary | None:
+    """The picks of the records whose subject started on the table; None when there are none."""
+    table = [r for r in records if r.subject_start == "table"]
+    if not table:
+        return None
+    picked = [r for r in table if r.picked]
+    return PickSummary(len(table), sum(r.pick_tried for r in table), len(picked), sum(r.success for r in picked))
+
+
+@dataclass(frozen=True)
 class StudyReport:
     rows: tuple[RelationRow, ...]
     trials: int
@@ -84,12 +130,20 @@ class StudyReport:
     heatmaps: tuple[str, ...]
     speech: tuple[str, ...]
     speech_repeats: int
+    pick: PickSummary | None = None
+    """The picks, when subjects started on the table; None for a study whose subjects were handed over."""
 
     @property
     def success(self) -> float:
         return self.successes / self.trials if self.trials else float("nan")
 
     def to_json(self) -> dict:
+        data = self._to_json()
+        if self.pick is not None:  # absent otherwise: a handed-over study's report is what it was
+            data["pick"] = self.pick.to_json()
+        return data
+
+    def _to_json(self) -> dict:
         return {
             "trials": self.trials, "participants": self.participants, "robots": list(self.robots),
             "heatmaps": list(self.heatmaps), "speech": list(self.speech),
@@ -118,8 +172,11 @@ class StudyReport:
                          f"| {ci(row.likert)} |")
         lines.append(f"| **mean** | {self.trials} | {self.success:.2f} | {PAPER_SUCCESS_MEAN:.2f} | {ci(self.likert)} "
                      f"(paper {PAPER_LIKERT_MEAN}) |")
+        if self.pick is not None:
+            lines += ["", self.pick.to_text()]
         lines += ["", "| failure stage | trials |", "|---|---|"]
-        lines += [f"| {stage} | {self.failures[stage]} |" for stage in FAILURE_STAGES]
+        lines += [f"| {stage} | {self.failures[stage]} |" for stage in FAILURE_STAGES
+                  if self.pick is not None or stage not in PICK_FAILURES]  # the pick's rows when there were picks
         lines.append(f"\nspeech repeats (instructions said again): {self.speech_repeats}")
         return "\n".join(lines)
 
@@ -151,7 +208,7 @@ def summarize(records: list[TrialRecord] | tuple[TrialRecord, ...]) -> StudyRepo
         failures={stage: failures.get(stage, 0) for stage in FAILURE_STAGES},
         participants=len({r.participant for r in records}), robots=tuple(sorted({r.robot for r in records})),
         heatmaps=tuple(sorted({r.heatmaps for r in records})), speech=tuple(sorted({r.speech_mode for r in records})),
-        speech_repeats=sum(max(len(r.speech_tries) - 1, 0) for r in records),
+        speech_repeats=sum(max(len(r.speech_tries) - 1, 0) for r in records), pick=summarize_picks(records),
     )
 
 

@@ -27,8 +27,13 @@ Format "assistant-study/1":
 * `scene_knowledge` (optional; absent in older files: `perceived`): what the decisions know of
   each trial's scene, spelled as `--scene-knowledge`: `perceived` (the camera's scene model) or
   `oracle` (the simulator's exact geometry, an upper bound; `assistant.pipeline.scene_knowledge`).
+* `subject_start` (optional; absent in older files and in `study make` without `--pick`:
+  `gripper`): where each trial's subject starts. `gripper`: it is handed over, the trial's
+  `scene` holds it (`held`); `table`: it stands among the scene's objects, nothing is held, and a
+  replay picks it before placing it (`study make --pick`).
 * each trial's `scene` is a scene file (see `assistant.scene.scene_file`) whose `held` is the
-  subject; `seed` seeds the placement draw; `text` is how the participant phrased it.
+  subject (or, with `subject_start` "table", which has the subject on the table); `seed` seeds the
+  placement draw; `text` is how the participant phrased it.
 """
 
 from __future__ import annotations
@@ -48,6 +53,8 @@ from assistant.scene.sensing import SensorSettings
 from assistant.speech.synthesis import Voice
 
 STUDY_FORMAT = "assistant-study/1"
+SUBJECT_STARTS = ("gripper", "table")
+"""Where a study's subjects start: handed to the gripper (the paper's protocol) or standing on the table."""
 
 
 class StudyFileError(UsageError):
@@ -90,10 +97,15 @@ class Study:
     sensor: SensorSettings = SensorSettings()
     scene_knowledge: str = "perceived"
     """`--scene-knowledge` of every trial: "perceived" (default) or "oracle" (an upper bound)."""
+    subject_start: str = "gripper"
+    """Where every trial's subject starts (`SUBJECT_STARTS`): "gripper" (handed over) or "table" (picked first)."""
 
     def to_json(self) -> dict[str, Any]:
-        return {"format": STUDY_FORMAT, "made_by": self.made_by, "sensor": self.sensor.to_json(),
-                "scene_knowledge": self.scene_knowledge, "participants": [p.to_json() for p in self.participants]}
+        data = {"format": STUDY_FORMAT, "made_by": self.made_by, "sensor": self.sensor.to_json(),
+                "scene_knowledge": self.scene_knowledge}
+        if self.subject_start != "gripper":  # absent otherwise: a default study's file is what it was
+            data["subject_start"] = self.subject_start
+        return {**data, "participants": [p.to_json() for p in self.participants]}
 
     def to_text(self) -> str:
         """Stable JSON text (one trial per line is not needed; indent keeps diffs readable)."""
@@ -114,6 +126,9 @@ def parse_study(data: Any, where: str = "study file") -> Study:
         raise StudyFileError(f"{where}: format {found!r} is not {STUDY_FORMAT}; make one with `assistant study make`")
     participants = []
     seen: set[str] = set()
+    start = data.get("subject_start", "gripper")
+    if start not in SUBJECT_STARTS:
+        raise StudyFileError(f"{where}: subject_start {str(start)[:40]!r}: choose one of {', '.join(SUBJECT_STARTS)}")
     if not isinstance(data.get("participants") or [], list):
         raise StudyFileError(f"{where}: field 'participants' must be a list of participants")
     if not isinstance(data.get("made_by") or {}, dict):
@@ -141,10 +156,12 @@ def parse_study(data: Any, where: str = "study file") -> Study:
                     raise StudyFileError(f"{there}: {error}") from None
                 scene = parse_scene(t["scene"], where=f"{there}.scene")
                 check_robot_clearance(scene, where=f"{there}.scene")  # a robot works in every study scene
+                subject = _text(t["subject"], f"{there}.subject")
+                if start == "table":
+                    _check_on_table(scene, subject, f"{there}.scene")
                 trials.append(StudyTrial(_integer(t["index"], f"{there}.index", 0, MAX_INTEGER),
                                          _integer(t.get("seed", 0), f"{there}.seed", 0, MAX_INTEGER), relation,
-                                         _text(t["subject"], f"{there}.subject"),
-                                         _text(t["reference"], f"{there}.reference"),
+                                         subject, _text(t["reference"], f"{there}.reference"),
                                          _text(t["text"], f"{there}.text", MAX_TEXT), scene))
             if len({t.index for t in trials}) != len(trials):
                 raise StudyFileError(f"{here}: trial indices repeat")
@@ -160,7 +177,17 @@ def parse_study(data: Any, where: str = "study file") -> Study:
     knowledge = data.get("scene_knowledge", "perceived")
     if knowledge not in SCENE_KNOWLEDGE_CHOICES:
         raise StudyFileError(f"{where}: scene_knowledge {knowledge!r}: choose one of {', '.join(SCENE_KNOWLEDGE_CHOICES)}")
-    return Study(tuple(participants), dict(data.get("made_by") or {}), sensor, knowledge)
+    return Study(tuple(participants), dict(data.get("made_by") or {}), sensor, knowledge, start)
+
+
+def _check_on_table(scene: SceneSpec, subject: str, where: str) -> None:
+    """A trial of a study whose subjects start on the table: the subject stands in the scene, nothing is held."""
+    if scene.held is not None:
+        raise StudyFileError(f"{where}: holds the {scene.held}, but the study's subject_start is \"table\"; drop "
+                             "the scene's \"held\" or the study's subject_start")
+    if subject not in [o.name for o in scene.objects]:
+        raise StudyFileError(f"{where}: no {subject} on the table, but the study's subject_start is \"table\"; "
+                             f"put the {subject} among the scene's objects or drop the study's subject_start")
 
 
 VOICE_SPEED = (80, 450)
