@@ -119,7 +119,9 @@ def _session(args: argparse.Namespace) -> int:
     from assistant.language.parser import Parser
     from assistant.outputs import check_output_folder, make_folder
     from assistant.pipeline.run import Workspace, check_named_weights, make_provider
+    from assistant.session.barge_in import BargeIn
     from assistant.session.log import SessionLog, read_log
+    from assistant.session.loop import converse
     from assistant.session.session import Session, SessionSettings
     from assistant.session.sources import AudioUtterances, TextSource
     from assistant.session.speaker import Speaker
@@ -141,9 +143,13 @@ def _session(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
     parser = Parser(vocabulary)
     recognizer = None
+    listener = None
     if isinstance(utterances, AudioUtterances):
         recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
         print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
+        if args.mic:  # listening goes on while the arm moves: "stop" halts it (--wav files are turns)
+            listener = BargeIn(utterances, recognizer, parser)
+            recognizer = listener.recognizer
     log = None
     if args.out is not None:
         make_folder(args.out, "--out")
@@ -166,12 +172,12 @@ def _session(args: argparse.Namespace) -> int:
         raise SessionStopped(f"stopped by signal {signal.Signals(signum).name}")
 
     previous = signal.signal(signal.SIGTERM, stopped)
-    current: int | None = None
     with Workspace(spec, label, args.robot) as workspace:
         provider, notes = make_provider(args.heatmaps, workspace.world, args.spatial_weights)
         for note in notes:
             print(f"assistant: note: {note}", file=sys.stderr)
-        session = Session(workspace, settings, provider, parser, recognizer, reply)
+        session = Session(workspace, settings, provider, parser, recognizer, reply,
+                          halt=listener.halt_requested if listener is not None else None)
         if args.out is not None:
             log = SessionLog.create(args.out / LOG_NAME, {"scene": label, "robot": args.robot, "heatmaps": args.heatmaps,
                                                          "confirm": args.confirm, "objects": session.table()})
@@ -181,18 +187,12 @@ def _session(args: argparse.Namespace) -> int:
               file=sys.stderr)
         steps = 0
         try:
-            for utterance in utterances:
-                current = session.step + 1
-                if log is not None:
-                    log.begin(current, utterance.text or utterance.where)
-                record = session.handle(utterance)
+            for record in converse(session, listener if listener is not None else utterances, log):
                 steps += 1
-                if log is not None:
-                    log.end(current, record)
-                current = None
                 if args.json:
                     print(json.dumps(record, separators=(",", ":")), flush=True)
         except (KeyboardInterrupt, SessionStopped) as error:
+            current = session.step if session.step > steps else None  # begun, not ended
             reason = "interrupted (Ctrl-C)" if isinstance(error, KeyboardInterrupt) else str(error)
             if log is not None:
                 log.cut(current, reason)
@@ -202,6 +202,8 @@ def _session(args: argparse.Namespace) -> int:
             return 130 if isinstance(error, KeyboardInterrupt) else SessionStopped.exit_code
         finally:
             signal.signal(signal.SIGTERM, previous)
+            if listener is not None:
+                listener.close()
         if log is not None:
             log.close("end of input")
     print(f"assistant: session ended after {steps} steps" + (f"; log: {args.out / LOG_NAME}" if args.out else ""),
@@ -217,7 +219,7 @@ def _eval_chains(args: argparse.Namespace) -> int:
     with executor_from_args(args) as executor:  # a missing Ray is exit 6 before any chain runs
         condition = "speech" if args.speech in ("audio", "speech") else "text"  # "speech": --condition's spelling
         report = evaluate_chains(args.chains, args.length, args.robot, condition, args.first_scene,
-                                 args.heatmaps, progress=not args.json, executor=executor).to_json()
+                                 args.heatmaps, progress=not args.quiet, executor=executor).to_json()
     if args.json:
         print_json(report)
         return 0
@@ -227,6 +229,11 @@ def _eval_chains(args: argparse.Namespace) -> int:
     pick = report["pick_success"]
     print(f"picks {report['picks']}, success {'-' if pick is None else f'{pick:.2f}'}"
           + (f"; failures: {report['pick_failures']}" if report["pick_failures"] else ""))
+    if report["step_failures"]:
+        print("chains ended by: " + ", ".join(f"{k} {v}" for k, v in sorted(report["step_failures"].items())))
+    if report["skipped_scenes"]:
+        print(f"scenes skipped (no first instruction: nothing the gripper can take in view): "
+              f"{', '.join(map(str, report['skipped_scenes']))}")
     return 0
 
 

@@ -27,6 +27,7 @@ those whose lift check passed; failures are listed by the failing stage's status
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 from collections import Counter
@@ -234,7 +235,7 @@ def evaluate_chains(chains: int, length: int, robot: str = "panda", condition: s
             if progress and not here:  # a worker's lines do not reach this terminal: say what the chain did
                 for k, step in enumerate(result.steps, 1):
                     print(f"chain {jobs[position].index + 1}/{chains} (seed {result.seed}) step {k}: "
-                          f"{step.get('utterance')}: {step.get('status')}", flush=True)
+                          f"{step.get('utterance')}: {step.get('status')}", file=sys.stderr, flush=True)
         for result in found:
             if result is None:
                 continue
@@ -337,7 +338,7 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
             result.steps.append(record)
             if job.echo:
                 print(f"chain {job.index + 1}/{job.chains} (seed {seed}) step {len(result.steps)}: "
-                      f"{instruction.text}: {record.get('status')}", flush=True)
+                      f"{instruction.text}: {record.get('status')}", file=sys.stderr, flush=True)
             if not record.get("success"):
                 break
             resting_on.pop(instruction.subject, None)

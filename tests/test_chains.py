@@ -1,0 +1,52 @@
+"""Chains of instructions: scored as CALVIN scores them, reported with picks by cause, run through the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from assistant.session.chains import ChainResult, ChainsReport
+
+
+def _step(success: bool, status: str = "ok", pick: str | None = "ok") -> dict:
+    stages = [{"stage": "grasp_ik", "status": "ok" if pick != "grasp_ik" else "in_collision"}]
+    if pick != "grasp_ik":
+        stages += [{"stage": "pregrasp", "status": "ok"},
+                   {"stage": "grasp_check", "status": "ok" if pick == "ok" else "grasp_missed"}]
+    return {"utterance": "put the can left of the box", "status": status, "success": success,
+            "trial": {"stages": stages if pick is not None else [], "likert": 9 if success else 1}}
+
+
+def test_success_after_k_and_the_average_length_count_instructions_done_in_a_row():
+    """A chain's length stops at its first failure, whatever follows; success after k is the share of chains at
+    least k long."""
+    chains = [ChainResult(0, [_step(True)] * 3),
+              ChainResult(1, [_step(True), _step(False, "in_collision", pick="grasp_ik")]),
+              ChainResult(2, [_step(False, "wrong_relation"), _step(True)])]
+    report = ChainsReport("panda", "text", "oracle", 3, chains, 1.0, skipped=(7,))
+    assert [c.length for c in chains] == [3, 1, 0]
+    assert report.success_after == pytest.approx([2 / 3, 1 / 3, 1 / 3])
+    assert report.average_length == pytest.approx(4 / 3)
+    tried, succeeded, failures = report.pick_counts()
+    assert (tried, succeeded) == (7, 6) and failures == {"grasp_ik: in_collision": 1}
+    data = report.to_json()
+    assert data["step_failures"] == {"in_collision": 1, "wrong_relation": 1}
+    assert data["skipped_scenes"] == [7] and data["pick_success"] == pytest.approx(6 / 7, abs=1e-4)
+
+
+@pytest.mark.slow
+def test_eval_chains_prints_its_progress_apart_from_the_json(cli):
+    """`eval chains --json`: standard output is one JSON report (the progress lines go to stderr), whose chains
+    are as long as asked at most and whose figures agree with its chains."""
+    result = cli("eval", "chains", "--chains", "2", "--length", "2", "--heatmaps", "oracle", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["chains"] == 2 and len(report["per_chain"]) == 2
+    lengths = [c["length"] for c in report["per_chain"]]
+    assert all(0 <= n <= 2 for n in lengths)
+    assert report["average_length"] == pytest.approx(sum(lengths) / 2)
+    assert report["success_after"][0] >= report["success_after"][1]
+    assert "step 1:" in result.stderr  # a chain's progress
+    text = cli("eval", "chains", "--chains", "1", "--length", "1", "--heatmaps", "oracle")
+    assert text.returncode == 0 and "1 chains of 1: success after 1:" in text.stdout
