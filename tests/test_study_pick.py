@@ -9,11 +9,12 @@ from pathlib import Path
 import pytest
 
 from assistant.language.grammar import load_vocabulary
+from assistant.motion.grasp import GraspSettings
 from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.world import WORKSPACE
 from assistant.stages import PICK_STAGES, Stage
-from assistant.study.make import SPARE, MakeSettings, free_spot, make_study
+from assistant.study.make import SPARE, MakeSettings, footprints, free_spot, make_study
 from assistant.study.records import TrialRecord, failure_stage_of
 from assistant.study.report import summarize
 from assistant.study.study_file import StudyFileError, load_study, parse_study
@@ -41,8 +42,9 @@ def _corners_inside_workspace(name: str, position: tuple[float, float], yaw: flo
 
 
 def test_make_pick_puts_each_subject_on_the_table_clear_of_everything(cli, tmp_path):
-    """`study make --pick`: nothing is held, the subject stands in the workspace at a yaw of its own, its circle
-    SPARE clear of the reference's, every distractor's and the room the relation keeps free; the file says so."""
+    """`study make --pick`: nothing is held, the subject (one the fingers fit around) stands in the workspace at a
+    yaw of its own, its circle SPARE clear of the reference's, every distractor's and the room the relation keeps
+    free; the file says so."""
     out = tmp_path / "pick.json"
     done = cli("study", "make", "--pick", "--participants", "3", "--trials", "6", "--seed", "3", "--out-file", out)
     assert done.returncode == 0, done.stderr
@@ -70,6 +72,9 @@ def test_make_pick_puts_each_subject_on_the_table_clear_of_everything(cli, tmp_p
             room = 0.5 * max(CATALOG[trial.subject].size[:2]) + SPARE
             assert math.dist(subject.position, spot) >= _circle(subject.name) + room + SPARE - 1e-9
     assert len(yaws) == 18  # drawn, not fixed
+    subjects = tuple({t.subject for _, t in study.trials()})
+    sizes = footprints(subjects)  # each leaves the open fingers their clearance (an 8 cm mug does not)
+    assert all(min(sizes[n]) <= 0.08 - GraspSettings().clearance + 1e-6 for n in subjects), sizes
 
 
 def test_make_pick_is_deterministic_from_the_seed(cli, tmp_path):
@@ -108,10 +113,14 @@ def test_an_old_study_file_loads_with_its_subjects_in_the_gripper():
     assert again.subject_start == "table" and again.to_text() == pick.to_text()
 
 
+def _hand_over_another(data: dict) -> None:
+    scene = data["participants"][0]["trials"][1]["scene"]
+    scene["held"] = next(n for n in CATALOG if CATALOG[n].graspable and n not in [o["name"] for o in scene["objects"]])
+
+
 @pytest.mark.parametrize("change, words", [
     (lambda d: d.update(subject_start="floor"), "subject_start 'floor': choose one of gripper, table"),
-    (lambda d: d["participants"][0]["trials"][1]["scene"].update(held="teddy bear"),
-     "participants[0].trials[1].scene: holds the teddy bear"),
+    (_hand_over_another, "participants[0].trials[1].scene: holds the "),
     (lambda d: d["participants"][0]["trials"][0]["scene"]["objects"].pop(1),
      "participants[0].trials[0].scene: no "),
 ])
@@ -125,9 +134,8 @@ def test_a_pick_study_that_contradicts_itself_is_refused(change, words):
 
 def test_replaying_a_contradicting_pick_study_is_exit_2_and_writes_nothing(cli, tmp_path):
     """A pick study whose trial hands an object over is bad input: the message names the field, no folder."""
-    data = make_study(MakeSettings(1, 1, 5, pick=True), VOCABULARY).to_json()
-    scene = data["participants"][0]["trials"][0]["scene"]
-    scene["held"] = next(n for n in CATALOG if CATALOG[n].graspable and n not in [o["name"] for o in scene["objects"]])
+    data = make_study(MakeSettings(1, 2, 5, pick=True), VOCABULARY).to_json()
+    _hand_over_another(data)
     study = tmp_path / "s.json"
     study.write_text(json.dumps(data))
     done = cli("study", "replay", study, "--out", tmp_path / "r", "--heatmaps", "oracle")

@@ -16,7 +16,9 @@ own words. Here, for each trial:
   reference nor the free spot the relation needs next to it; that spot lies in the workspace
   (the region every viewpoint sees and the arm reaches), so each trial is feasible in principle;
 * subject on the table (`--pick`, `MakeSettings.pick`): instead of being handed to the gripper,
-  the subject stands at a random spot and yaw in the workspace, clear of the reference, the free
+  the subject (narrow side within the gripper's width less the clearance the open fingers need
+  around it, `GraspSettings.clearance`: no mug or apple for the 8 cm hand) stands at a random spot
+  and yaw in the workspace, clear of the reference, the free
   spot and the distractors by the same rule as the distractors (their circumscribed circles
   `SPARE` apart), and the scene holds nothing; a replay then picks it first
   (`assistant.pipeline.run.carry_out`). Its draw comes after the reference's and before the
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 from assistant.errors import UsageError
 from assistant.language.grammar import Vocabulary
 from assistant.language.parser import Parser
+from assistant.motion.grasp import GraspSettings
 from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG, GRAMMAR_OBJECTS
 from assistant.scene.scene_file import PlacedObject, SceneSpec
@@ -225,9 +228,13 @@ def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = ""
         raise UsageError("--participants and --trials must be at least 1")
     rng = random.Random(settings.seed)
     parser = Parser(vocabulary)
-    subjects = subjects_for(settings.gripper_width)
+    # a subject on the table must also leave the open fingers their clearance to come down around it (the grasp's
+    # rule, `assistant.motion.grasp`): an 8 cm mug fits an 8 cm hand that holds it, not one that picks it up
+    width = settings.gripper_width - (GraspSettings().clearance if settings.pick else 0.0)
+    subjects = subjects_for(width)
     if not subjects:
-        raise UsageError(f"no nameable object fits a {settings.gripper_width * 100:.0f} cm gripper")
+        raise UsageError(f"no nameable object fits a {settings.gripper_width * 100:.0f} cm gripper"
+                         f"{' that picks it from the table' if settings.pick else ''}")
     sizes = footprints(subjects)
     relations = list(Relation)
     participants = []
