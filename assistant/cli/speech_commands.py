@@ -16,6 +16,7 @@ Exit codes: 0 all understood; 5 something was not understood (please repeat); 2 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -98,6 +99,10 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
                      "family in turn")
     asr.add_argument("--no-runner-up", action="store_true",
                      help="--hold-out: calibrate with the runner-up check off, as shipped (no runner-up decodes)")
+    asr.add_argument("--verify", nargs="+", choices=("speech", "objects"), default=(),
+                     help="--hold-out: also calibrate verification against a flat phone loop (off as shipped): "
+                     "'speech', the words' acoustic score against the phone loop's on the same frames; "
+                     "'objects', each object word's; the runner-up check is then off")
     _add_wake_argument(asr)
     add_output_options(asr, "print the summary as one JSON object")
     asr.set_defaults(handler=run_bench_asr)
@@ -269,6 +274,8 @@ def run_bench_asr(args: argparse.Namespace) -> int:
         raise UsageError(f"--scene-objects must be 1..{len(vocabulary.objects) - 1}")
     if args.no_runner_up and not args.hold_out:
         raise UsageError("--no-runner-up is a --hold-out calibration choice: add --hold-out FAMILY|each")
+    if args.verify and not args.hold_out:
+        raise UsageError("--verify is a --hold-out calibration choice: add --hold-out FAMILY|each")
     if args.hold_out:
         return _bench_hold_out(args, vocabulary, load_manifest(args.recordings or default_recordings_dir() / "voices"))
     recognizer = _recognizer(args, vocabulary)
@@ -288,7 +295,8 @@ def run_bench_asr(args: argparse.Namespace) -> int:
 
 def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
-    from assistant.speech.holdout import MEASURING, RUNNER_UP_MARGINS, decode_rows, hold_out
+    from assistant.speech.holdout import (
+        MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, decode_rows, hold_out)
 
     families = sorted({r.family for r in recordings if r.family})
     wanted = families if args.hold_out == ["each"] else args.hold_out
@@ -298,18 +306,23 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
         raise UsageError(f"--hold-out {' '.join(unknown or wanted) or 'each'}: {where} has the families "
                          f"{', '.join(families) or 'none'}; hold out one of them or 'each' "
                          "(regenerate with: python scripts/make_voice_corpus.py)")
-    margins = (0.0,) if args.no_runner_up else RUNNER_UP_MARGINS
+    runner_up = not (args.no_runner_up or args.verify)
+    margins = RUNNER_UP_MARGINS if runner_up else (0.0,)
+    speech_margins = SPEECH_MARGINS if "speech" in args.verify else (-math.inf,)
+    object_margins = OBJECT_MARGINS if "objects" in args.verify else (-math.inf,)
     recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,
                              max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
-                             min_runner_up_margin=0.0 if args.no_runner_up else MEASURING.min_runner_up_margin)
+                             min_runner_up_margin=MEASURING.min_runner_up_margin if runner_up else 0.0,
+                             **(VERIFYING if args.verify else {}))
     parser = Parser(vocabulary)
     evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects)
     outcomes = list(evaluation.outcomes)
     summary = {"engine": recognizer.name, "acoustic_model": None if recognizer.config.acoustic_model is None
                else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects,
                "wake": args.wake, "families": families,
-               "runner_up_margins": list(margins),
-               "results": [hold_out(outcomes, family, parser, margins) for family in wanted],
+               "runner_up_margins": list(margins), "verify": sorted(args.verify),
+               "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins)
+                           for family in wanted],
                "decodes": decode_rows(outcomes)}
     if args.json:
         print_json(summary)

@@ -1,7 +1,7 @@
 """Leave-one-family-out evaluation: calibrate on some synthesizer families, report one never used.
 
 Every check that refuses a decode (confidence against the phone loop, the inner pause, the
-runner-up reading) has a threshold, and a threshold chosen on the voices it is then scored on
+runner-up reading, the optional verification of the words against a flat phone loop) has a threshold, and a threshold chosen on the voices it is then scored on
 says how well it fits them, not how it does for a stranger. So the corpus (recordings/voices/,
 `scripts/make_voice_corpus.py`) is decoded once with every check measured and none applied; the
 thresholds are then chosen on all families but the held-out one (`calibrate`), and the held-out
@@ -23,6 +23,12 @@ from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
 CONFIDENCES = tuple(round(0.7 + 0.01 * i, 2) for i in range(30))
 INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
 RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
+SPEECH_MARGINS = (-math.inf, *(round(-2.0 + 0.1 * i, 1) for i in range(21)))
+"""Utterance verification against the flat phone loop, per frame (-inf: off)."""
+OBJECT_MARGINS = (-math.inf, *(round(-4.0 + 0.5 * i, 1) for i in range(9)))
+"""Object-word verification against the flat phone loop, per frame (-inf: off)."""
+VERIFYING = {"min_speech_margin": -1e9, "min_object_margin": -1e9}
+"""Recognizer settings that measure both verifications on whatever the other checks would accept."""
 MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=math.inf, min_runner_up_margin=1e-9)
 """Decode with every check measured and none refusing that any threshold of the grid would accept (the
 runner-up decodes are skipped below the lowest confidence of the grid; a margin of 0 would skip them all)."""
@@ -53,7 +59,8 @@ def decide(outcome: Outcome, thresholds: Thresholds, parser: Parser) -> Decision
     r = outcome.heard.recognition
     if r is None or not r.transcript:
         return Decision(False, False, False)
-    reason = rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds)
+    reason = rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds,
+                              r.speech_margin, r.object_checks)
     if reason is not None:
         ambiguous = (r.runner_up is not None and 0 < thresholds.min_runner_up_margin
                      and r.runner_up.margin < thresholds.min_runner_up_margin
@@ -91,19 +98,23 @@ def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> 
     }
 
 
-def calibrate(outcomes: list[Outcome], parser: Parser,
-              margins: tuple[float, ...] = RUNNER_UP_MARGINS) -> Thresholds:
+def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...] = RUNNER_UP_MARGINS,
+              speech_margins: tuple[float, ...] = (-math.inf,),
+              object_margins: tuple[float, ...] = (-math.inf,)) -> Thresholds:
     """The thresholds that accept the most calibration instructions rightly while refusing every
     calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
     stricter thresholds). With no such thresholds: the strictest of the grid. `margins`: the
-    runner-up margins tried ((0.0,): the check off, as shipped)."""
-    best_key, best = None, Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1])
-    for c, pause, margin in itertools.product(CONFIDENCES, INNER_PAUSES, margins):
-        t = Thresholds(c, pause, margin)
+    runner-up margins tried ((0.0,): the check off, as shipped); `speech_margins`, `object_margins`:
+    the phone-loop verification thresholds tried ((-inf,): off, as shipped)."""
+    best_key = None
+    best = Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
+    for c, pause, margin, speech, word in itertools.product(CONFIDENCES, INNER_PAUSES, margins,
+                                                            speech_margins, object_margins):
+        t = Thresholds(c, pause, margin, speech, word)
         f = figures(outcomes, t, parser)
         if f["accepted_wrong_rate"] > MAX_WRONG or f["negatives_refused_rate"] < MIN_NEGATIVES_REFUSED:
             continue
-        key = (f["accepted_right"], -f["accepted_wrong"], c, -pause, margin)
+        key = (f["accepted_right"], -f["accepted_wrong"], c, -pause, margin, speech, word)
         if best_key is None or key > best_key:
             best_key, best = key, t
     return best
@@ -137,6 +148,8 @@ def decode_rows(outcomes: list[Outcome]) -> list[dict[str, object]]:
                      "transcript": r.transcript if r else None, "confidence": r.confidence if r else None,
                      "inner_pause_seconds": r.inner_pause_seconds if r else None,
                      "runner_up": None if r is None or r.runner_up is None else vars(r.runner_up),
+                     "speech_margin": r.speech_margin if r else None,
+                     "object_checks": [vars(c) for c in r.object_checks] if r else [],
                      "refused_before_decoding": None if r else str(o.heard.error),
                      "seconds": round(o.heard.seconds, 4), "audio_seconds": round(o.audio_seconds, 3)})
     return rows
@@ -147,21 +160,28 @@ def calibration_families(outcomes: list[Outcome]) -> set[str]:
     return {o.recording.family for o in outcomes if o.recording.expected is not None and o.recording.family}
 
 
+def _finite(value: float) -> float | None:
+    """A threshold for JSON: an infinite one (the check off) is null."""
+    return None if math.isinf(value) else value
+
+
 def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
-             margins: tuple[float, ...] = RUNNER_UP_MARGINS) -> dict[str, object]:
+             margins: tuple[float, ...] = RUNNER_UP_MARGINS, speech_margins: tuple[float, ...] = (-math.inf,),
+             object_margins: tuple[float, ...] = (-math.inf,)) -> dict[str, object]:
     """Calibrate on every family but `family` (and but negatives-only ones); score `family` (held out)
     and, marked as in-family, the families calibrated on."""
     held = [o for o in outcomes if o.recording.family == family]
     rest = [o for o in outcomes if o.recording.family != family
             and o.recording.family in calibration_families(outcomes)]
-    thresholds = calibrate(rest, parser, margins)
+    thresholds = calibrate(rest, parser, margins, speech_margins, object_margins)
     return {
         "held_out": family,
         "calibrated_on": sorted({o.recording.family or "?" for o in rest}),
         "thresholds": {"min_confidence": thresholds.min_confidence,
-                       "max_inner_pause_seconds": None if math.isinf(thresholds.max_inner_pause_seconds)
-                       else thresholds.max_inner_pause_seconds,
-                       "min_runner_up_margin": thresholds.min_runner_up_margin},
+                       "max_inner_pause_seconds": _finite(thresholds.max_inner_pause_seconds),
+                       "min_runner_up_margin": thresholds.min_runner_up_margin,
+                       "min_speech_margin": _finite(thresholds.min_speech_margin),
+                       "min_object_margin": _finite(thresholds.min_object_margin)},
         "held_out_figures": {"files": len(held), "full_accuracy_decoded": decoded_accuracy(held),
                              **figures(held, thresholds, parser), **false_accepts(held, thresholds, parser),
                              **timing(held)},

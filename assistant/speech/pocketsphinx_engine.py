@@ -17,7 +17,12 @@ it was not tuned on (`assistant bench asr --hold-out FAMILY`, docs/speech.md):
 - *runner-up reading*: the utterance is decoded again with the heard subject (then the heard
   reference) left out; when that best other reading scores almost as well, the two readings differ
   in an object word and the recognizer reports the ambiguity instead of acting on either;
-- an optional *wake phrase* ("robot"): the grammar's optional first word becomes obligatory.
+- an optional *wake phrase* ("robot"): the grammar's optional first word becomes obligatory;
+- optional *utterance and word verification* against a flat phone loop (no phone LM: every phone may
+  follow every other), decoded only when every other check would accept: the grammar path's acoustic
+  score over the frames of its words against the phone loop's on the same frames (`speech_margin`),
+  and the same for each object word alone (`object_checks`). Measured on held-out families, neither
+  is on by default (docs/speech.md, "Verification against a flat phone loop").
 
 Neither N-best rescoring nor lattice word posteriors replace the phone loop: under a JSGF search
 `nbest()` offers no alternatives, and word posteriors separate negatives worse (the measurements,
@@ -30,20 +35,26 @@ import hashlib
 import math
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from assistant.language.context import SceneContext
 from assistant.language.errors import GrammarError, NotUnderstoodError
-from assistant.language.grammar import Vocabulary, compile_jsgf
+from assistant.language.grammar import PhraseKind, Vocabulary, compile_jsgf
 from assistant.language.parser import Parser
 from assistant.speech.audio import SAMPLE_RATE, Audio
-from assistant.speech.recognizer import Ambiguity, Recognition
+from assistant.speech.recognizer import Ambiguity, Recognition, WordCheck
 
 GRAMMAR_SEARCH = "instruction"
 PHONE_SEARCH = "phones"
+FLAT_PHONE_SEARCH = "flat_phones"
+GRAMMAR_SEGMENT_SCALE = 1024.0
+"""The grammar search's word segments report acoustic scores 2**10 times as large as the phone loop's
+segments (PocketSphinx's SENSCR_SHIFT: one of the two reports the unshifted score); divided by it,
+the two are per-frame comparable (checked on the voice corpus: words heard right score about -2 to +1
+per frame against the loop, off-topic speech fitted into the grammar mostly -2 to -6)."""
 CONTEXT_SEARCHES_KEPT = 64
 """Scene grammars kept compiled (a repeated instruction is heard in the same scene again; the
 runner-up decodes add one grammar per object left out)."""
@@ -59,11 +70,20 @@ class Thresholds:
     min_confidence: float = 0.92
     max_inner_pause_seconds: float = 0.5
     min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
+    min_speech_margin: float = -math.inf  # -inf: no utterance verification against the flat phone loop
+    min_object_margin: float = -math.inf  # -inf: no object-word verification against the flat phone loop
+
+    @property
+    def verifies(self) -> bool:
+        """Whether the flat phone-loop decode is needed (either verification threshold is set)."""
+        return self.min_speech_margin > -math.inf or self.min_object_margin > -math.inf
 
 
 def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None,
-                     transcript: str, thresholds: Thresholds) -> str | None:
-    """Why a grammar decode must not be acted on (None: accept)."""
+                     transcript: str, thresholds: Thresholds, speech_margin: float | None = None,
+                     object_checks: tuple[WordCheck, ...] = ()) -> str | None:
+    """Why a grammar decode must not be acted on (None: accept). The verification margins are only
+    looked at when their thresholds are set; unmeasured (None, empty) then refuses."""
     if confidence < thresholds.min_confidence:
         return f"low confidence {confidence:.2f} < {thresholds.min_confidence:.2f} (heard {transcript!r})"
     if inner_pause is not None and inner_pause > thresholds.max_inner_pause_seconds:
@@ -71,6 +91,17 @@ def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Am
                 "not an instruction, or not for me")
     if runner_up is not None and thresholds.min_runner_up_margin > 0 and runner_up.margin < thresholds.min_runner_up_margin:
         return runner_up.describe() + f" (heard {transcript!r})"
+    if thresholds.min_speech_margin > -math.inf and (speech_margin is None or speech_margin < thresholds.min_speech_margin):
+        shown = "not measured" if speech_margin is None else f"{speech_margin:.2f}"
+        return (f"the words fit the audio worse than free phones do ({shown} < {thresholds.min_speech_margin:.2f} "
+                f"per frame; heard {transcript!r})")
+    if thresholds.min_object_margin > -math.inf:
+        weakest = min(object_checks, key=lambda c: c.margin, default=None)
+        if weakest is None or weakest.margin < thresholds.min_object_margin:
+            shown = "no object word verified" if weakest is None else (
+                f"{weakest.words!r} fits its audio worse than free phones do ({weakest.margin:.2f} < "
+                f"{thresholds.min_object_margin:.2f} per frame)")
+            return f"{shown} (heard {transcript!r})"
     return None
 
 
@@ -90,6 +121,9 @@ class PocketSphinxConfig:
     # (docs/speech.md, "Voices nothing was tuned on").
     min_confidence: float = Thresholds.min_confidence
     max_inner_pause_seconds: float = Thresholds.max_inner_pause_seconds
+    min_speech_margin: float = Thresholds.min_speech_margin
+    min_object_margin: float = Thresholds.min_object_margin
+    """Verification against the flat phone loop (-inf: off, as shipped; held-out figures in docs/speech.md)."""
     min_runner_up_margin: float = Thresholds.min_runner_up_margin
     """0: no runner-up decodes. Held out, the check never helped: on each split, thresholds calibrated
     with it accepted as many or fewer of the held-out family's instructions rightly (festival-slt:
@@ -169,12 +203,54 @@ class PocketSphinxRecognizer:
             PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
         )
         self._phones.activate_search(PHONE_SEARCH)
+        self._common = common
+        self._flat: object | None = None  # the flat phone loop, built when a verification first needs it
         self._context_searches: OrderedDict[str, None] = OrderedDict()
 
     @property
     def thresholds(self) -> Thresholds:
         c = self.config
-        return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin)
+        return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin,
+                          c.min_speech_margin, c.min_object_margin)
+
+    def _flat_loop(self):
+        """A phone loop without a phone LM (uniform transitions): its segments' acoustic scores add up to
+        its path score, so any stretch of frames can be compared with the grammar path's words."""
+        if self._flat is None:
+            from pocketsphinx import Decoder
+
+            self._flat = Decoder(lw=self.config.phone_language_weight, **self._common)
+            self._flat.add_allphone_file(FLAT_PHONE_SEARCH, None)
+            self._flat.activate_search(FLAT_PHONE_SEARCH)
+        return self._flat
+
+    def _verify(self, pcm: bytes, transcript: str) -> tuple[float | None, tuple[WordCheck, ...]]:
+        """(speech margin, object-word checks) of the last grammar decode against the flat phone loop."""
+        words = [(s.word, s.start_frame, s.end_frame, s.ascore) for s in self._grammar.seg() or ()
+                 if not s.word.startswith(FILLER_PREFIXES)]
+        flat = self._flat_loop()
+        self._decode(flat, pcm)
+        phones = [(s.start_frame, s.end_frame, _log(s.ascore)) for s in flat.seg() or ()]
+
+        def margin(segments) -> tuple[float, int]:
+            grammar = sum(_log(a) for _, _, _, a in segments) / GRAMMAR_SEGMENT_SCALE
+            loop = sum(score * shared / (e - b + 1) for b, e, score in phones for _, sf, ef, _ in segments
+                       if (shared := _overlap(b, e, sf, ef)) > 0)
+            return grammar - loop, sum(ef - sf + 1 for _, sf, ef, _ in segments)
+
+        if not words or not phones:
+            return None, ()
+        total, frames = margin(words)
+        speech = round(total * 1000.0 / frames, 4) if math.isfinite(total) else -math.inf
+        tokens = self._parser.spot(transcript)
+        if sum(len(t.words.split()) for t in tokens) != len(words):
+            return speech, ()  # the transcript's words and the segments do not line up: no word checks
+        checks = []
+        for token in tokens:
+            if token.phrase is not None and token.phrase.kind is PhraseKind.OBJECT:
+                value, n = margin(words[token.start:token.start + len(token.words.split())])
+                checks.append(WordCheck(token.words, round(value * 1000.0 / n, 4) if math.isfinite(value) else -math.inf))
+        return speech, tuple(checks)
 
     def _jsgf(self, context: SceneContext | None) -> str:
         """The grammar for `context`; with a wake phrase, its optional first address slot made obligatory."""
@@ -265,7 +341,8 @@ class PocketSphinxRecognizer:
         frames = max(self._grammar.n_frames(), 1)
         rejection = None
         confidence = 0.0
-        inner_pause = runner_up = None
+        inner_pause = runner_up = speech_margin = None
+        object_checks: tuple[WordCheck, ...] = ()
         if not transcript:
             rejection = "no instruction recognised (silence or noise?)"
         else:
@@ -274,10 +351,16 @@ class PocketSphinxRecognizer:
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
             thresholds = self.thresholds
-            rejection = rejection_reason(confidence, inner_pause, None, transcript, thresholds)
+            unverified = replace(thresholds, min_speech_margin=-math.inf, min_object_margin=-math.inf)
+            rejection = rejection_reason(confidence, inner_pause, None, transcript, unverified)
+            if rejection is None and thresholds.verifies:  # the flat loop only for what would be accepted
+                speech_margin, object_checks = self._verify(pcm, transcript)
+                rejection = rejection_reason(confidence, inner_pause, None, transcript, thresholds,
+                                             speech_margin, object_checks)
             if rejection is None and thresholds.min_runner_up_margin > 0:
                 runner_up = self._runner_up(pcm, transcript, grammar_score, frames, context)
-                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds)
+                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds,
+                                             speech_margin, object_checks)
         return Recognition(
             transcript=transcript,
             confidence=round(confidence, 4),
@@ -289,4 +372,16 @@ class PocketSphinxRecognizer:
             and runner_up.margin < self.config.min_runner_up_margin else None,
             inner_pause_seconds=inner_pause,
             runner_up=runner_up,
+            speech_margin=speech_margin,
+            object_checks=object_checks,
         )
+
+
+def _log(value: float) -> float:
+    """Natural log of a segment score (a score that underflowed to 0 is -inf)."""
+    return math.log(value) if value > 0.0 else -math.inf
+
+
+def _overlap(begin: int, end: int, other_begin: int, other_end: int) -> int:
+    """Frames two inclusive frame ranges share."""
+    return max(0, min(end, other_end) - max(begin, other_begin) + 1)

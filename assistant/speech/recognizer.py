@@ -29,6 +29,20 @@ class Ambiguity:
 
 
 @dataclass(frozen=True)
+class WordCheck:
+    """One object word (or phrase: "rubber duck") of a decode, verified against the flat phone loop.
+
+    margin: the grammar path's acoustic log-likelihood on the word's frames minus the phone loop's on
+    the same frames, per 10 ms frame (natural log). Near 0 the word explains its audio about as well
+    as any phone sequence; far below 0 it explains it worse (a misheard word may score so, but on the
+    voice corpus many do not: docs/speech.md, "Verification against a flat phone loop").
+    """
+
+    words: str
+    margin: float
+
+
+@dataclass(frozen=True)
 class Recognition:
     """One decoded utterance.
 
@@ -50,6 +64,11 @@ class Recognition:
     inner_pause_seconds: float | None = None
     """Silence and filler the grammar decode placed between its first and last word: an instruction is
     said in one breath, a longer stretch is speech the grammar could not explain."""
+    speech_margin: float | None = None
+    """The grammar path's acoustic log-likelihood over the frames of its words minus the flat phone loop's
+    on the same frames, per 10 ms frame (natural log; None: not measured)."""
+    object_checks: tuple[WordCheck, ...] = ()
+    """Each object word of the transcript verified against the phone loop (empty: not measured)."""
 
     @property
     def accepted(self) -> bool:
