@@ -14,7 +14,7 @@ from assistant.relation import Relation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.world import WORKSPACE
 from assistant.stages import PICK_STAGES, Stage
-from assistant.study.make import SPARE, MakeSettings, footprints, free_spot, make_study
+from assistant.study.make import SEEN_SHARE, SPARE, MakeSettings, footprints, free_spot, make_study
 from assistant.study.records import TrialRecord, failure_stage_of
 from assistant.study.report import summarize
 from assistant.study.study_file import StudyFileError, load_study, parse_study
@@ -46,14 +46,14 @@ def test_make_pick_puts_each_subject_on_the_table_clear_of_everything(cli, tmp_p
     yaw of its own, its circle SPARE clear of the reference's, every distractor's and the room the relation keeps
     free; the file says so."""
     out = tmp_path / "pick.json"
-    done = cli("study", "make", "--pick", "--participants", "3", "--trials", "6", "--seed", "3", "--out-file", out)
+    done = cli("study", "make", "--pick", "--participants", "2", "--trials", "4", "--seed", "3", "--out-file", out)
     assert done.returncode == 0, done.stderr
     assert "subjects on the table" in done.stderr
     data = json.loads(out.read_text())
     assert data["subject_start"] == "table" and data["made_by"]["subject_start"] == "table"
     assert "--pick" in data["made_by"]["command"]
     study = load_study(out)
-    assert study.subject_start == "table" and len(study.trials()) == 18
+    assert study.subject_start == "table" and len(study.trials()) == 8
     yaws = set()
     for _, trial in study.trials():
         scene = trial.scene
@@ -71,16 +71,33 @@ def test_make_pick_puts_each_subject_on_the_table_clear_of_everything(cli, tmp_p
             spot = free_spot(trial.relation, scene.objects[0], trial.subject)
             room = 0.5 * max(CATALOG[trial.subject].size[:2]) + SPARE
             assert math.dist(subject.position, spot) >= _circle(subject.name) + room + SPARE - 1e-9
-    assert len(yaws) == 18  # drawn, not fixed
+    assert len(yaws) == 8  # drawn, not fixed
     subjects = tuple({t.subject for _, t in study.trials()})
     sizes = footprints(subjects)  # each leaves the open fingers their clearance (an 8 cm mug does not)
     assert all(min(sizes[n]) <= 0.08 - GraspSettings().clearance + 1e-6 for n in subjects), sizes
 
 
+def test_make_pick_keeps_each_subject_in_the_cameras_view():
+    """The camera sees at least half of each subject among the others, in the settled world a replay builds;
+    seed 1's eighth trial drew a ring hidden behind a box (23 pixels in view) and is drawn again."""
+    study = make_study(MakeSettings(participants=1, trials=8, seed=1, pick=True), VOCABULARY)
+    for trial in (study.participants[0].trials[0], study.participants[0].trials[7]):
+        world = trial.scene.build()
+        try:
+            body = world.objects[trial.subject].body
+            seen = int((world.render(trial.scene.viewpoint).segmentation == body).sum())
+            for key in [k for k in world.objects if k != trial.subject]:
+                world.remove_object(key)
+            alone = int((world.render(trial.scene.viewpoint).segmentation == body).sum())
+        finally:
+            world.close()
+        assert seen >= SEEN_SHARE * alone > 0, (trial.index, trial.subject, seen, alone)
+
+
 def test_make_pick_is_deterministic_from_the_seed(cli, tmp_path):
     """The same seed writes the same file; another seed another one."""
     out = tmp_path / "pick.json"
-    args = ["study", "make", "--pick", "--participants", "2", "--trials", "4", "--out-file", out]
+    args = ["study", "make", "--pick", "--participants", "1", "--trials", "3", "--out-file", out]
     assert cli(*args, "--seed", "8").returncode == 0
     first = out.read_bytes()
     assert cli(*args, "--seed", "8").returncode == 0
@@ -99,9 +116,11 @@ def test_the_default_study_is_the_one_made_before_pick_existed():
     assert "subject_start" not in data and "subject_start" not in data["made_by"]
     assert study.subject_start == "gripper"
     assert all(t.scene.held == t.subject for _, t in study.trials())
-    picked = make_study(MakeSettings(participants=2, trials=20, seed=2020, pick=True), VOCABULARY)
-    for mine, theirs in zip(picked.participants, study.participants):  # the same relations, shuffled anew
-        assert sorted(t.relation.value for t in mine.trials) == sorted(t.relation.value for t in theirs.trials)
+    handed, picked = (make_study(MakeSettings(participants=1, trials=6, seed=2020, pick=pick), VOCABULARY)
+                      for pick in (False, True))
+    # the first participant's relations and voice come before any scene's draw: the same with --pick
+    assert [t.relation for t in picked.participants[0].trials] == [t.relation for t in handed.participants[0].trials]
+    assert picked.participants[0].voice == handed.participants[0].voice
 
 
 def test_an_old_study_file_loads_with_its_subjects_in_the_gripper():

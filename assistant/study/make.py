@@ -20,8 +20,9 @@ own words. Here, for each trial:
   around it, `GraspSettings.clearance`: no mug or apple for the 8 cm hand) stands at a random spot
   and yaw in the workspace, clear of the reference, the free
   spot and the distractors by the same rule as the distractors (their circumscribed circles
-  `SPARE` apart), and the scene holds nothing; a replay then picks it first
-  (`assistant.pipeline.run.carry_out`). Its draw comes after the reference's and before the
+  `SPARE` apart), at least half in view of the camera among the others (`SEEN_SHARE`, rendered:
+  else it and the distractors are drawn again), and the scene holds nothing; a replay then picks
+  it first (`assistant.pipeline.run.carry_out`). Its draw comes after the reference's and before the
   distractors', so the default study (no pick) draws exactly what it drew before;
 * phrasing: a verb, optional fillers, an article, a synonym of each object and one of the
   relation's phrases, drawn from grammar/vocabulary.toml; each phrasing is parsed back and must
@@ -57,6 +58,11 @@ DIRECTIONS = {Relation.LEFT: (0.0, 1.0), Relation.RIGHT: (0.0, -1.0),
               Relation.IN_FRONT: (-1.0, 0.0), Relation.BEHIND: (1.0, 0.0)}
 SPARE = 0.02
 """Metres of room left around the subject: in a container, on a support, and at the free spot."""
+SEEN_SHARE = 0.5
+"""Least share of a subject on the table the camera must see among the others (of what it sees of it alone):
+the grasp is chosen from what the camera sees, and an object mostly hidden is "I cannot see the ring"."""
+SUBJECT_DRAWS = 20
+"""Draws of the subject's spot and the distractors before another reference is tried."""
 
 
 @dataclass(frozen=True)
@@ -143,12 +149,15 @@ def free_spot(relation: Relation, reference: PlacedObject, subject: str) -> tupl
 
 
 def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
-           settings: MakeSettings) -> SceneSpec | None:
+           settings: MakeSettings, view: SubjectView | None = None) -> SceneSpec | None:
     """The reference at a random spot with room for the relation, with `settings.pick` the subject at a free
     spot, plus distractors that leave that room free.
 
+    With `view` (pick), the subject and the distractors are drawn again while the camera sees less than
+    `SEEN_SHARE` of the subject, up to `SUBJECT_DRAWS` times.
+
     None when 200 random spots give no room (a large reference and a relation towards a near edge), or, with
-    `pick`, no spot is left for the subject: the caller then picks another reference.
+    `pick`, no spot is left for the subject or it stays hidden: the caller then picks another reference.
     """
     r_sub = 0.5 * max(CATALOG[subject].size[:2])
     for _ in range(200):
@@ -163,30 +172,65 @@ def _scene(rng: random.Random, relation: Relation, subject: str, reference: str,
     else:
         return None
     r_ref = math.hypot(hx, hy)
-    objects = [PlacedObject(reference, (x, y), yaw, color=rng.choice(CATALOG[reference].colors))]
-    taken = [((x, y), r_ref), (spot, r_sub + SPARE)]
-    if settings.pick:
-        standing = _subject_on_table(rng, subject, taken)
-        if standing is None:
-            return None
-        objects.append(standing)
-        taken.append((standing.position, _radius(subject)))
-    pool = [n for n in GRAMMAR_OBJECTS if n not in (subject, reference)]
-    wanted = rng.randint(*settings.distractors)
-    fixed = len(objects)  # the reference (and the subject standing on the table)
-    for name in rng.sample(pool, len(pool)):
-        if len(objects) - fixed >= wanted:
-            break
-        r = _radius(name)
-        for _ in range(60):
-            p = (rng.uniform(*WORKSPACE[0]), rng.uniform(*WORKSPACE[1]))
-            if _inside_workspace(*p, r * 0.5, r * 0.5) and all(math.dist(p, q) >= r + rq + SPARE for q, rq in taken):
-                objects.append(PlacedObject(name, p, rng.uniform(-math.pi, math.pi), color=rng.choice(CATALOG[name].colors)))
-                taken.append((p, r))
-                break
+    placed_reference = PlacedObject(reference, (x, y), yaw, color=rng.choice(CATALOG[reference].colors))
     viewpoint = named_viewpoints(TABLE_HEIGHT)["oblique"]
+    for _ in range(SUBJECT_DRAWS if settings.pick else 1):
+        objects = [placed_reference]
+        taken = [((x, y), r_ref), (spot, r_sub + SPARE)]
+        if settings.pick:
+            standing = _subject_on_table(rng, subject, taken)
+            if standing is None:
+                return None
+            objects.append(standing)
+            taken.append((standing.position, _radius(subject)))
+        pool = [n for n in GRAMMAR_OBJECTS if n not in (subject, reference)]
+        wanted = rng.randint(*settings.distractors)
+        fixed = len(objects)  # the reference (and the subject standing on the table)
+        for name in rng.sample(pool, len(pool)):
+            if len(objects) - fixed >= wanted:
+                break
+            r = _radius(name)
+            for _ in range(60):
+                p = (rng.uniform(*WORKSPACE[0]), rng.uniform(*WORKSPACE[1]))
+                if _inside_workspace(*p, r * 0.5, r * 0.5) and all(math.dist(p, q) >= r + rq + SPARE for q, rq in taken):
+                    objects.append(PlacedObject(name, p, rng.uniform(-math.pi, math.pi),
+                                                color=rng.choice(CATALOG[name].colors)))
+                    taken.append((p, r))
+                    break
+        if view is None or view.seen_share(objects, subject, viewpoint) >= SEEN_SHARE:
+            break
+    else:  # the subject hidden behind the others every time
+        return None
     return SceneSpec(objects=tuple(objects), viewpoint=viewpoint, tablecloth=rng.choice(("white", "oak")),
                      held=None if settings.pick else subject)
+
+
+class SubjectView:
+    """One simulated world in which study scenes are set up unsettled and rendered from their viewpoint, to tell
+    how much of a subject standing among them the camera sees (`study make --pick`). Close it when done."""
+
+    def __init__(self) -> None:
+        self.world = World()
+
+    def seen_share(self, objects: list[PlacedObject], subject: str, viewpoint) -> float:
+        """The share of the subject's pixels alone in view that stay in view among `objects` (it is one of them)."""
+        world = self.world
+        try:
+            for obj in objects:
+                world.add_object(obj.name, obj.position, obj.yaw, object_id=obj.key)
+            body = world.objects[subject].body
+            seen = int((world.render(viewpoint).segmentation == body).sum())
+            for obj in objects:
+                if obj.key != subject:
+                    world.remove_object(obj.key)
+            alone = int((world.render(viewpoint).segmentation == body).sum())
+        finally:
+            for key in list(world.objects):
+                world.remove_object(key)
+        return seen / alone if alone else 0.0
+
+    def close(self) -> None:
+        self.world.close()
 
 
 def _subject_on_table(rng: random.Random, subject: str, taken: list[tuple[tuple[float, float], float]],
@@ -236,6 +280,22 @@ def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = ""
         raise UsageError(f"no nameable object fits a {settings.gripper_width * 100:.0f} cm gripper"
                          f"{' that picks it from the table' if settings.pick else ''}")
     sizes = footprints(subjects)
+    view = SubjectView() if settings.pick else None
+    try:
+        participants = _participants(rng, settings, vocabulary, parser, subjects, sizes, view)
+    finally:
+        if view is not None:
+            view.close()
+    made_by = {"command": command, "seed": settings.seed, "participants": settings.participants,
+               "trials": settings.trials, "gripper_width": settings.gripper_width}
+    if settings.pick:  # absent otherwise: the default study's file stays what it was
+        made_by["subject_start"] = "table"
+    return Study(tuple(participants), made_by, subject_start="table" if settings.pick else "gripper")
+
+
+def _participants(rng: random.Random, settings: MakeSettings, vocabulary: Vocabulary, parser: Parser,
+                  subjects: tuple[str, ...], sizes: dict[str, tuple[float, float]],
+                  view: SubjectView | None) -> list[Participant]:
     relations = list(Relation)
     participants = []
     for p in range(settings.participants):
@@ -251,7 +311,7 @@ def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = ""
                     break
             while True:
                 reference = rng.choice(references)
-                scene = _scene(rng, relation, subject, reference, settings)
+                scene = _scene(rng, relation, subject, reference, settings, view)
                 if scene is not None:
                     break
                 references.remove(reference)
@@ -266,8 +326,4 @@ def make_study(settings: MakeSettings, vocabulary: Vocabulary, command: str = ""
                 raise UsageError(f"the grammar cannot phrase {subject} {relation.value} {reference}")
             trials.append(StudyTrial(index, rng.randrange(2**31), relation, subject, reference, text, scene))
         participants.append(Participant(f"P{p + 1:02d}", tuple(trials), voice))
-    made_by = {"command": command, "seed": settings.seed, "participants": settings.participants,
-               "trials": settings.trials, "gripper_width": settings.gripper_width}
-    if settings.pick:  # absent otherwise: the default study's file stays what it was
-        made_by["subject_start"] = "table"
-    return Study(tuple(participants), made_by, subject_start="table" if settings.pick else "gripper")
+    return participants
