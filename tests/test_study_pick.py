@@ -234,3 +234,17 @@ def test_a_pick_study_replay_picks_then_places_every_trial(cli, tmp_path):
     pick = json.loads(report.stdout.splitlines()[-1])["pick"]
     assert pick["picked"] == pick["tried"] == 3
     assert summary["pick"] == pick
+
+
+def test_a_spoken_pick_trial_listens_for_the_graspable_objects_on_the_table():
+    """With subjects on the table, the recognizer listens for those the gripper can take there as the subject (a
+    handed-over study: the held one), and for every object there as the reference."""
+    from assistant.study.replay import listening_for
+
+    trial = make_study(MakeSettings(1, 1, 5, pick=True), VOCABULARY).participants[0].trials[0]
+    names = {o.name for o in trial.scene.objects}
+    context = listening_for(trial.scene, "table")
+    assert trial.subject in context.subjects and context.subjects == {n for n in names if CATALOG[n].graspable}
+    assert context.references == names
+    handed = make_study(MakeSettings(1, 1, 5), VOCABULARY).participants[0].trials[0]
+    assert listening_for(handed.scene).subjects == {handed.subject}

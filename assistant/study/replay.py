@@ -21,7 +21,8 @@ festival-slt`: in a synthesizer family the speech settings were never tuned on, 
 participant's speed and pitch as a variant), recognized
 by PocketSphinx and parsed (`assistant.speech.understanding.understand`), listening for the
 objects of the trial's scene only (`assistant.pipeline.run.listening_context`: the held subject
-and the objects on the table), as `assistant run --wav/--mic` does. When the assistant does
+and the objects on the table), as `assistant run --wav/--mic` does; where the subjects start on
+the table, the subject is one of the graspable objects there (`listening_for`). When the assistant does
 not understand (silence, rejection, not an instruction), the participant repeats, as in the
 paper: up to `repeats` more times, each at a slightly different speed (-15, +15 words per
 minute). A well-formed but different instruction (misheard object or relation) is what a real
@@ -53,6 +54,7 @@ from tqdm import tqdm
 from assistant import __version__
 from assistant.errors import SimulationError, UsageError
 from assistant.executors import Executor, LocalExecutor
+from assistant.language.context import SceneContext
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import Vocabulary
 from assistant.language.instruction import Instruction
@@ -67,6 +69,8 @@ from assistant.pipeline.run import (
 )
 from assistant.perception.scene_model import CannotSeeError
 from assistant.placement.sampler import NoPlacementError
+from assistant.scene.catalog import CATALOG
+from assistant.scene.scene_file import SceneSpec
 from assistant.scene.sensing import SensorSettings
 from assistant.speech.audio import read_wav
 from assistant.speech.errors import NoSpeechError, RejectedSpeechError
@@ -253,7 +257,7 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
     else:
         assert recognizer is not None
         instruction, tries, error = _hear(participant, trial, settings.repeats, parser, recognizer, out,
-                                          settings.voice)
+                                          settings.voice, subject_start)
         transcript = tries[-1].transcript
         if instruction is None:
             stage = "speech" if isinstance(error, (NoSpeechError, RejectedSpeechError)) else "parsing"
@@ -292,8 +296,19 @@ def run_trial(participant: Participant, trial: StudyTrial, settings: ReplaySetti
     )
 
 
+def listening_for(scene: SceneSpec, subject_start: str = "gripper") -> SceneContext:
+    """What a trial's instruction may name: `listening_context` of its scene; in a study whose subjects start on the
+    table, the subject among the graspable objects there (as a handed-over study's is the held one), not any
+    graspable object the robot could be handed."""
+    context = listening_context(scene)
+    if subject_start == "table":
+        context = replace(context, subjects=frozenset(o.name for o in scene.objects if CATALOG[o.name].graspable))
+    return context
+
+
 def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Parser, recognizer: Recognizer,
-          out: Path, family: str = "espeak") -> tuple[Instruction | None, tuple[SpeechTry, ...], NotUnderstoodError | None]:
+          out: Path, family: str = "espeak",
+          subject_start: str = "gripper") -> tuple[Instruction | None, tuple[SpeechTry, ...], NotUnderstoodError | None]:
     voice = participant.voice or DEFAULT_VOICE
     tries = []
     error: NotUnderstoodError | None = None
@@ -301,7 +316,7 @@ def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Par
         speed = voice.speed + REPEAT_SPEED_STEPS[attempt]
         relative = Path("audio") / f"{participant.id}_{trial.index:02d}_try{attempt}.wav"
         synthesize(trial.text, voice, speed, out / relative, family)
-        heard = understand(read_wav(out / relative), recognizer, parser, listening_context(trial.scene))
+        heard = understand(read_wav(out / relative), recognizer, parser, listening_for(trial.scene, subject_start))
         transcript = heard.recognition.transcript if heard.recognition else None
         tries.append(SpeechTry(str(relative), speed, transcript, heard.ok, "" if heard.ok else str(heard.error),
                                round(heard.seconds, 3)))
