@@ -50,3 +50,30 @@ def test_eval_chains_prints_its_progress_apart_from_the_json(cli):
     assert "step 1:" in result.stderr  # a chain's progress
     text = cli("eval", "chains", "--chains", "1", "--length", "1", "--heatmaps", "oracle")
     assert text.returncode == 0 and "1 chains of 1: success after 1:" in text.stdout
+
+
+def test_a_chain_draws_no_instruction_the_table_leaves_no_room_for():
+    """A tray right up against the teddy bear's left: "left of the teddy bear" has no clear free spot in truth and is
+    not drawn, its right is (the benchmark's draw; the assistant still decides from its camera)."""
+    from assistant.language.instruction import Instruction
+    from assistant.motion.reach import load_reach_map
+    from assistant.pipeline.run import Workspace
+    from assistant.relation import Relation
+    from assistant.scene.scene_file import parse_scene
+    from assistant.session.chains import room_in_truth
+
+    teddy, ball = ({"name": "teddy bear", "position": [0.62, -0.05], "yaw": 0.0},
+                   {"name": "ball", "position": [0.40, -0.25], "yaw": 0.0})
+    tray = {"name": "tray", "position": [0.62, 0.16], "yaw": 0.0}
+
+    def room(*objects) -> dict:
+        spec = parse_scene({"objects": list(objects)})
+        with Workspace(spec, "test", "panda") as workspace:
+            truth = workspace.world.render(spec.viewpoint)
+            has_room = room_in_truth(workspace, truth, load_reach_map(workspace.robot.kinematics))
+            return {relation: has_room(Instruction("ball", "teddy bear", relation, "")) for relation in Relation}
+
+    crowded, free = room(teddy, tray, ball), room(teddy, ball)
+    assert not crowded[Relation.LEFT] and crowded[Relation.RIGHT]
+    assert free[Relation.LEFT]  # the tray was what took the room
+    assert not crowded[Relation.ON_TOP] and not crowded[Relation.INSIDE]  # not a support, not a container

@@ -11,7 +11,9 @@ camera's view: a domino lying in a basket) is no chain task, is skipped and list
 Its instructions are drawn, one at a time, from what the assistant's camera sees on the table
 then (the session's last look; the simulator's truth only rates): a subject the gripper can take (its class is one a hand
 lifts, its narrow side fits the open fingers), a reference among the others, a relation that
-reference affords (on top: it is a support; inside: a container; the four sides: any). An
+reference affords (on top: it is a support; inside: a container; the four sides: any) and for
+which the table, as the simulator knows it, leaves room (`room_in_truth`: the benchmark draws
+tasks that can be done, as the study draws scenes with room for their relation). An
 object something was put on or into, or is seen on or in (`holding`), is not picked again (it
 carries a load) nor offered for on top or inside again, nor is one taken
 as a reference while it stands on or in another; nor is one seen lying in a container with its
@@ -31,26 +33,37 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from assistant.errors import AssistantError
 from assistant.executors import Executor, LocalExecutor
 from assistant.language.grammar import load_vocabulary
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.motion.grasp import GraspSettings
 from assistant.motion.profiles import get_profile
+from assistant.motion.reach import ReachMap, load_reach_map
 from assistant.perception.scene_model import PerceivedScene
 from assistant.pipeline.run import Workspace, make_provider
+from assistant.pipeline.scene_knowledge import scene_model
+from assistant.placement.heatmaps import OracleHeatmaps
+from assistant.placement.sampler import held_radius, placement_mask
 from assistant.relation import Relation
+from assistant.scene.camera import Observation
 from assistant.scene.catalog import CATALOG
 from assistant.scene.scene_file import SceneSpec
 from assistant.session.session import Session, SessionSettings
 from assistant.session.sources import Utterance
 
 CONDITIONS = ("text", "speech")
+CLEAR_ROOM = 0.5
+"""How clearly (the oracle maps' 0..1) the relation must hold somewhere free for an instruction to be drawn: half
+way between barely (a spot 20 cm off to the left and front of a teddy bear whose left a tray takes up) and at its
+clearest."""
 PICK_STAGES = ("grasp_ik", "plan_pregrasp", "pregrasp", "grasp_descend", "close", "grasp_check", "lift", "lift_check")
 
 
@@ -61,26 +74,62 @@ def pickable(name: str, max_width: float, settings: GraspSettings = GraspSetting
 
 
 def next_instruction(rng: np.random.Generator, names: list[str], loaded: set[str], resting_on: dict[str, str],
-                     max_width: float) -> Instruction | None:
-    """One instruction for the table `names` (see the module docstring); None when none can be drawn."""
+                     max_width: float, has_room: Callable[[Instruction], bool] | None = None) -> Instruction | None:
+    """One instruction for the table `names` (see the module docstring); None when none can be drawn.
+
+    `has_room`: whether the table, as it truly is, leaves a place for the instruction (`room_in_truth`); drawn
+    instructions without one are passed over, the next relation, reference and subject tried in the drawn order.
+    """
     subjects = [n for n in names if pickable(n, max_width) and n not in loaded]
     rng.shuffle(subjects)
     for subject in subjects:
         references = [n for n in names if n != subject and n not in resting_on and resting_on.get(subject) != n]
-        if not references:
-            continue
-        reference = references[int(rng.integers(len(references)))]
-        otype = CATALOG[reference]
-        relations = [Relation.LEFT, Relation.RIGHT, Relation.IN_FRONT, Relation.BEHIND]
-        if otype.support and reference not in loaded:
-            relations.append(Relation.ON_TOP)
-        if (otype.container and reference not in loaded
-                and min(otype.interior_size[:2]) >= max(CATALOG[subject].size[:2]) + 0.01):
-            relations.append(Relation.INSIDE)
-        relation = relations[int(rng.integers(len(relations)))]
-        text = f"put the {subject} {relation.phrase} the {reference}"
-        return Instruction(subject, reference, relation, text)
+        rng.shuffle(references)
+        for reference in references:
+            otype = CATALOG[reference]
+            relations = [Relation.LEFT, Relation.RIGHT, Relation.IN_FRONT, Relation.BEHIND]
+            if otype.support and reference not in loaded:
+                relations.append(Relation.ON_TOP)
+            if (otype.container and reference not in loaded
+                    and min(otype.interior_size[:2]) >= max(CATALOG[subject].size[:2]) + 0.01):
+                relations.append(Relation.INSIDE)
+            rng.shuffle(relations)
+            for relation in relations:
+                text = f"put the {subject} {relation.phrase} the {reference}"
+                instruction = Instruction(subject, reference, relation, text)
+                if has_room is None or has_room(instruction):
+                    return instruction
     return None
+
+
+def room_in_truth(workspace: Workspace, truth: Observation, reach: ReachMap) -> Callable[[Instruction], bool]:
+    """Does the table, as the simulator knows it, leave a place for an instruction? Some pixel of the truth's frame
+    where the relation oracle says it would clearly hold for a small object set down there (the oracle maps, at
+    least `CLEAR_ROOM`) is free for the subject (the sampler's mask on the exact scene: surface, clearance from
+    every other object, reach).
+
+    The benchmark's, not the assistant's: an instruction a person would not give (the left of the teddy bear
+    taken up by a tray) is not drawn, as the study draws scenes with room for their relation; the assistant
+    decides from its camera as always.
+    """
+    world = workspace.world
+    scene = scene_model(world, truth, "oracle", own_segments=(workspace.robot.body,))
+    oracle = OracleHeatmaps(world)
+    maps: dict[str, object] = {}
+
+    def has_room(instruction: Instruction) -> bool:
+        if instruction.reference not in maps:
+            maps[instruction.reference] = oracle.predict(truth, instruction.reference, None)  # type: ignore[arg-type]
+        holds = maps[instruction.reference].of(instruction.relation) >= CLEAR_ROOM  # type: ignore[attr-defined]
+        try:
+            mask, _ = placement_mask(scene, instruction.reference, instruction.relation,
+                                     held_radius(world.objects[instruction.subject].extents), reachable=reach,
+                                     held=instruction.subject)
+        except AssistantError:  # the reference is not in the frame at all
+            return False
+        return bool((holds & mask.allowed).any())
+
+    return has_room
 
 
 def _middle(obj) -> tuple[float, float]:
@@ -306,6 +355,7 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
         session = Session(workspace, SessionSettings(robot=job.robot, heatmaps=job.heatmaps, seed=seed * 100),
                           provider, parser, recognizer)
         rng = np.random.default_rng([seed, 5])
+        reach = load_reach_map(workspace.robot.kinematics)
         loaded: set[str] = set()
         resting_on: dict[str, str] = {}
         for _ in range(job.length):
@@ -313,7 +363,9 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
             on_table = [name for name in workspace.on_table() if name in seen]  # what the camera sees there
             scene = session.view.scene if session.view is not None else None
             seen_loaded = (holding(scene) | below_a_rim(scene)) if scene is not None else set()
-            instruction = next_instruction(rng, on_table, loaded | seen_loaded, resting_on, profile.gripper_max_width)
+            has_room = room_in_truth(workspace, session.view.truth, reach) if session.view is not None else None
+            instruction = next_instruction(rng, on_table, loaded | seen_loaded, resting_on, profile.gripper_max_width,
+                                           has_room)
             if instruction is None:
                 if not result.steps:
                     result.skipped = True
