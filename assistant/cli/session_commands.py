@@ -176,6 +176,8 @@ def _session(args: argparse.Namespace) -> int:
         provider, notes = make_provider(args.heatmaps, workspace.world, args.spatial_weights)
         for note in notes:
             print(f"assistant: note: {note}", file=sys.stderr)
+        if listener is not None:  # someone watches and may say "stop": the arm moves at its own speed
+            workspace.world.realtime = True
         session = Session(workspace, settings, provider, parser, recognizer, reply,
                           halt=listener.halt_requested if listener is not None else None)
         if args.out is not None:

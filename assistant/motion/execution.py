@@ -6,18 +6,31 @@ parameter s is the largest joint displacement travelled so far, so no joint exce
 `execute` streams the sampled positions and velocities to the arm's position controllers,
 stepping the World, and reports `execution_failed` when the arm falls too far behind (blocked)
 or does not arrive.
+
+A `halt` check (a `HaltCheck`: `threading.Event.is_set`, or any callable) is polled with the
+tracking check, every `check_every` physics steps (60 times a simulated second), so a halt asked
+for between two waypoints is seen before the next one: the arm is then commanded to the
+configuration it is at, with zero velocity, brakes against its force limits and holds there;
+the result is `halted` with that configuration (`halted_at`) and the last waypoint it passed.
+Without a check nothing is polled.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from assistant.motion.planning import MotionStatus
 from assistant.motion.robot import Robot
+
+HaltCheck = Callable[[], bool]
+"""Polled while the arm moves; True asks it to stop where it is (e.g. `threading.Event().is_set`)."""
+STILL_SPEED = 0.01
+"""Joint speed below which a halted arm counts as holding, rad/s."""
 
 
 @dataclass(frozen=True)
@@ -98,21 +111,35 @@ class ExecutionResult:
     final_error: float
     """Joint error at the end, radians."""
     message: str = ""
+    halted_at: tuple[float, ...] | None = None
+    """Joint positions the arm holds after a halt; None when it was not halted."""
+    waypoint: int = 0
+    """Index of the last trajectory waypoint the arm had passed when it was halted."""
+    stopping_seconds: float = 0.0
+    """Simulated time from the halt being seen to the arm holding still."""
 
     @property
     def ok(self) -> bool:
         return self.status is MotionStatus.OK
 
+    @property
+    def halted(self) -> bool:
+        return self.status is MotionStatus.HALTED
+
 
 def execute(robot: Robot, trajectory: Trajectory, *, tolerance: float = 0.02, blocked_error: float = 0.25,
-            settle_seconds: float = 1.0, check_every: int = 4) -> ExecutionResult:
-    """Follow `trajectory` with position control, stepping the robot's World."""
+            settle_seconds: float = 1.0, check_every: int = 4, halt: HaltCheck | None = None,
+            stop_seconds: float = 1.0) -> ExecutionResult:
+    """Follow `trajectory` with position control, stepping the robot's World; `halt`: see the module docstring
+    (polled before the first step too: a halt asked for before the motion leaves the arm where it is)."""
     started = time.perf_counter()
     world = robot.world
     dt = world.timestep
     steps = int(math.ceil(trajectory.duration / dt))
     worst = 0.0
     for k in range(steps + 1):
+        if halt is not None and k % check_every == 0 and halt():
+            return _hold(robot, trajectory, k * dt, started, worst, stop_seconds, check_every)
         q, qd = trajectory.sample(k * dt)
         robot.command(q, qd)
         world.step()
@@ -136,3 +163,30 @@ def execute(robot: Robot, trajectory: Trajectory, *, tolerance: float = 0.02, bl
         return ExecutionResult(MotionStatus.EXECUTION_FAILED, sim_seconds, time.perf_counter() - started, worst, error,
                                f"the arm stopped {error:.3f} rad from the goal")
     return ExecutionResult(MotionStatus.OK, sim_seconds, time.perf_counter() - started, worst, error)
+
+
+def _hold(robot: Robot, trajectory: Trajectory, t: float, started: float, worst: float, stop_seconds: float,
+          check_every: int) -> ExecutionResult:
+    """Brake: command the arm to where it is, zero velocity, and step until it holds still (or `stop_seconds`)."""
+    world, dt = robot.world, robot.world.timestep
+    here = robot.configuration()
+    robot.command(here, np.zeros(len(here)))
+    s, _ = trajectory.progress(t)
+    waypoint = int(np.clip(np.searchsorted(trajectory.arc, s + 1e-9, side="right") - 1, 0,
+                           len(trajectory.arc) - 1))
+    previous, k = here, 0
+    while k < int(math.ceil(stop_seconds / dt)):
+        world.step(check_every)
+        k += check_every
+        now = robot.configuration()
+        speed = float(np.max(np.abs(now - previous))) / (check_every * dt)
+        previous = now
+        if speed < STILL_SPEED:
+            break
+    held = robot.configuration()
+    hand = robot.world_T_tcp()[:3, 3]
+    where = f"the hand at ({hand[0]:.3f}, {hand[1]:.3f}, {hand[2]:.3f}) m"
+    return ExecutionResult(MotionStatus.HALTED, t + k * dt, time.perf_counter() - started, worst,
+                           float(np.max(np.abs(held - trajectory.waypoints[-1]))),
+                           f"halted after waypoint {waypoint} of {len(trajectory.waypoints) - 1}, {where}",
+                           tuple(float(v) for v in held), waypoint, k * dt)

@@ -21,7 +21,9 @@ the first that fails:
 8. `lift_check`     the object followed the hand: the fingers still touch it and stay open.
 
 A failed check opens the hand again and leaves the object where it is (`grasp_missed`,
-`grasp_slipped`). Collision checks run in the `PlanningScene` when one is given (perceived
+`grasp_slipped`). A `halt` check (`assistant.motion.execution.HaltCheck`) is polled while the arm
+moves: once it is set, the moving stage ends `halted` with the arm holding where it was, and no
+further stage runs (an object gripped before stays in the hand; the hand does not open). Collision checks run in the `PlanningScene` when one is given (perceived
 knowledge), else against the physics world's bodies; the arm moves in the physics world.
 """
 
@@ -34,7 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from assistant.motion.execution import execute, time_parameterize
+from assistant.motion.execution import HaltCheck, execute, time_parameterize
 from assistant.motion.grasp import GraspSettings, GraspTarget
 from assistant.motion.ik import IKSettings, same_branch, solve_ik, top_down_pose
 from assistant.motion.place import collision_robot
@@ -100,6 +102,11 @@ class PickOutcome:
         return self.status == OK and any(s.stage is Stage.LIFT_CHECK for s in self.stages)
 
     @property
+    def halted(self) -> bool:
+        """A halt stopped the arm during one of the stages (it holds where it was)."""
+        return self.status == MotionStatus.HALTED.value
+
+    @property
     def moved(self) -> bool:
         """The arm moved (it may need to go home again)."""
         return any(s.stage is Stage.PREGRASP for s in self.stages)
@@ -120,7 +127,7 @@ def _felt(robot: Robot, target: GraspTarget, settings: PickSettings) -> tuple[bo
 
 
 def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSettings(),
-         planning: PlanningScene | None = None) -> PickOutcome:
+         planning: PlanningScene | None = None, halt: HaltCheck | None = None) -> PickOutcome:
     """Pick `target` (see the module docstring); the robot holds it when the outcome succeeds."""
     log = StageLog()
     kin = robot.kinematics
@@ -133,7 +140,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return PickOutcome(target.name, log.outcomes, yaw)
 
     def run(path: np.ndarray) -> object:
-        return execute(robot, time_parameterize(path, settings.speed))
+        return execute(robot, time_parameterize(path, settings.speed), halt=halt)
 
     with log.timed(Stage.GRASP_IK) as stage:
         with checker.saved_state():
@@ -159,7 +166,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
 
     robot.set_gripper(robot.gripper_for_width(target.opening), teleport=False)
     with log.timed(Stage.PREGRASP) as stage:
-        result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed))
+        result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed), halt=halt)
         stage.report(result.status, result.message)
     if not result.ok:
         return done(yaw)
@@ -191,6 +198,8 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         result = run(np.stack([robot.configuration(), lifted.q if lifted.success else pregrasp_q]))
         stage.report(result.status, result.message)
     if not result.ok:
+        if result.halted:  # held, on its way up: it stays in the hand, ready to be carried
+            robot.ignore_held_contacts()
         return done(yaw)
 
     with log.timed(Stage.LIFT_CHECK) as stage:

@@ -27,6 +27,11 @@ given (perceived knowledge: obstacles built from the camera's frame, the robot a
 object exact; `collision_robot`), else against the physics world's exact bodies (oracle
 knowledge). The arm always moves in the physics world, which stays the truth.
 
+A `halt` check (`assistant.motion.execution.HaltCheck`) is polled while the arm moves: once it is
+set, the moving stage ends `halted`, the arm holding where it was, and the stages after it do not
+run: halted on the way there, the object stays in the hand (it is never let go mid-air); halted
+on the retreat or the way home, it has been placed and the settle stage still measures it.
+
 `target_xyz` is where the bottom centre of the object should come to rest: (x, y) on the support
 surface and z the height of that surface (table top, a box's top, a container's floor).
 `yaw_hint` is the yaw the object should end with (radians, world z), or None for any.
@@ -40,7 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from assistant.errors import SimulationError
-from assistant.motion.execution import execute, time_parameterize
+from assistant.motion.execution import HaltCheck, execute, time_parameterize
 from assistant.motion.ik import IKSettings, same_branch, solve_ik, solve_top_down, top_down_pose, top_down_yaws
 from assistant.motion.planning import (
     DEFAULT_PLANNER,
@@ -341,7 +346,8 @@ def collision_robot(robot: Robot, planning: PlanningScene | None) -> Robot:
 
 
 def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: float | None = None,
-          settings: PlaceSettings = PlaceSettings(), planning: PlanningScene | None = None) -> PlaceOutcome:
+          settings: PlaceSettings = PlaceSettings(), planning: PlanningScene | None = None,
+          halt: HaltCheck | None = None) -> PlaceOutcome:
     """Place the held `object_name` with its bottom centre on `target_xyz`; the stages are the module docstring's.
 
     Collisions are checked in `planning` (the perceived planning scene) when given, else against
@@ -376,26 +382,29 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
             stage.report(back.status, "" if back.ok else f"no way home past the placed {object_name}: {back.message}")
         if not back.ok:
             return stopped(poses.yaw)
-    _move(log, Stage.APPROACH, robot, plan.path, robot.profile.max_joint_speed)
+    _move(log, Stage.APPROACH, robot, plan.path, robot.profile.max_joint_speed, halt)
     if not log.failed:
-        _move(log, Stage.DESCEND, robot, np.stack([robot.configuration(), poses.place]), settings.descend_speed)
+        _move(log, Stage.DESCEND, robot, np.stack([robot.configuration(), poses.place]), settings.descend_speed, halt)
     if log.failed:
         return stopped(poses.yaw)
 
     with log.timed(Stage.RELEASE):
         released_body = _release(world, robot, planning)
     try:  # the placed object may touch the open fingers: it is no obstacle for the retreat
-        _move(log, Stage.RETREAT, robot, np.stack([robot.configuration(), poses.approach]), settings.descend_speed)
+        _move(log, Stage.RETREAT, robot, np.stack([robot.configuration(), poses.approach]), settings.descend_speed,
+              halt)
     finally:
         _gripper_contacts(robot, released_body, enabled=True)
-    if log.failed:
+    halted = log.outcomes[-1].status == MotionStatus.HALTED.value
+    if log.failed and not halted:
         return stopped(poses.yaw)
 
-    with log.timed(Stage.PLAN_HOME) as stage:
-        home = plan_home(robot, planning, settings)
-        stage.report(home.status, home.message)
-    if home.ok:
-        _move(log, Stage.HOME, robot, home.path, robot.profile.max_joint_speed)
+    if not halted:
+        with log.timed(Stage.PLAN_HOME) as stage:
+            home = plan_home(robot, planning, settings)
+            stage.report(home.status, home.message)
+        if home.ok:
+            _move(log, Stage.HOME, robot, home.path, robot.profile.max_joint_speed, halt)
     with log.timed(Stage.SETTLE) as stage:
         settled = world.settle(max_seconds=settings.settle_seconds).settled
         stage.report(OK, "" if settled else "objects still moving")
@@ -448,10 +457,11 @@ def plan_home(robot: Robot, planning: PlanningScene | None, settings: PlaceSetti
                                  resolution=settings.resolution)
 
 
-def _move(log: StageLog, stage: Stage, robot: Robot, path: np.ndarray, speed: float) -> None:
+def _move(log: StageLog, stage: Stage, robot: Robot, path: np.ndarray, speed: float,
+          halt: HaltCheck | None = None) -> None:
     """Execute `path` at joint speed `speed` in the physics world, timed as `stage`."""
     with log.timed(stage) as report:
-        result = execute(robot, time_parameterize(path, speed))
+        result = execute(robot, time_parameterize(path, speed), halt=halt)
         report.report(result.status, result.message)
 
 

@@ -59,6 +59,8 @@ class MotionStatus(str, Enum):
     """The fingers closed without holding the object between them (felt by the finger contacts and width)."""
     GRASP_SLIPPED = "grasp_slipped"
     """The object was held when the fingers closed but not after the lift (it did not follow the hand)."""
+    HALTED = "halted"
+    """Asked to stop while moving ("stop" heard during the motion): the arm holds where it was (`execute`)."""
 
 
 @dataclass(frozen=True)

@@ -29,10 +29,10 @@ from assistant.language.context import SceneContext
 from assistant.language.instruction import Instruction
 from assistant.motion.place import PlaceOutcome, PlaceSettings, collision_robot, place, place_poses
 from assistant.motion.planning_scene import HeldShape, PlanningScene
-from assistant.motion.execution import execute, time_parameterize
+from assistant.motion.execution import HaltCheck, execute, time_parameterize
 from assistant.motion.grasp import grasp_target
 from assistant.motion.pick import PickSettings, pick
-from assistant.motion.planning import get_collision_fn, plan_joint_motion, world_obstacles
+from assistant.motion.planning import MotionStatus, get_collision_fn, plan_joint_motion, world_obstacles
 from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
@@ -326,7 +326,7 @@ def look(workspace: Workspace, request: RunRequest) -> View:
 
 
 def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvider | None = None,
-              view: View | None = None) -> Trial:
+              view: View | None = None, halt: HaltCheck | None = None) -> Trial:
     """Carry out one instruction in `workspace` (its world persists) and return its record.
 
     Each stage is timed into the record (`assistant.stages.Stage`): scene, perception, heatmaps,
@@ -337,6 +337,9 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
     needed, reach again; finally rating and, when other objects were knocked about, disturbance.
     `provider`: the heatmaps to use (a session keeps one loaded), else made from `request.heatmaps`.
     `view`: a look taken since the scene last changed (a session looks when a step ends), else one now.
+    `halt`: polled while the arm moves (a session's barge-in); once set, the moving stage ends `halted`,
+    the arm holds where it was, nothing more is tried (no other candidate, no way home) and the trial's
+    status is "halted": an object in the hand stays there.
     """
     instruction = request.instruction
     world, robot, profile = workspace.world, workspace.robot, workspace.profile
@@ -403,19 +406,19 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
         )
 
     if grasp is not None:
-        picked = pick(robot, grasp, PickSettings(), planning)
+        picked = pick(robot, grasp, PickSettings(), planning, halt)
         log.extend(picked.stages)
         if not picked.success:
-            if picked.moved:
-                go_home(robot, planning, log)
+            if picked.moved and not picked.halted:
+                go_home(robot, planning, log, halt=halt)
             return record(picked.status, None, None, 0)
         if planning is not None:
             planning = workspace.planning(scene)  # the picked object is a held copy now, no obstacle
     try:
-        outcome, chosen, tries = _try_candidates(request, log, world, robot, subject, candidates, planning)
+        outcome, chosen, tries = _try_candidates(request, log, world, robot, subject, candidates, planning, halt)
     except NothingReachableError:
         if grasp is not None:  # picked, and nowhere to put it: home with it rather than hover over the table
-            go_home(robot, planning, log)
+            go_home(robot, planning, log, halt=halt)
         raise
 
     with log.timed(Stage.RATING):
@@ -441,7 +444,8 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
     return trial
 
 
-def go_home(robot: Robot, planning: PlanningScene | None, log: StageLog, settings: PlaceSettings = PlaceSettings()) -> None:
+def go_home(robot: Robot, planning: PlanningScene | None, log: StageLog, settings: PlaceSettings = PlaceSettings(),
+            halt: HaltCheck | None = None) -> None:
     """Plan and drive the arm home (after a pick that failed on the way), recorded as plan_home and home."""
     checker = collision_robot(robot, planning)
     with log.timed(Stage.PLAN_HOME) as stage:
@@ -453,18 +457,18 @@ def go_home(robot: Robot, planning: PlanningScene | None, log: StageLog, setting
         stage.report(plan.status, plan.message)
     if plan.ok:
         with log.timed(Stage.HOME) as stage:
-            result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed))
+            result = execute(robot, time_parameterize(plan.path, robot.profile.max_joint_speed), halt=halt)
             stage.report(result.status, result.message)
 
 
 def _try_candidates(request: RunRequest, log: StageLog, world: World, robot: Robot, subject: str,
                     candidates: list[PlacementCandidate], planning: PlanningScene | None,
-                    ) -> tuple[PlaceOutcome, PlacementCandidate, int]:
+                    halt: HaltCheck | None = None) -> tuple[PlaceOutcome, PlacementCandidate, int]:
     """Place at the feasible candidates in draw order until one succeeds or the budgets are spent.
 
     Returns the last place's outcome, its candidate and how many candidates were tried. A place
     refused for the way home (nothing moved) counts against `max_home_refusals`, any other failed
-    one against `max_attempts`; the object leaving the gripper ends the run.
+    one against `max_attempts`; the object leaving the gripper, or a halt, ends the run.
     """
     settings = PlaceSettings()
     feasible = _feasible(robot, candidates, settings, planning)
@@ -476,9 +480,9 @@ def _try_candidates(request: RunRequest, log: StageLog, world: World, robot: Rob
     attempts = tries = refusals = 0
     while True:
         tries += 1
-        outcome = place(world, robot, subject, candidate.point, settings=settings, planning=planning)
+        outcome = place(world, robot, subject, candidate.point, settings=settings, planning=planning, halt=halt)
         log.extend(outcome.stages)
-        if outcome.success or robot.held is None:  # done, or the object has left the gripper
+        if outcome.success or robot.held is None or outcome.status is MotionStatus.HALTED:  # done, let go, or halted
             return outcome, candidate, tries
         if outcome.refused_for_the_way_home:  # nothing moved: another spot costs only planning time
             refusals += 1

@@ -11,7 +11,10 @@ Each utterance is one step, and every step is answered (`record["reply"]`):
 - "undo" puts the object the last instruction moved back where the assistant saw it before (it
   picks it from where it is now; an object that had been handed over goes back into the hand);
 - "again" carries out the last instruction once more, with a new draw of the place;
-- "stop" / "cancel": nothing moves (a question waiting for yes or no is dropped);
+- "stop" / "cancel": nothing moves (a question waiting for yes or no is dropped); said while the arm
+  moves (barge-in, `assistant.session.barge_in`: `halt` is set), the arm halts where it is and holds: the
+  step's status is "halted", an object in the hand stays there ("Stopped. I am holding the can."), and
+  the next instruction starts from wherever the arm is;
 - with `confirm`, an instruction is first said back ("I will put ...; shall I?") and done on
   "yes" only; "no" drops it;
 - anything else is answered with what was not understood, and nothing moves.
@@ -36,9 +39,11 @@ from assistant.language.context import SceneContext
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
+from assistant.motion.execution import HaltCheck
 from assistant.motion.grasp import grasp_target
 from assistant.motion.pick import PickSettings, pick
 from assistant.motion.place import place
+from assistant.motion.planning import MotionStatus
 from assistant.pipeline.run import RunRequest, View, Workspace, carry_out, go_home, look
 from assistant.perception.fusion import fuse
 from assistant.perception.scene_model import PerceivedScene
@@ -103,13 +108,16 @@ class Session:
     """One persistent world and loaded model (see the module docstring)."""
 
     def __init__(self, workspace: Workspace, settings: SessionSettings, provider: HeatmapProvider, parser: Parser,
-                 recognizer: Recognizer | None = None, reply: Callable[[str], None] | None = None) -> None:
+                 recognizer: Recognizer | None = None, reply: Callable[[str], None] | None = None,
+                 halt: HaltCheck | None = None) -> None:
         self.workspace = workspace
         self.settings = settings
         self.provider = provider
         self.parser = parser
         self.recognizer = recognizer
         self.reply = reply or (lambda text: None)
+        self.halt = halt
+        """Polled while the arm moves (barge-in); None: nothing is polled (typed sessions)."""
         self.state = SessionState()
         self.step = 0
         self.view: View | None = None
@@ -183,12 +191,15 @@ class Session:
         self.reply(record["reply"])
         return record
 
+    def listening_context(self) -> SceneContext:
+        """What the session listens for now: any graspable subject, the objects on the table, the control words."""
+        subjects = [n for n, t in CATALOG.items() if t.graspable]
+        return SceneContext(frozenset(subjects), frozenset(self.workspace.on_table()), controls=True)
+
     def _hear(self, utterance: Utterance) -> tuple[str | None, str | None]:
         if self.recognizer is None:
             return None, "no speech recognizer is loaded"
-        subjects = [n for n, t in CATALOG.items() if t.graspable]
-        context = SceneContext(frozenset(subjects), frozenset(self.workspace.on_table()), controls=True)
-        heard = understand(utterance.audio, self.recognizer, self.parser, context)
+        heard = understand(utterance.audio, self.recognizer, self.parser, self.listening_context())
         transcript = heard.recognition.transcript if heard.recognition is not None else None
         if heard.ok or (transcript and self.parser.control(transcript)):
             return transcript, None
@@ -229,7 +240,7 @@ class Session:
         self.view = None  # used once: the step changes the scene
         self.touched.add(instruction.subject)
         try:
-            trial = carry_out(workspace, request, self.provider, view)
+            trial = carry_out(workspace, request, self.provider, view, self.halt)
         except AssistantError as error:
             moved = workspace.robot.held is not None and workspace.robot.held.name != held_before
             if moved:  # picked, then no place for it: it stays in the hand until told where
@@ -243,9 +254,13 @@ class Session:
         if first is not None:
             response = round(started - utterance.ended_at + sum(s["seconds"] for s in stages[:first]), 3)
         moved = first is not None
-        if moved and held_before != instruction.subject:
+        halted = trial.status == MotionStatus.HALTED.value
+        shifted = not halted or _shifted(workspace, instruction.subject, stages)  # halted before it was taken: not
+        if moved and shifted and held_before != instruction.subject:
             self.state.history.append(Move(instruction.subject, origin if held_before is None else None))
-        if trial.success:
+        if halted:
+            reply = _stopped(workspace, instruction.subject, stages)
+        elif trial.success:
             reply = f"Done: the {instruction.subject} is {instruction.relation.phrase} the {instruction.reference}."
         else:
             reply = f"I tried to {_say(instruction)}, but it did not work out ({trial.status.replace('_', ' ')})."
@@ -274,27 +289,33 @@ class Session:
                 target = grasp_target(scene.require(move.name), otype.shape, workspace.profile, scene.plane,
                                       graspable=otype.graspable,
                                       neighbours=scene.obstacles(exclude=(move.name,)))
-                picked = pick(robot, target, PickSettings(), planning)
+                picked = pick(robot, target, PickSettings(), planning, self.halt)
                 log.extend(picked.stages)
+                if picked.halted:
+                    return self._undo_record(log, started, utterance, False, picked.status,
+                                             _stopped(workspace, move.name, [s.to_json() for s in log.outcomes]))
                 if not picked.success:
                     if picked.moved:
-                        go_home(robot, planning, log)
+                        go_home(robot, planning, log, halt=self.halt)
                     return self._undo_record(log, started, utterance, False, picked.status,
                                              f"I could not pick up the {move.name} ({picked.status.replace('_', ' ')}).")
                 if planning is not None:
                     planning = workspace.planning(scene)
             if move.origin is None:
-                go_home(robot, planning, log)
+                go_home(robot, planning, log, halt=self.halt)
                 self.state.history.pop()
                 return self._undo_record(log, started, utterance, True, "ok",
                                          f"I have the {move.name} in my hand again, as before.")
-            outcome = place(workspace.world, robot, move.name, move.origin, planning=planning)
+            outcome = place(workspace.world, robot, move.name, move.origin, planning=planning, halt=self.halt)
             log.extend(outcome.stages)
         except AssistantError as error:
             return dict(kind="undo", status=_status_of(error), moved=False, reply=f"I cannot undo that: {error}.")
         if outcome.success:
             self.state.history.pop()
             return self._undo_record(log, started, utterance, True, "ok", f"I put the {move.name} back.")
+        if outcome.status is MotionStatus.HALTED:
+            return self._undo_record(log, started, utterance, False, outcome.status.value,
+                                     _stopped(workspace, move.name, [s.to_json() for s in log.outcomes]))
         held = f" I am holding the {move.name}." if robot.held is not None else ""
         return self._undo_record(log, started, utterance, False, outcome.status.value,
                                  f"I could not put the {move.name} back ({outcome.status.value.replace('_', ' ')}).{held}")
@@ -311,6 +332,22 @@ class Session:
 
 def _say(instruction: Instruction) -> str:
     return f"put the {instruction.subject} {instruction.relation.phrase} the {instruction.reference}"
+
+
+def _shifted(workspace: Workspace, subject: str, stages: list[dict]) -> bool:
+    """Did a halted step move its subject: in the hand now, or let go of (placed) before the halt?"""
+    held = workspace.robot.held
+    return (held is not None and held.name == subject) or any(s["stage"] == "release" for s in stages)
+
+
+def _stopped(workspace: Workspace, subject: str, stages: list[dict]) -> str:
+    """The reply to a halt: what the hand holds (where the arm stopped is the halted stage's message)."""
+    held = workspace.robot.held
+    if held is not None:
+        return f"Stopped. I am holding the {held.name}."
+    if any(s["stage"] == "release" for s in stages):
+        return f"Stopped. I had already let go of the {subject}."
+    return "Stopped. I am not holding anything."
 
 
 def _status_of(error: AssistantError) -> str:

@@ -8,11 +8,15 @@ The microphone loop is the endpointing of `assistant.speech.microphone.record_ut
 again after each utterance: blocks of 0.1 s go through the energy `Endpointer` until speech
 started and stopped, and that stretch is one utterance. `WavPlayback` hands out the blocks of
 WAV files, with silence between them, exactly as the sound card would, so the loop that
-`--mic` runs is tested without a microphone.
+`--mic` runs is tested without a microphone. A clip can wait for a cue (a `threading.Event`:
+"the arm started moving", "the assistant is listening again"), the room staying quiet until then,
+and the blocks can come at the sound card's pace (`realtime`): a "stop" then arrives while the arm
+moves, as it would from a person watching it (`assistant.session.barge_in`).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -93,18 +97,47 @@ class MicrophoneStream:
 
 
 class WavPlayback:
-    """WAV files played as a microphone would hear them: `gap` seconds of silence, then each file, in blocks."""
+    """WAV files played as a microphone would hear them: `gap` seconds of silence, then each file, in blocks.
 
-    def __init__(self, paths: Iterable[Path], gap: float = 0.6, noise_dbfs: float = -70.0, seed: int = 0) -> None:
+    `cues[i]`: clip i (and the gap before it) is played only once that event is set; until then each
+    read is a block of room noise, a block's time apart. `realtime`: blocks come no faster than a
+    sound card gives them (else as fast as they are read). The cues may be filled in after the
+    playback is made (`cues` is a dict).
+    """
+
+    def __init__(self, paths: Iterable[Path], gap: float = 0.6, noise_dbfs: float = -70.0, seed: int = 0,
+                 cues: dict[int, threading.Event] | None = None, realtime: bool = False) -> None:
         self._clips = [read_wav(path) for path in paths]
         self._gap = int(gap * SAMPLE_RATE)
         self._noise = 32768 * 10 ** (noise_dbfs / 20)
         self._rng = np.random.default_rng(seed)
         self._buffer = np.zeros(0, np.int16)
         self._next = 0
+        self.cues: dict[int, threading.Event] = dict(cues or {})
+        self.realtime = realtime
+        self._due: float | None = None
+        self._closed = threading.Event()
+
+    def _waiting(self) -> threading.Event | None:
+        """The cue the next clip waits for, while it is not set."""
+        cue = self.cues.get(self._next)
+        return cue if cue is not None and not cue.is_set() and not self._closed.is_set() else None
 
     def read(self, samples: int) -> np.ndarray | None:
-        while len(self._buffer) < samples and self._next < len(self._clips):
+        cue = self._waiting() if not len(self._buffer) else None
+        if cue is not None:
+            cue.wait(samples / SAMPLE_RATE)  # the room is quiet meanwhile; the clock starts again after
+            self._due = None
+            return self._rng.normal(0, self._noise, samples).astype(np.int16)
+        block = self._read(samples)
+        if self.realtime and block is not None:
+            now = time.perf_counter()
+            self._due = max(self._due or now, now - 0.2) + len(block) / SAMPLE_RATE
+            time.sleep(max(0.0, self._due - now))
+        return block
+
+    def _read(self, samples: int) -> np.ndarray | None:
+        while len(self._buffer) < samples and self._next < len(self._clips) and self._waiting() is None:
             silence = self._rng.normal(0, self._noise, self._gap).astype(np.int16)
             self._buffer = np.concatenate([self._buffer, silence, self._clips[self._next].samples.astype(np.int16)])
             self._next += 1
@@ -118,12 +151,16 @@ class WavPlayback:
         return block
 
     def close(self) -> None:
+        self._closed.set()
         self._buffer = np.zeros(0, np.int16)
-        self._next = len(self._clips)
+        self._next = len(self._clips) + 1
 
 
 class AudioUtterances:
-    """Continuous listening: each utterance is endpointed from the stream, then it listens again."""
+    """Continuous listening: each utterance is endpointed from the stream, then it listens again.
+
+    `closing`: once set, listening ends at the next block (a listener thread is being shut down).
+    """
 
     def __init__(self, stream: BlockStream, name: str = "microphone", vad: VadConfig = VadConfig(),
                  max_seconds: float = 12.0) -> None:
@@ -131,6 +168,7 @@ class AudioUtterances:
         self.name = name
         self.vad = vad
         self.max_seconds = max_seconds
+        self.closing = threading.Event()
 
     def __iter__(self) -> Iterator[Utterance]:
         block = int(BLOCK_SECONDS * SAMPLE_RATE)
@@ -141,7 +179,7 @@ class AudioUtterances:
                 blocks: list[np.ndarray] = []
                 ended = False
                 while not endpointer.done:
-                    data = self.stream.read(block)
+                    data = None if self.closing.is_set() else self.stream.read(block)
                     if data is None:
                         ended = True
                         break
