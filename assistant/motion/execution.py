@@ -188,5 +188,6 @@ def _hold(robot: Robot, trajectory: Trajectory, t: float, started: float, worst:
     where = f"the hand at ({hand[0]:.3f}, {hand[1]:.3f}, {hand[2]:.3f}) m"
     return ExecutionResult(MotionStatus.HALTED, t + k * dt, time.perf_counter() - started, worst,
                            float(np.max(np.abs(held - trajectory.waypoints[-1]))),
-                           f"halted after waypoint {waypoint} of {len(trajectory.waypoints) - 1}, {where}",
+                           f"halted after waypoint {waypoint} of {len(trajectory.waypoints) - 1}, {where}, "
+                           f"still {k * dt:.3f} s after the halt was seen",
                            tuple(float(v) for v in held), waypoint, k * dt)
