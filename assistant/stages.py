@@ -39,6 +39,8 @@ class Stage(StrEnum):
     """Draw candidate places from heatmap x placement mask."""
     PLANNING_SCENE = "planning_scene"
     """Build the perceived planning scene (perceived knowledge only)."""
+    CLEAR = "clear"
+    """Straight up out of the clearance margins first: the arm was halted close to something (barge-in)."""
     REACH = "reach"
     """The exact IK and collision check of the candidates up to the next feasible one."""
     GRASP_IK = "grasp_ik"

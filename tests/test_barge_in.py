@@ -203,3 +203,42 @@ def test_stop_said_while_the_arm_moves_halts_it_holding_the_object_and_the_sessi
         for name, logged in step["objects"].items():
             if logged != "gripper":
                 assert np.hypot(*(np.asarray(logged[:2]) - seen[name][:2])) < 0.03, (step["step"], name, logged)
+
+
+@pytest.mark.slow
+def test_a_pick_halted_on_the_lift_keeps_the_object_in_the_hand_and_the_session_goes_on():
+    """The halt comes as soon as the fingers hold the can (the lift's first poll): the step ends halted with the can
+    in the hand, nothing released; the same instruction then places it from there (the hand first straight up out
+    of the margins the planner would refuse to start in), and undo puts it back where the assistant first saw it
+    (the halted step was the move to undo)."""
+    import time
+
+    from assistant.language.grammar import load_vocabulary
+    from assistant.language.parser import Parser
+    from assistant.pipeline.run import Workspace, default_scene, make_provider
+    from assistant.session.session import Session, SessionSettings
+    from assistant.session.sources import Utterance
+
+    def said(text: str) -> Utterance:
+        return Utterance(text, None, "typed", time.perf_counter())
+
+    with Workspace(default_scene(), "default", "panda") as workspace:
+        robot, world = workspace.robot, workspace.world
+        provider, _ = make_provider("oracle", world)
+        session = Session(workspace, SessionSettings(heatmaps="oracle"), provider, Parser(load_vocabulary()),
+                          halt=lambda: robot.held is not None)
+        start = world.pose("can")[0]
+        halted = session.handle(said("put the can on top of the plate"))
+        stages = [(s["stage"], s["status"]) for s in halted["trial"]["stages"]]
+        assert halted["status"] == "halted" and halted["reply"] == "Stopped. I am holding the can.", halted["reply"]
+        assert ("lift", "halted") in stages and not any(s in ("lift_check", "release") for s, _ in stages), stages
+        assert halted["held"] == "can" and halted["objects"]["can"] == "gripper"
+        assert np.hypot(*(world.pose("can")[0][:2] - start[:2])) < 0.02  # held where it stood, not carried off
+        session.halt = None
+        placed = session.handle(said("put the can on top of the plate"))
+        assert placed["success"] and placed["held"] is None, placed["reply"]
+        names = [s["stage"] for s in placed["trial"]["stages"]]
+        assert names.index("clear") < names.index("plan_approach"), names  # first up out of the margins
+        undone = session.handle(said("undo"))
+        assert undone["success"], undone["reply"]
+        assert np.hypot(*(world.pose("can")[0][:2] - start[:2])) < 0.03

@@ -31,6 +31,7 @@ from assistant.motion.place import PlaceOutcome, PlaceSettings, collision_robot,
 from assistant.motion.planning_scene import HeldShape, PlanningScene
 from assistant.motion.execution import HaltCheck, execute, time_parameterize
 from assistant.motion.grasp import grasp_target
+from assistant.motion.ik import solve_ik
 from assistant.motion.pick import PickSettings, pick
 from assistant.motion.planning import MotionStatus, get_collision_fn, plan_joint_motion, world_obstacles
 from assistant.motion.profiles import RobotProfile, get_profile
@@ -405,6 +406,8 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
             scene_knowledge=request.scene_knowledge,
         )
 
+    if not clear_start(robot, planning, log, halt):
+        return record(MotionStatus.HALTED.value, None, None, 0)
     if grasp is not None:
         picked = pick(robot, grasp, PickSettings(), planning, halt)
         log.extend(picked.stages)
@@ -442,6 +445,43 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
                                                     mask.allowed, chosen.pixel, [c.pixel for c in candidates],
                                                     after.rgb), trial)
     return trial
+
+
+CLEAR_HEIGHTS = (0.02, 0.04, 0.06, 0.08, 0.10, 0.15)
+"""How far straight up `clear_start` looks for a configuration outside the margins, metres."""
+
+
+def clear_start(robot: Robot, planning: PlanningScene | None, log: StageLog, halt: HaltCheck | None = None,
+                settings: PlaceSettings = PlaceSettings()) -> bool:
+    """Move the hand straight up out of the clearance margins when the arm stands within them; False: halted.
+
+    A halt (barge-in) can leave the hand around an object or a held one just above the table, where
+    the planners refuse to start ("the start configuration is in collision"). The hand then goes up,
+    its orientation kept, to the first of `CLEAR_HEIGHTS` that is clear (checked as the place checks),
+    recorded as the `clear` stage. Nothing moves when the arm is clear, or when no height is.
+    """
+    checker = collision_robot(robot, planning)
+    start = robot.configuration()
+    up = None
+    with checker.saved_state():
+        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin,
+                                     held_margin=settings.held_margin)
+        if not collision(start):
+            return True
+        tcp = robot.world_T_tcp()
+        for height in CLEAR_HEIGHTS:
+            pose = tcp.copy()
+            pose[2, 3] += height
+            solution = solve_ik(robot.kinematics, pose, seeds=[start], settings=settings.ik)
+            if solution.success and not collision(solution.q):
+                up = solution.q
+                break
+    if up is None:  # the planner says why it cannot start
+        return True
+    with log.timed(Stage.CLEAR) as stage:
+        result = execute(robot, time_parameterize(np.stack([start, up]), PickSettings().speed), halt=halt)
+        stage.report(result.status, result.message or f"{height * 100:.0f} cm up")
+    return not result.halted
 
 
 def go_home(robot: Robot, planning: PlanningScene | None, log: StageLog, settings: PlaceSettings = PlaceSettings(),

@@ -44,7 +44,7 @@ from assistant.motion.grasp import grasp_target
 from assistant.motion.pick import PickSettings, pick
 from assistant.motion.place import place
 from assistant.motion.planning import MotionStatus
-from assistant.pipeline.run import RunRequest, View, Workspace, carry_out, go_home, look
+from assistant.pipeline.run import RunRequest, View, Workspace, carry_out, clear_start, go_home, look
 from assistant.perception.fusion import fuse
 from assistant.perception.scene_model import PerceivedScene
 from assistant.placement.heatmaps import HeatmapProvider
@@ -55,7 +55,7 @@ from assistant.speech.recognizer import Recognizer
 from assistant.speech.understanding import understand
 from assistant.stages import StageLog
 
-MOTION_STAGES = ("pregrasp", "approach")
+MOTION_STAGES = ("clear", "pregrasp", "approach")
 """The stages whose start is the arm's first motion of a step."""
 GRIPPER = "gripper"
 
@@ -284,6 +284,9 @@ class Session:
         self.touched.add(move.name)
         planning = workspace.planning(scene) if self.settings.scene_knowledge == "perceived" else None
         try:
+            if not clear_start(robot, planning, log, self.halt):
+                return self._undo_record(log, started, utterance, False, MotionStatus.HALTED.value,
+                                         _stopped(workspace, move.name, [s.to_json() for s in log.outcomes]))
             if robot.held is None:
                 otype = workspace.world.objects[move.name].otype
                 target = grasp_target(scene.require(move.name), otype.shape, workspace.profile, scene.plane,
