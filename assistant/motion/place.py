@@ -6,7 +6,8 @@ the object). `place` then runs these stages (`assistant.stages.Stage`), each rec
 
 1. `ik`            top-down place pose (object bottom `release_clearance` above the target) and the
                    approach pose `approach_height` above it, same yaw; the first yaw whose place
-                   pose, approach pose and straight descent are collision-free wins;
+                   pose, approach pose and straight descent are collision-free, and where the
+                   hand has room to open and go back up (`hand_opens_free`), wins;
 2. `plan_approach` OMPL plan from the current configuration to the approach pose; when the planner
                    finds no path, the same place in other IK branches (shoulder, elbow or wrist
                    flipped: `other_branches`) is tried, up to `ik_branches` in all;
@@ -16,7 +17,7 @@ the object). `place` then runs these stages (`assistant.stages.Stage`), each rec
                    caller can try another spot (a UR5 folded over a spot next to its own base);
 4. `approach`      execute the approach plan;
 5. `descend`       the straight joint segment down to the place pose, executed slowly;
-6. `release`       open the gripper, remove the constraint, let the object drop the clearance;
+6. `release`       remove the constraint, open the fingers `release_opening` wide, let the object drop;
 7. `retreat`       straight back up to the approach pose (the placed object is not an obstacle yet);
 8. `plan_home`     OMPL plan back to the home configuration, past the placed object;
 9. `home`          execute it (skipped when there is no plan: the object is placed all the same);
@@ -100,6 +101,14 @@ class PlaceSettings:
     """Plan the way home past the placed object before moving (`way_home_after`)."""
     try_branches: bool = True
     """When every yaw of the local IK branch collides, try the place in the other IK branches (`place_poses`)."""
+    release_open_margin: float = 0.015
+    """The fingers open this much wider than the held object on each side to let go of it, as a pick's open to take
+    it (`GraspSettings.open_margin`), metres."""
+    hand_margin: float = 0.005
+    """Clearance the hand (the gripper's links) keeps from the objects, metres, as a pick's
+    (`PickSettings.hand_margin`): the arm a pick lifted close to a tall neighbour can carry the object away, the
+    hand that puts an object down has room to open and take it again (`hand_opens_free`), and letting go does not
+    push a neighbour."""
     ik: IKSettings = IKSettings()
 
 
@@ -200,7 +209,8 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
     """
     kin = robot.kinematics
     extend = get_extend_fn(settings.resolution)
-    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin,
+                                 hand_margin=settings.hand_margin)
     current = robot.configuration()
     yaws = candidate_yaws(robot, yaw_hint)
     reasons = []
@@ -219,6 +229,9 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
             return None
         if not segment_is_free(approach.q, q, extend, collision):
             reasons.append("descent in collision")
+            return None
+        if not hand_opens_free(robot, q, approach.q, tcp, yaw, drop, obstacles, settings):
+            reasons.append("no room to open the hand")
             return None
         return PlacePoses(q, approach.q, yaw, tcp)
 
@@ -267,6 +280,47 @@ def branch_solutions(robot: Robot, tcp: np.ndarray, yaws: list[float], settings:
     return sorted(found, key=lambda item: float(np.linalg.norm(item[1] - current)))
 
 
+def release_opening(robot: Robot, settings: PlaceSettings) -> float:
+    """How wide the fingers open to let go of the held object: its width and `release_open_margin` each side, at
+    most the gripper's widest (no wider than they must, as a pick's: a neighbour close by stays untouched)."""
+    return min(robot.profile.gripper_max_width, robot.held.across_fingers + 2 * settings.release_open_margin)
+
+
+def hand_opens_free(robot: Robot, q: np.ndarray, approach: np.ndarray, tcp: np.ndarray, yaw: float, drop: float,
+                    obstacles: list[int], settings: PlaceSettings) -> bool:
+    """Can the hand let go here and take the object again? Opened to `release_opening`, at the pose that holds the
+    object once it rests (the TCP `release_clearance` below the place pose `q`) and on the straight way up from
+    there to `approach`, it keeps `hand_margin` (the hand) and `margin` (the arm) from every obstacle but the table:
+    what a pick of the placed object asks of the same yaw (the table's clearance is the pick's own). A release
+    `drop` higher up (into a deep container) is only asked to let go: from `q` up.
+
+    A probe: call inside `robot.saved_state()` (the fingers are set by joint resets only, no motor targets, so
+    that a probe on the physics robot itself never opens its hand).
+    """
+    start = q
+    if drop == 0.0:  # a drop (into a deep container) takes nothing out again: only letting go is asked of it
+        low = solve_ik(robot.kinematics, top_down_pose(tcp - np.array([0.0, 0.0, settings.release_clearance]), yaw),
+                       seeds=[q], settings=settings.ik)
+        if not low.success or float(np.max(np.abs(low.q - q))) > 0.5:
+            return False
+        start = low.q
+    fingers = robot.gripper_for_width(release_opening(robot, settings))
+    hand = robot.gripper_link_ids | set(robot.gripper)
+    margins = {link: settings.hand_margin if link in hand else settings.margin for link in robot.moving_links()}
+    widest = max(margins.values())
+    table = {b for b in (robot.world.floor, robot.world.table) if b >= 0}
+    around = [b for b in obstacles if b not in table]
+    for joint, value in zip(robot.gripper, fingers):
+        p.resetJointState(robot.body, joint, float(value), physicsClientId=robot.client)
+    for waypoint in [start, *get_extend_fn(settings.resolution)(start, approach)]:
+        robot.set_configuration(waypoint)
+        for obstacle in around:
+            for point in p.getClosestPoints(robot.body, obstacle, widest, physicsClientId=robot.client):
+                if point[3] in margins and point[8] <= margins[point[3]]:
+                    return False
+    return True
+
+
 def lands_clear(robot: Robot, q: np.ndarray, drop: float, obstacles: list[int], margin: float) -> bool:
     """Is the held object, released at `q`, clear of `obstacles` (within `margin`) once it has fallen `drop`?
 
@@ -298,7 +352,8 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
     kin = robot.kinematics
     current = robot.configuration()  # before the collision checks move the robot
     extend = get_extend_fn(settings.resolution)
-    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+    collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin,
+                                 hand_margin=settings.hand_margin)
     rng = np.random.default_rng(settings.ik.seed)
     seeds = [*kin.seeds, *(rng.uniform(kin.lower, kin.upper) for _ in range(settings.ik.random_seeds))]
     one_seed = replace(settings.ik, random_seeds=0)
@@ -331,7 +386,8 @@ def way_home_after(robot: Robot, poses: PlacePoses, target_xyz: np.ndarray, sett
         (x, y, _), quaternion = p.getBasePositionAndOrientation(body, physicsClientId=robot.client)
         p.resetBasePositionAndOrientation(body, (x, y, float(target_xyz[2]) + ez / 2), quaternion,
                                           physicsClientId=robot.client)
-        collision = get_collision_fn(robot, world_obstacles(robot), margin=settings.margin)
+        collision = get_collision_fn(robot, world_obstacles(robot), margin=settings.margin,
+                                     hand_margin=settings.hand_margin)
         return plan_joint_motion(poses.approach, kin.home, lower=kin.lower, upper=kin.upper, collision_fn=collision,
                                  planner=settings.planner, timeout=settings.plan_timeout,
                                  resolution=settings.resolution)
@@ -389,7 +445,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
         return stopped(poses.yaw)
 
     with log.timed(Stage.RELEASE):
-        released_body = _release(world, robot, planning)
+        released_body = _release(world, robot, planning, release_opening(robot, settings))
     try:  # the placed object may touch the open fingers: it is no obstacle for the retreat
         _move(log, Stage.RETREAT, robot, np.stack([robot.configuration(), poses.approach]), settings.descend_speed,
               halt)
@@ -425,7 +481,8 @@ def plan_approach(robot: Robot, checker: Robot, poses: PlacePoses, yaw_hint: flo
     kin = robot.kinematics
     with checker.saved_state():
         start = robot.configuration()
-        collision = get_collision_fn(checker, obstacles, margin=settings.margin, held_margin=settings.held_margin)
+        collision = get_collision_fn(checker, obstacles, margin=settings.margin, held_margin=settings.held_margin,
+                                 hand_margin=settings.hand_margin)
 
         def plan_to(goal: np.ndarray) -> PlanResult:
             return plan_joint_motion(start, goal, lower=kin.lower, upper=kin.upper, collision_fn=collision,
@@ -451,7 +508,8 @@ def plan_home(robot: Robot, planning: PlanningScene | None, settings: PlaceSetti
     kin = robot.kinematics
     checker = collision_robot(robot, planning)
     with checker.saved_state():
-        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin)
+        collision = get_collision_fn(checker, world_obstacles(checker), margin=settings.margin,
+                                     hand_margin=settings.hand_margin)
         return plan_joint_motion(robot.configuration(), kin.home, lower=kin.lower, upper=kin.upper,
                                  collision_fn=collision, planner=settings.planner, timeout=settings.plan_timeout,
                                  resolution=settings.resolution)
@@ -465,8 +523,8 @@ def _move(log: StageLog, stage: Stage, robot: Robot, path: np.ndarray, speed: fl
         report.report(result.status, result.message)
 
 
-def _release(world: World, robot: Robot, planning: PlanningScene | None) -> int:
-    """Let go of the held object and open the hand; returns the object's body.
+def _release(world: World, robot: Robot, planning: PlanningScene | None, opening: float) -> int:
+    """Let go of the held object and open the hand `opening` wide (`release_opening`); returns the object's body.
 
     An object as wide as the open hand still touches the fingers, and friction would carry it
     back up with them: the fingers let go of it (no contacts) until the caller switches them
@@ -477,6 +535,6 @@ def _release(world: World, robot: Robot, planning: PlanningScene | None) -> int:
     if planning is not None:  # the planning scene's copy stays where it was let go: an obstacle from now on
         planning.release(robot.configuration())
     _gripper_contacts(robot, released_body, enabled=False)
-    robot.set_gripper(robot.profile.gripper_open, teleport=False)
+    robot.set_gripper(robot.gripper_for_width(opening), teleport=False)
     world.step(int(0.3 / world.timestep))
     return released_body
