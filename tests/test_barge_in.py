@@ -242,3 +242,39 @@ def test_a_pick_halted_on_the_lift_keeps_the_object_in_the_hand_and_the_session_
         undone = session.handle(said("undo"))
         assert undone["success"], undone["reply"]
         assert np.hypot(*(world.pose("can")[0][:2] - start[:2])) < 0.03
+
+
+def test_the_listeners_own_decode_keeps_the_speech_and_a_tenth_of_a_second_either_side():
+    from assistant.session.barge_in import speech_only
+    from assistant.speech.audio import Audio
+
+    rate = 16000
+    quiet = np.zeros(rate, np.int16)
+    tone = (8000 * np.sin(np.arange(rate // 2) * 2 * np.pi * 440 / rate)).astype(np.int16)
+    trimmed = speech_only(Audio(np.concatenate([quiet, tone, quiet]), rate, "test"))
+    assert 0.65 <= trimmed.seconds <= 0.76
+    assert speech_only(Audio(quiet, rate, "silence")).seconds == 1.0  # nothing loud: all of it
+
+
+def test_wav_playback_in_real_time_takes_as_long_as_the_sound_and_a_cue_holds_a_clip_back():
+    import time
+    from pathlib import Path
+
+    from assistant.session.sources import WavPlayback
+    from assistant.speech.audio import read_wav
+
+    path = sorted((Path(__file__).resolve().parents[1] / "recordings").glob("pos_*.wav"))[0]
+    seconds = read_wav(path).seconds + 0.1 + 0.2  # the gap before it and the quiet after
+    started = time.perf_counter()
+    playback = WavPlayback([path], gap=0.1, realtime=True)
+    samples = 0
+    while (block := playback.read(1600)) is not None:
+        samples += len(block)
+    assert abs(samples / 16000 - seconds) < 0.01
+    assert time.perf_counter() - started > 0.9 * seconds
+    cue = threading.Event()
+    held = WavPlayback([path, path], gap=0.1, cues={1: cue})
+    loud = [np.abs(held.read(1600)).max() for _ in range(int(seconds * 10) + 5)]  # the first clip, then quiet
+    assert max(loud[-5:]) < 100 and max(loud) > 1000
+    cue.set()
+    assert max(np.abs(held.read(1600)).max() for _ in range(int(seconds * 10))) > 1000  # now the second
