@@ -202,6 +202,10 @@ def _session(args: argparse.Namespace) -> int:
             where = f"; step {current} was cut" if current is not None else ""
             print(f"assistant: session {reason}{where}" + (f"; the log is {log.path}" if log else ""), file=sys.stderr)
             return 130 if isinstance(error, KeyboardInterrupt) else SessionStopped.exit_code
+        except AssistantError as error:  # e.g. the microphone went away while listening: the log says so
+            if log is not None:
+                log.close(str(error))
+            raise
         finally:
             signal.signal(signal.SIGTERM, previous)
             if listener is not None:
