@@ -11,7 +11,7 @@
 (`assistant.session.loop.converse` runs that loop, with the session log.)
 
 A background thread reads the audio source and endpoints it all the time (`AudioUtterances`,
-the endpointing the loop ran before), so the sound card is never left unread while the arm
+the endpointing a loop without barge-in runs too), so the sound card is never left unread while the arm
 moves. Between steps an utterance is handed to the loop as it comes. During a step (`step()`)
 each one is decoded at once, in the listener thread, as the session would decode it (the same
 recognizer, behind a lock; the step's scene context; `Parser.control`, so the control words are
@@ -23,10 +23,8 @@ step whose arm never saw it (the step moved nothing after it) is handed on as an
 own, answered "Stopped. Nothing is moving.", so that no stop goes unanswered.
 
 The trim is the listener's own: PocketSphinx hears a short word poorly with the endpointer's
-lead-in and 0.7 s of room noise around it (espeak-ng's "stop" comes out as "drop a"); measured on
-15 synthesized control words after an instruction, 2 noise seeds each, it hears 20 of 30 as the
-word said when trimmed, 6 of 30 as any control word as endpointed (docs/session.md). The utterance handed on
-to the session is the one endpointed, untouched.
+lead-in and 0.7 s of room noise around it (espeak-ng's "stop" comes out as "drop a"; measured in
+docs/session.md). The utterance handed on to the session is the one endpointed, untouched.
 
 Anything else heard during a step is queued as the next utterance, not dropped: the person
 meant it (an "undo" said while the arm still carries the can is meant for when it is done), it is
