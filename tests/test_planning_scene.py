@@ -171,3 +171,28 @@ def test_the_planning_robot_has_the_collision_shapes_of_the_real_one_and_no_visu
     finally:
         planning.close()
         world.close()
+
+
+def test_a_released_copy_rests_on_the_surface_it_drops_onto():
+    """The real object drops from the release height onto its target; the planning scene's copy is lowered
+    there too (as the way-home check assumed), not left hanging where the hand let go."""
+    import pybullet as p
+
+    spec = parse_scene({"objects": [{"name": "box", "position": list(BOX_AT)}], "viewpoint": "oblique"})
+    world = spec.build(settle=False)
+    try:
+        robot = robot_holding(world, get_profile("panda"), "cube")
+        planning = PlanningScene(robot.profile, HeldShape("cube", world.objects["cube"].otype))
+        try:
+            copy = planning.world.objects["cube"]
+            (x, y, z), _ = p.getBasePositionAndOrientation(copy.body, physicsClientId=planning.client)
+            planning.release(robot.configuration(), rests_on=TABLE_HEIGHT)
+            assert planning.robot.held is None
+            (x2, y2, z2), _ = p.getBasePositionAndOrientation(copy.body, physicsClientId=planning.client)
+            assert (x2, y2) == pytest.approx((x, y), abs=1e-9)
+            assert z2 - copy.extents[2] / 2 == pytest.approx(TABLE_HEIGHT, abs=1e-6) and z2 < z
+            assert copy.body in world_obstacles(planning.robot)  # an obstacle from now on
+        finally:
+            planning.close()
+    finally:
+        world.close()

@@ -445,7 +445,7 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
         return stopped(poses.yaw)
 
     with log.timed(Stage.RELEASE):
-        released_body = _release(world, robot, planning, release_opening(robot, settings))
+        released_body = _release(world, robot, planning, release_opening(robot, settings), target[2])
     try:  # the placed object may touch the open fingers: it is no obstacle for the retreat
         _move(log, Stage.RETREAT, robot, np.stack([robot.configuration(), poses.approach]), settings.descend_speed,
               halt)
@@ -523,8 +523,10 @@ def _move(log: StageLog, stage: Stage, robot: Robot, path: np.ndarray, speed: fl
         report.report(result.status, result.message)
 
 
-def _release(world: World, robot: Robot, planning: PlanningScene | None, opening: float) -> int:
+def _release(world: World, robot: Robot, planning: PlanningScene | None, opening: float, surface_z: float) -> int:
     """Let go of the held object and open the hand `opening` wide (`release_opening`); returns the object's body.
+
+    The planning scene's copy is lowered onto the target surface (`surface_z`), where the object drops.
 
     An object as wide as the open hand still touches the fingers, and friction would carry it
     back up with them: the fingers let go of it (no contacts) until the caller switches them
@@ -532,8 +534,8 @@ def _release(world: World, robot: Robot, planning: PlanningScene | None, opening
     """
     released_body = robot.held.body
     robot.release()
-    if planning is not None:  # the planning scene's copy stays where it was let go: an obstacle from now on
-        planning.release(robot.configuration())
+    if planning is not None:  # the planning scene's copy stays, on the target surface: an obstacle from now on
+        planning.release(robot.configuration(), rests_on=surface_z)
     _gripper_contacts(robot, released_body, enabled=False)
     robot.set_gripper(robot.gripper_for_width(opening), teleport=False)
     world.step(int(0.3 / world.timestep))

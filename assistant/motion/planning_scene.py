@@ -212,10 +212,21 @@ class PlanningScene:
         """Put the planning robot (and the held copy) at the real arm's joint angles."""
         self.robot.set_configuration(q)
 
-    def release(self, q: np.ndarray) -> None:
-        """The real arm let go at `q`: the held copy stays where it was let go, an obstacle from now on."""
+    def release(self, q: np.ndarray, rests_on: float | None = None) -> None:
+        """The real arm let go at `q`: the held copy stays, an obstacle from now on.
+
+        `rests_on`: the world z of the surface the object drops onto (the place's target); the copy
+        is lowered onto it, where the real object lands and where the place's way-home check put
+        it (`way_home_after`). Left hanging at the release height, a centimetre or more above its
+        target, it closed the way home past it that the check had found (a UR5 placing by its base).
+        """
         self.sync(q)
-        self.robot.release()
+        name = self.robot.release()
+        if rests_on is not None and name is not None:
+            handle = self.world.objects[name]
+            (x, y, _), quaternion = p.getBasePositionAndOrientation(handle.body, physicsClientId=self.client)
+            p.resetBasePositionAndOrientation(handle.body, (x, y, float(rests_on) + handle.extents[2] / 2), quaternion,
+                                              physicsClientId=self.client)
 
     def close(self) -> None:
         self.world.close()
