@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -127,8 +127,13 @@ def _felt(robot: Robot, target: GraspTarget, settings: PickSettings) -> tuple[bo
 
 
 def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSettings(),
-         planning: PlanningScene | None = None, halt: HaltCheck | None = None) -> PickOutcome:
-    """Pick `target` (see the module docstring); the robot holds it when the outcome succeeds."""
+         planning: PlanningScene | None = None, halt: HaltCheck | None = None,
+         hints: Sequence[np.ndarray] = ()) -> PickOutcome:
+    """Pick `target` (see the module docstring); the robot holds it when the outcome succeeds.
+
+    `hints`: configurations the grasp's IK starts from before the usual ones: the arm that put this object down
+    (`PlaceOutcome.configuration`), whose branch fitted there, near the edge of its reach or between neighbours.
+    """
     log = StageLog()
     kin = robot.kinematics
     grasp = settings.grasp
@@ -145,7 +150,8 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
     with log.timed(Stage.GRASP_IK) as stage:
         with checker.saved_state():
             checker.set_gripper(checker.gripper_for_width(target.opening))  # the fingers as they come down
-            chosen, reasons = _grasp_poses(checker, target, settings, everything, around, robot.configuration())
+            chosen, reasons = _grasp_poses(checker, target, settings, everything, around, robot.configuration(),
+                                           hints)
         if chosen is None:
             reach = all(r.endswith("out of reach") for r in reasons)
             stage.report(MotionStatus.OUT_OF_REACH if reach else MotionStatus.IN_COLLISION,
@@ -213,11 +219,12 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
     return done(yaw)
 
 
-def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: PickSettings) -> Iterator[np.ndarray]:
-    """IK solutions of `pose` in distinct branches: first the one from the usual seeds (the current configuration
-    first), then one per further seed (the profile's, then `branch_seeds` random ones) that lands in a new branch;
-    none when the usual seeds find none."""
-    first = solve_ik(kin, pose, seeds=[current, *kin.seeds], settings=settings.ik)
+def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: PickSettings,
+              hints: Sequence[np.ndarray] = ()) -> Iterator[np.ndarray]:
+    """IK solutions of `pose` in distinct branches: first the one from the usual seeds (`hints`, then the current
+    configuration, then the profile's), then one per further seed (the profile's, then `branch_seeds` random ones)
+    that lands in a new branch; none when the usual seeds find none."""
+    first = solve_ik(kin, pose, seeds=[*hints, current, *kin.seeds], settings=settings.ik)
     if not first.success:  # not from a dozen seeds: out of reach, no other branch is looked for
         return
     found = [first.q]
@@ -232,7 +239,8 @@ def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: 
 
 
 def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, everything: list[int],
-                 around: list[int], current: np.ndarray) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, list[str]]:
+                 around: list[int], current: np.ndarray,
+                 hints: Sequence[np.ndarray] = ()) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, list[str]]:
     """The first (yaw, grasp q, pre-grasp q) that is collision-free, and why the others were not.
 
     Pass one takes each yaw (best first) in the branch its usual IK seeds give. Only when none of
@@ -292,7 +300,7 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
         reasons.append(f"{label}: {where} ({culprit[0]} {culprit[1]})")
         return None
 
-    branches = {yaw: _branches(kin, top_down_pose(position, yaw), current, settings) for yaw in target.yaws}
+    branches = {yaw: _branches(kin, top_down_pose(position, yaw), current, settings, hints) for yaw in target.yaws}
     for yaw in target.yaws:
         at = next(branches[yaw], None)
         if at is None:

@@ -123,6 +123,8 @@ class PlaceOutcome:
     """Horizontal distance between the resting object's bottom centre and the target, metres."""
     yaw: float = math.nan
     """TCP yaw used for the place."""
+    configuration: np.ndarray | None = None
+    """The arm at the release (its IK branch and yaw): where a hand that takes the object again starts its search."""
 
     @property
     def status(self) -> MotionStatus:
@@ -467,7 +469,8 @@ def place(world: World, robot: Robot, object_name: str, target_xyz, yaw_hint: fl
         position, rotation = world.pose(object_name)  # measured after the place: where the object came to rest
         bottom = position - rotation @ np.array([0.0, 0.0, world.objects[object_name].extents[2] / 2])
     error = float(np.hypot(bottom[0] - target[0], bottom[1] - target[1]))
-    return PlaceOutcome(object_name, target, log.outcomes, tuple(float(v) for v in bottom), error, poses.yaw)
+    return PlaceOutcome(object_name, target, log.outcomes, tuple(float(v) for v in bottom), error, poses.yaw,
+                        poses.place)
 
 
 def plan_approach(robot: Robot, checker: Robot, poses: PlacePoses, yaw_hint: float | None, settings: PlaceSettings,

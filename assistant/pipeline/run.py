@@ -230,6 +230,8 @@ class Workspace:
             self.world.close()
             raise
         self._planning: PlanningScene | None = None
+        self.placed_with: dict[str, np.ndarray] = {}
+        """The arm's configuration that last put each object down: a pick of it starts its IK there."""
 
     def planning(self, scene: PerceivedScene) -> PlanningScene:
         """The planning scene brought up to `scene`, holding an exact copy of the held object.
@@ -409,7 +411,8 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
     if not clear_start(robot, planning, log, halt):
         return record(MotionStatus.HALTED.value, None, None, 0)
     if grasp is not None:
-        picked = pick(robot, grasp, PickSettings(), planning, halt)
+        hint = workspace.placed_with.get(subject)
+        picked = pick(robot, grasp, PickSettings(), planning, halt, hints=() if hint is None else (hint,))
         log.extend(picked.stages)
         if not picked.success:
             if picked.moved and not picked.halted:
@@ -419,6 +422,8 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
             planning = workspace.planning(scene)  # the picked object is a held copy now, no obstacle
     try:
         outcome, chosen, tries = _try_candidates(request, log, world, robot, subject, candidates, planning, halt)
+        if outcome.success and outcome.configuration is not None:
+            workspace.placed_with[subject] = outcome.configuration
     except NothingReachableError:
         if grasp is not None:  # picked, and nowhere to put it: home with it rather than hover over the table
             go_home(robot, planning, log, halt=halt)

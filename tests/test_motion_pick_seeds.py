@@ -1,0 +1,33 @@
+"""A pick of an object the arm put down starts its IK where the arm let go of it: the branch that fitted there."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from assistant.motion.ik import same_branch, solve_ik, top_down_pose
+from assistant.motion.pick import PickSettings, _branches
+from assistant.motion.profiles import get_profile
+from assistant.motion.robot import Kinematics
+from assistant.scene.world import TABLE_HEIGHT
+
+
+@pytest.fixture(scope="module")
+def panda() -> Kinematics:
+    return Kinematics(get_profile("panda"))
+
+
+def test_the_arm_that_put_an_object_down_is_the_first_branch_tried(panda):
+    """Two IK branches reach one grasp pose; without a hint the search starts in the one nearest home, with the
+    configuration that let go of the object it starts in that one."""
+    settings = PickSettings()
+    grasp = top_down_pose(np.array([0.55, 0.25, TABLE_HEIGHT + 0.04]), 0.4)
+    branches = list(_branches(panda, grasp, panda.home, settings))
+    assert len(branches) >= 2, "the pose should be reachable in more than one branch"
+    usual, other = branches[0], next(q for q in branches[1:] if not same_branch(q, branches[0]))
+    # where it let go: the other branch, 1 cm higher (the release clearance)
+    let_go = solve_ik(panda, top_down_pose(np.array([0.55, 0.25, TABLE_HEIGHT + 0.05]), 0.4), seeds=[other],
+                      settings=settings.ik)
+    assert let_go.success and same_branch(let_go.q, other)
+    hinted = next(_branches(panda, grasp, panda.home, settings, hints=(let_go.q,)))
+    assert same_branch(hinted, other) and not same_branch(hinted, usual)
