@@ -31,3 +31,17 @@ def test_the_arm_that_put_an_object_down_is_the_first_branch_tried(panda):
     assert let_go.success and same_branch(let_go.q, other)
     hinted = next(_branches(panda, grasp, panda.home, settings, hints=(let_go.q,)))
     assert same_branch(hinted, other) and not same_branch(hinted, usual)
+
+
+def test_a_grasp_yaw_near_the_hand_that_let_go_is_taken_as_that_hands():
+    """The camera sees the domino's long side 6 degrees off; the grasp across it is taken at the yaw that let go
+    of it; yaws farther from any hint stay as perceived."""
+    import math
+
+    from assistant.motion.pick import hinted_yaws
+
+    seen = (math.radians(96.0), math.radians(-84.0), math.radians(6.0), math.radians(-174.0))
+    taken = hinted_yaws(seen, [math.radians(90.0)])
+    assert taken[0] == pytest.approx(math.radians(90.0)) and taken[1:] == seen[1:]
+    assert hinted_yaws(seen, []) == seen
+    assert hinted_yaws(seen, [math.radians(-90.0) + 2 * math.pi])[1] == pytest.approx(3 * math.pi / 2)

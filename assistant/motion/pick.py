@@ -252,6 +252,7 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
     `checker`: call inside its `saved_state()`.
     """
     kin = checker.kinematics
+    target = replace(target, yaws=hinted_yaws(target.yaws, [_tcp_yaw(kin, q) for q in hints]))
     grasp = settings.grasp
     margin = settings.margin
     hand = settings.hand_margin
@@ -315,6 +316,29 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
             if yaw in hand_blocked:
                 break
     return None, reasons
+
+
+HINT_YAW = math.radians(20.0)
+"""A grasp yaw this close to the yaw of the hand that let go of the object is taken as that yaw."""
+
+
+def hinted_yaws(yaws: Sequence[float], hint_yaws: Sequence[float]) -> tuple[float, ...]:
+    """`yaws`, each within `HINT_YAW` of a hint's yaw replaced by it: the yaw of the hand that let go of the object
+    there fitted between its neighbours, and the camera's angle of a small top is a few degrees off (at the ends of
+    a 20 cm hand, a centimetre)."""
+    out = list(yaws)
+    for hint in hint_yaws:
+        for i, yaw in enumerate(out):
+            if abs(math.remainder(yaw - hint, 2 * math.pi)) <= HINT_YAW:
+                out[i] = hint
+                break
+    return tuple(out)
+
+
+def _tcp_yaw(kin: Kinematics, q: np.ndarray) -> float:
+    """The yaw of a top-down TCP at `q` (its x axis about world z, as `top_down_pose` sets it)."""
+    rotation = kin.world_T_tcp(q)[:3, :3]
+    return float(math.atan2(rotation[1, 0], rotation[0, 0]))
 
 
 def _summary(reasons: list[str], limit: int = 6) -> str:
