@@ -235,6 +235,9 @@ def _eval_chains(args: argparse.Namespace) -> int:
     pick = report["pick_success"]
     print(f"picks {report['picks']}, success {'-' if pick is None else f'{pick:.2f}'}"
           + (f"; failures: {report['pick_failures']}" if report["pick_failures"] else ""))
+    if report["confirmations"]:
+        print(f"instructions asked back (the recognizer was unsure): {report['confirmations']}, "
+              f"{report['confirmations_declined']} of them wrong (the user said no)")
     if report["step_failures"]:
         print("chains ended by: " + ", ".join(f"{k} {v}" for k, v in sorted(report["step_failures"].items())))
     if report["skipped_scenes"]:

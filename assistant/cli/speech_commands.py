@@ -165,6 +165,7 @@ def _heard_json(heard, source: str) -> dict:
         "error": str(heard.error) if heard.error else None,
         "engine": r.engine if r else None,
         "confidence": r.confidence if r else None,
+        "unsure": heard.unsure is not None,  # in the confirm band: a session would ask it back, `listen` refuses it
         "seconds": round(heard.seconds, 4),
     }
 
@@ -296,7 +297,7 @@ def run_bench_asr(args: argparse.Namespace) -> int:
 def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
     from assistant.speech.holdout import (
-        MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, decode_rows, hold_out)
+        MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, decode_rows, hold_out, shipped)
 
     families = sorted({r.family for r in recordings if r.family})
     wanted = families if args.hold_out == ["each"] else args.hold_out
@@ -323,6 +324,7 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
                "runner_up_margins": list(margins), "verify": sorted(args.verify),
                "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins)
                            for family in wanted],
+               "shipped": shipped(outcomes, parser),
                "decodes": decode_rows(outcomes)}
     if args.json:
         print_json(summary)
@@ -331,8 +333,9 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
             f = result["held_out_figures"]
             print(f"held out {result['held_out']} (calibrated on {', '.join(result['calibrated_on'])}: "
                   f"{result['thresholds']}): right {f['accepted_right']}/{f['positives']}, wrong "
-                  f"{f['accepted_wrong']}, refused {f['refused']} ({f['refused_ambiguous']} ambiguous), "
+                  f"{f['accepted_wrong']}, asked back and confirmed {f['confirmed']}, asked back wrong "
+                  f"{f['asked_wrong']}, refused {f['refused']} ({f['refused_ambiguous']} ambiguous), "
                   f"decoded full {f['full_accuracy_decoded']:.1%}, negatives refused "
-                  f"{f['negatives_refused']}/{f['negatives']}, RTF {f['median_rtf']:.3f}, latency "
+                  f"{f['negatives_refused']}/{f['negatives']} ({f['negatives_asked']} asked back), RTF {f['median_rtf']:.3f}, latency "
                   f"{f['median_latency_s']:.2f} s (max {f['max_latency_s']:.2f})")
     return 0

@@ -22,6 +22,9 @@ class SceneContext:
     references: frozenset[str] | None = None
     controls: bool = False
     """Listen for the session's control words too ("undo", "stop", "again", "yes", "no")."""
+    answers: bool = False
+    """Listen for nothing but an answer to a yes/no question ("yes", "no", "stop", "cancel"): while the session
+    asks back what it was unsure of, an instruction word cannot be heard into the answer."""
     referring: bool = False
     """Listen for the words that tell objects of one type apart ("the red mug", "the mug on the left"): only
     where a type appears more than once. They make the decoder several times slower and it gets fewer
@@ -34,7 +37,8 @@ class SceneContext:
 
     @property
     def is_open(self) -> bool:
-        return self.subjects is None and self.references is None and not self.controls and not self.referring
+        return (self.subjects is None and self.references is None and not self.controls and not self.referring
+                and not self.answers)
 
     def describe(self) -> str:
         def names(values: frozenset[str] | None) -> str:

@@ -177,6 +177,8 @@ def load_vocabulary(path: Path | str | None = None) -> Vocabulary:
 
 CONTROL_TERMS = ("undo", "stop", "again", "yes", "no")
 """The session control terms (`assistant.session`)."""
+ANSWER_TERMS = ("yes", "no", "stop")
+"""The control terms that answer a yes/no question (`SceneContext.answers`)."""
 SIZE_TERMS = ("big", "small")
 """The size terms the resolver knows (`assistant.perception.referents`)."""
 PLACE_TERMS = ("left", "right", "front", "back", "middle")
@@ -194,6 +196,11 @@ def _before_noun(phrase: str) -> bool:
 # --- JSGF for PocketSphinx -----------------------------------------------------------------
 
 
+def answer_phrases(vocabulary: Vocabulary) -> tuple[str, ...]:
+    """The phrases that answer a yes/no question ("yes", "no", "stop", "cancel")."""
+    return tuple(p for term in ANSWER_TERMS for p in vocabulary.controls.get(term, ()))
+
+
 def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) -> str:
     """A JSGF grammar in the fixed order fillers, verb, subject, relation, reference, fillers.
 
@@ -207,6 +214,8 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
     def alternatives(phrases: tuple[str, ...]) -> str:
         return " | ".join(phrases)
 
+    if context is not None and context.answers:
+        return f"#JSGF V1.0;\ngrammar instruction;\npublic <instruction> = {alternatives(answer_phrases(vocabulary))};\n"
     subjects, references = object_phrases_in(vocabulary, context)
     before = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_before)
     after = " ".join(f"[{alternatives(slot)}]" for slot in vocabulary.fillers_after)
@@ -322,6 +331,8 @@ def compile_vosk_phrases(vocabulary: Vocabulary, context: SceneContext | None = 
     Vosk takes a phrase list, not an order, so a `context` can only drop the object phrases that
     neither slot may take.
     """
+    if context is not None and context.answers:
+        return sorted(answer_phrases(vocabulary)) + [UNKNOWN_WORD]
     phrases = set(vocabulary.phrases())
     if context is None or not context.controls:
         phrases -= set(vocabulary.control_phrases())

@@ -21,7 +21,10 @@ top below the rim (`below_a_rim`: a domino in a bowl, where a top-down hand meet
 subject is picked from the table, then placed. The chain ends at its first failure.
 
 Conditions: "text" types each instruction; "speech" synthesizes it with espeak-ng and the
-session hears it through the speech recognizer (PocketSphinx with the session's grammar).
+session hears it through the speech recognizer (PocketSphinx with the session's grammar). An
+instruction the recognizer is unsure of is asked back ("Did you say ...?"); the simulated user
+answers truthfully, "yes" (synthesized with the same voice) when the instruction asked about is the
+one it said, else "no", and then the step fails as misheard (`confirmations` counts the questions).
 
 Pick success counts the steps that tried a pick (a grasp pose was found and the arm moved) and
 those whose lift check passed; failures are listed by the failing stage's status.
@@ -249,9 +252,13 @@ class ChainsReport:
             "average_length": round(self.average_length, 4),
             "picks": tried, "pick_success": round(succeeded / tried, 4) if tried else None,
             "pick_failures": dict(failures), "step_failures": dict(statuses),
+            "confirmations": sum(1 for c in self.chains for s in c.steps if s.get("asked_back") is not None),
+            "confirmations_declined": sum(1 for c in self.chains for s in c.steps
+                                          if s.get("asked_back") is not None and s.get("answer") == "no"),
             "seconds": round(self.seconds, 1), "skipped_scenes": list(self.skipped),
             "per_chain": [{"seed": c.seed, "length": c.length,
                            "steps": [{"utterance": s.get("utterance"), "heard": s.get("heard"),
+                                      "asked_back": s.get("asked_back") is not None, "answer": s.get("answer"),
                                       "status": s.get("status"), "success": bool(s.get("success")),
                                       "likert": (s.get("trial") or {}).get("likert")} for s in c.steps]}
                           for c in self.chains],
@@ -380,7 +387,20 @@ def _chain_item(state: tuple[Parser, object], job: _ChainJob) -> ChainResult:
             else:
                 utterance = Utterance(instruction.text, None, "typed", time.perf_counter())
             record = session.handle(utterance)
-            record["heard"] = record.get("utterance")
+            heard_text = record.get("utterance")
+            asked = record.get("instruction") if record.get("status") == "asked_back" else None
+            if asked is not None:  # the user answers truthfully, in the same voice
+                from assistant.session.speaker import synthesize
+
+                right = (asked.get("subject"), asked.get("reference"), asked.get("relation")) == (
+                    instruction.subject, instruction.reference, instruction.relation.value)
+                answer = "yes" if right else "no"
+                audio = synthesize(answer, Path(scratch) / f"{seed}_{len(result.steps)}_answer.wav")
+                record = session.handle(Utterance(None, audio, "espeak-ng", time.perf_counter()))
+                record.update(asked_back=asked, answer=answer, answer_heard=record.get("utterance"))
+                if not right:
+                    record.update(success=False, status="misheard")  # asked back a wrong instruction: no move
+            record["heard"] = heard_text
             record["utterance"] = instruction.text
             understood = record.get("instruction") or {}
             if record.get("success") and (understood.get("subject"), understood.get("reference"),

@@ -17,6 +17,13 @@ Each utterance is one step, and every step is answered (`record["reply"]`):
   the next instruction starts from wherever the arm is;
 - with `confirm`, an instruction is first said back ("I will put ...; shall I?") and done on
   "yes" only; "no" drops it;
+- a spoken instruction heard with a confidence in the recognizer's confirm band (below the acting
+  threshold, above the refusing one: `Heard.unsure`) is asked back ("Did you say: put the can on top
+  of the plate? Please say yes or no."); "yes" carries it out, "stop" drops it as above, anything else
+  drops it ("All right, please say it again."). While the question waits the answer is decoded with a
+  grammar of the answers only (`SceneContext.answers`), so no instruction word can be heard into it;
+  the answer is taken on its transcript, as every control word is (a one-word answer's confidence
+  says little: docs/session.md, "Asking back");
 - anything else is answered with what was not understood, and nothing moves.
 
 After each step that moved the arm the assistant looks again (one frame, the perceived scene):
@@ -52,7 +59,7 @@ from assistant.scene.catalog import CATALOG
 from assistant.scene.sensing import SensorSettings
 from assistant.session.sources import Utterance
 from assistant.speech.recognizer import Recognizer
-from assistant.speech.understanding import understand
+from assistant.speech.understanding import Unsure, understand
 from assistant.stages import StageLog
 
 MOTION_STAGES = ("clear", "pregrasp", "approach")
@@ -88,6 +95,8 @@ class SessionState:
     history: list[Move] = field(default_factory=list)
     last: Instruction | None = None
     pending: Instruction | None = None
+    asked_back: bool = False
+    """The pending instruction is one the recognizer was unsure of ("Did you say ...?"), not a --confirm question."""
     positions: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     """Where the assistant last saw each object (bottom centre, world metres)."""
 
@@ -158,13 +167,19 @@ class Session:
         self.step += 1
         started = time.perf_counter()
         record: dict = {"step": self.step, "where": utterance.where, "utterance": utterance.text}
-        text, heard_error = utterance.text, None
+        text, heard_error, unsure = utterance.text, None, None
         if utterance.audio is not None:
-            text, heard_error = self._hear(utterance)
+            text, heard_error, unsure = self._hear(utterance)
             record["utterance"] = text
         control = self.parser.control(text) if text else None
-        if control is not None:
+        if self.state.asked_back:
+            record.update(self._answer(control, utterance))
+        elif control is not None:
             record.update(self._control(control, utterance))
+        elif unsure is not None:
+            self.state.pending, self.state.asked_back = unsure.instruction, True
+            record.update(kind="question", status="asked_back", moved=False, instruction=unsure.instruction.to_json(),
+                          confidence=unsure.confidence, reply=unsure.question())
         elif heard_error is not None:
             record.update(kind="not_understood", status="not_understood", moved=False,
                           reply=f"Sorry, I did not understand: {heard_error} Please say it again.")
@@ -196,14 +211,31 @@ class Session:
         subjects = [n for n, t in CATALOG.items() if t.graspable]
         return SceneContext(frozenset(subjects), frozenset(self.workspace.on_table()), controls=True)
 
-    def _hear(self, utterance: Utterance) -> tuple[str | None, str | None]:
+    def _hear(self, utterance: Utterance) -> tuple[str | None, str | None, Unsure | None]:
+        """(transcript, why it was not understood, the instruction to ask back); while a question asked back
+        waits, only its answers are listened for."""
         if self.recognizer is None:
-            return None, "no speech recognizer is loaded"
-        heard = understand(utterance.audio, self.recognizer, self.parser, self.listening_context())
+            return None, "no speech recognizer is loaded", None
+        context = SceneContext(answers=True) if self.state.asked_back else self.listening_context()
+        heard = understand(utterance.audio, self.recognizer, self.parser, context)
         transcript = heard.recognition.transcript if heard.recognition is not None else None
         if heard.ok or (transcript and self.parser.control(transcript)):
-            return transcript, None
-        return transcript, str(heard.error)
+            return transcript, None, None
+        if heard.unsure is not None:
+            return transcript, None, heard.unsure
+        return transcript, str(heard.error), None
+
+    def _answer(self, control: str | None, utterance: Utterance) -> dict:
+        """The answer to "Did you say ...?": "yes" carries the instruction out, "stop" drops it, anything else too."""
+        pending, self.state.pending, self.state.asked_back = self.state.pending, None, False
+        assert pending is not None
+        if control == "yes":
+            return {**self._instruct(pending, utterance, kind="yes"), "confirmed": True}
+        if control == "stop":
+            return dict(kind="stop", status="stopped", moved=False,
+                        reply=f"Stopped. Nothing is moving. I will not {_say(pending)}.")
+        return dict(kind="no" if control == "no" else "not_understood", status="declined", moved=False,
+                    reply="All right, please say it again.")
 
     def _control(self, control: str, utterance: Utterance) -> dict:
         pending, self.state.pending = self.state.pending, None

@@ -29,6 +29,18 @@ class AmbiguousSpeechError(RejectedSpeechError):
         self.ambiguity = ambiguity
 
 
+class UnsureSpeechError(RejectedSpeechError):
+    """Heard and parsed, but with a confidence in the confirm band: ask it back instead of acting.
+
+    `unsure` (assistant.speech.understanding.Unsure) carries the transcript and the parsed instruction, for
+    "Did you say ...?". A caller that does not ask refuses it, as any RejectedSpeechError.
+    """
+
+    def __init__(self, message: str, unsure) -> None:
+        super().__init__(message)
+        self.unsure = unsure
+
+
 class DeviceError(AssistantError):
     """A recognizer engine or audio device this machine lacks (exit 6)."""
 

@@ -2,7 +2,9 @@
 
 Two views, because a grammar decoder both mishears and refuses:
 - *decoded*: the transcript parsed as if accepted (what the decoder heard, before rejection);
-- *accepted*: what `understand` would act on (after the confidence check).
+- *accepted*: what `understand` would act on (after the confidence check); a decode in the confirm band
+  is asked back instead: *confirmed* when the instruction asked about is the expected one, *asked wrong*
+  when not (no wrong move: the user says no).
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ class Evaluation:
         return {k: v / max(len(positives), 1) for k, v in counts.items()}
 
     def accepted_rates(self) -> dict[str, float]:
-        """Of positives: accepted and right, accepted but wrong; of negatives: rejected."""
+        """Of positives: accepted and right, accepted but wrong, asked back right (confirmed) and wrong; of negatives:
+        not acted on (rejected, asked back included) and asked back."""
         positives, negatives = self._positives(), self._negatives()
 
         def right(o: Outcome) -> bool:
@@ -62,10 +65,19 @@ class Evaluation:
             return i is not None and (i.subject, i.reference, i.relation) == (
                 e.subject, e.reference, e.relation)
 
+        def asked_right(o: Outcome) -> bool:
+            u, e = o.heard.unsure, o.recording.expected
+            return u is not None and (u.instruction.subject, u.instruction.reference, u.instruction.relation) == (
+                e.subject, e.reference, e.relation)
+
+        n = max(len(positives), 1)
         return {
-            "accepted_correct": sum(right(o) for o in positives) / max(len(positives), 1),
-            "accepted_wrong": sum(o.heard.ok and not right(o) for o in positives) / max(len(positives), 1),
+            "accepted_correct": sum(right(o) for o in positives) / n,
+            "accepted_wrong": sum(o.heard.ok and not right(o) for o in positives) / n,
+            "confirmed": sum(asked_right(o) for o in positives) / n,
+            "asked_wrong": sum(o.heard.unsure is not None and not asked_right(o) for o in positives) / n,
             "negatives_rejected": sum(not o.heard.ok for o in negatives) / max(len(negatives), 1),
+            "negatives_asked": sum(o.heard.unsure is not None for o in negatives) / max(len(negatives), 1),
         }
 
     def negatives_rejected_by_set(self) -> dict[str, str]:

@@ -13,12 +13,12 @@ from __future__ import annotations
 import itertools
 import math
 from functools import lru_cache
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.parser import Parser
 from assistant.speech.evaluation import Evaluation, Outcome
-from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
+from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
 
 CONFIDENCES = tuple(round(0.7 + 0.01 * i, 2) for i in range(30))
 INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
@@ -34,6 +34,9 @@ MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=ma
 runner-up decodes are skipped below the lowest confidence of the grid; a margin of 0 would skip them all)."""
 MAX_WRONG = 0.01  # accepted-and-wrong share of the calibration positives allowed
 MIN_NEGATIVES_REFUSED = 1.0  # share of the calibration negatives that must be refused
+MIN_NEGATIVES_REFUSED_OUTRIGHT = 0.95
+"""Share of the calibration negatives the confirm band must still refuse without asking back (a question
+to an off-topic remark is no wrong move, the user says no, but a question after every remark is a nuisance)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,8 @@ class Decision:
     accepted: bool
     right: bool  # accepted and the instruction is the expected one
     ambiguous: bool  # refused because the runner-up reading names another object
+    asked: bool = False  # not acted on but asked back: in the confirm band, parses to an instruction
+    asked_right: bool = False  # asked back, and the instruction asked about is the expected one
 
 
 @lru_cache(maxsize=4096)
@@ -62,6 +67,10 @@ def decide(outcome: Outcome, thresholds: Thresholds, parser: Parser) -> Decision
     reason = rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds,
                               r.speech_margin, r.object_checks)
     if reason is not None:
+        if in_confirm_band(r.confidence or 0.0, r.inner_pause_seconds, r.runner_up, r.transcript, thresholds,
+                           r.speech_margin, r.object_checks) and (parsed := _parsed(parser, r.transcript)):
+            e = outcome.recording.expected
+            return Decision(False, False, False, True, e is not None and parsed == (e.subject, e.reference, e.relation))
         ambiguous = (r.runner_up is not None and 0 < thresholds.min_runner_up_margin
                      and r.runner_up.margin < thresholds.min_runner_up_margin
                      and rejection_reason(r.confidence or 0.0, r.inner_pause_seconds, None, r.transcript,
@@ -83,11 +92,15 @@ def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> 
     n = [decide(o, thresholds, parser) for o in negatives]
     accepted_right = sum(d.right for d in p)
     accepted_wrong = sum(d.accepted and not d.right for d in p)
+    confirmed = sum(d.asked_right for d in p)
+    asked_wrong = sum(d.asked and not d.asked_right for d in p)
     return {
         "positives": len(positives),
         "accepted_right": accepted_right,
         "accepted_wrong": accepted_wrong,
-        "refused": len(p) - accepted_right - accepted_wrong,
+        "confirmed": confirmed,
+        "asked_wrong": asked_wrong,
+        "refused": len(p) - accepted_right - accepted_wrong - confirmed - asked_wrong,
         "refused_ambiguous": sum(d.ambiguous for d in p),
         "accepted_right_rate": round(accepted_right / max(len(p), 1), 4),
         "accepted_wrong_rate": round(accepted_wrong / max(len(p), 1), 4),
@@ -95,7 +108,24 @@ def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> 
         "negatives_refused": sum(not d.accepted for d in n),
         "negatives_refused_rate": round(sum(not d.accepted for d in n) / max(len(n), 1), 4),
         "negatives_accepted": [o.recording.text for o, d in zip(negatives, n) if d.accepted],
+        "negatives_asked": sum(d.asked for d in n),
+        "negatives_refused_outright_rate": round(sum(not d.accepted and not d.asked for d in n) / max(len(n), 1), 4),
     }
+
+
+def calibrate_confirm(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> float:
+    """The confirm band's floor: the lowest confidence of the grid (at most `thresholds.min_confidence`) at which
+    every family of `outcomes` still refuses MIN_NEGATIVES_REFUSED_OUTRIGHT of its negatives without asking
+    back. The band's other checks are `thresholds`' (min_confidence: no band)."""
+    families = {o.recording.family for o in outcomes}
+    best = thresholds.min_confidence
+    for c in sorted((c for c in CONFIDENCES if c < thresholds.min_confidence), reverse=True):
+        band = replace(thresholds, confirm_confidence=c)
+        if any(figures([o for o in outcomes if o.recording.family == f], band, parser)
+               ["negatives_refused_outright_rate"] < MIN_NEGATIVES_REFUSED_OUTRIGHT for f in families):
+            break
+        best = c
+    return best
 
 
 def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...] = RUNNER_UP_MARGINS,
@@ -110,7 +140,7 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
     best = Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
     for c, pause, margin, speech, word in itertools.product(CONFIDENCES, INNER_PAUSES, margins,
                                                             speech_margins, object_margins):
-        t = Thresholds(c, pause, margin, speech, word)
+        t = Thresholds(c, pause, margin, speech, word, confirm_confidence=c)  # no band: acting decides
         f = figures(outcomes, t, parser)
         if f["accepted_wrong_rate"] > MAX_WRONG or f["negatives_refused_rate"] < MIN_NEGATIVES_REFUSED:
             continue
@@ -118,6 +148,18 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
         if best_key is None or key > best_key:
             best_key, best = key, t
     return best
+
+
+def shipped(outcomes: list[Outcome], parser: Parser, thresholds: Thresholds = Thresholds()) -> dict[str, object]:
+    """Each family under the shipped thresholds (in-family: they were chosen on all of them), and the confirm
+    band's floor `calibrate_confirm` chooses on every family with instructions."""
+    families = sorted({o.recording.family or "?" for o in outcomes})
+    calibration = [o for o in outcomes if o.recording.family in calibration_families(outcomes)]
+    return {"thresholds": {"min_confidence": thresholds.min_confidence,
+                           "confirm_confidence": thresholds.confirm_confidence},
+            "confirm_confidence_calibrated": calibrate_confirm(calibration, thresholds, parser),
+            "per_family": {f: figures([o for o in outcomes if (o.recording.family or "?") == f], thresholds, parser)
+                           for f in families}}
 
 
 def timing(outcomes: list[Outcome]) -> dict[str, float]:
@@ -174,6 +216,7 @@ def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
     rest = [o for o in outcomes if o.recording.family != family
             and o.recording.family in calibration_families(outcomes)]
     thresholds = calibrate(rest, parser, margins, speech_margins, object_margins)
+    thresholds = replace(thresholds, confirm_confidence=calibrate_confirm(rest, thresholds, parser))
     return {
         "held_out": family,
         "calibrated_on": sorted({o.recording.family or "?" for o in rest}),
@@ -181,7 +224,8 @@ def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
                        "max_inner_pause_seconds": _finite(thresholds.max_inner_pause_seconds),
                        "min_runner_up_margin": thresholds.min_runner_up_margin,
                        "min_speech_margin": _finite(thresholds.min_speech_margin),
-                       "min_object_margin": _finite(thresholds.min_object_margin)},
+                       "min_object_margin": _finite(thresholds.min_object_margin),
+                       "confirm_confidence": thresholds.confirm_confidence},
         "held_out_figures": {"files": len(held), "full_accuracy_decoded": decoded_accuracy(held),
                              **figures(held, thresholds, parser), **false_accepts(held, thresholds, parser),
                              **timing(held)},

@@ -72,6 +72,17 @@ class Thresholds:
     min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
     min_speech_margin: float = -math.inf  # -inf: no utterance verification against the flat phone loop
     min_object_margin: float = -math.inf  # -inf: no object-word verification against the flat phone loop
+    confirm_confidence: float = 0.83
+    """The confirm band [confirm_confidence, min_confidence): a decode that passes every other check is not
+    acted on but asked back ("Did you say ...?"); below it, refused. Chosen on recordings/voices/ in a
+    4-object scene, as min_confidence was: the lowest value at which every family still refuses >= 95 %
+    of its negatives without asking (`holdout.calibrate_confirm`; docs/speech.md, "The confirm band").
+    min_confidence or above: no band."""
+
+    @property
+    def lenient(self) -> Thresholds:
+        """The same checks with the confidence threshold lowered to the confirm band's floor."""
+        return replace(self, min_confidence=min(self.confirm_confidence, self.min_confidence))
 
     @property
     def verifies(self) -> bool:
@@ -105,6 +116,15 @@ def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Am
     return None
 
 
+def in_confirm_band(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None, transcript: str,
+                    thresholds: Thresholds, speech_margin: float | None = None,
+                    object_checks: tuple[WordCheck, ...] = ()) -> bool:
+    """Whether a decode is refused only for its confidence, and that lies in the confirm band: ask it back."""
+    return (confidence < thresholds.min_confidence
+            and rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds.lenient,
+                                 speech_margin, object_checks) is None)
+
+
 @dataclass(frozen=True)
 class PocketSphinxConfig:
     """Decoder settings: language weight and warp chosen on the even-indexed recordings/, the refusal
@@ -124,6 +144,8 @@ class PocketSphinxConfig:
     min_speech_margin: float = Thresholds.min_speech_margin
     min_object_margin: float = Thresholds.min_object_margin
     """Verification against the flat phone loop (-inf: off, as shipped; held-out figures in docs/speech.md)."""
+    confirm_confidence: float = Thresholds.confirm_confidence
+    """The floor of the confirm band (`Thresholds.confirm_confidence`): asked back, not acted on."""
     min_runner_up_margin: float = Thresholds.min_runner_up_margin
     """0: no runner-up decodes. Held out, the check never helped: on each split, thresholds calibrated
     with it accepted as many or fewer of the held-out family's instructions rightly (festival-slt:
@@ -211,7 +233,7 @@ class PocketSphinxRecognizer:
     def thresholds(self) -> Thresholds:
         c = self.config
         return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin,
-                          c.min_speech_margin, c.min_object_margin)
+                          c.min_speech_margin, c.min_object_margin, c.confirm_confidence)
 
     def _flat_loop(self):
         """A phone loop without a phone LM (uniform transitions): its segments' acoustic scores add up to
@@ -343,6 +365,7 @@ class PocketSphinxRecognizer:
         confidence = 0.0
         inner_pause = runner_up = speech_margin = None
         object_checks: tuple[WordCheck, ...] = ()
+        unsure = False
         if not transcript:
             rejection = "no instruction recognised (silence or noise?)"
         else:
@@ -350,7 +373,8 @@ class PocketSphinxRecognizer:
             _, phone_score = self._decode(self._phones, pcm)
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
-            thresholds = self.thresholds
+            strict = self.thresholds
+            thresholds = strict.lenient  # every check at the confirm band's floor; the band decided last
             unverified = replace(thresholds, min_speech_margin=-math.inf, min_object_margin=-math.inf)
             rejection = rejection_reason(confidence, inner_pause, None, transcript, unverified)
             if rejection is None and thresholds.verifies:  # the flat loop only for what would be accepted
@@ -361,6 +385,10 @@ class PocketSphinxRecognizer:
                 runner_up = self._runner_up(pcm, transcript, grammar_score, frames, context)
                 rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds,
                                              speech_margin, object_checks)
+            if rejection is None:  # passed at the band's floor: below min_confidence it is only unsure
+                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, strict,
+                                             speech_margin, object_checks)
+                unsure = rejection is not None
         return Recognition(
             transcript=transcript,
             confidence=round(confidence, 4),
@@ -374,6 +402,7 @@ class PocketSphinxRecognizer:
             runner_up=runner_up,
             speech_margin=speech_margin,
             object_checks=object_checks,
+            unsure=unsure,
         )
 
 

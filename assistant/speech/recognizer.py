@@ -69,6 +69,10 @@ class Recognition:
     on the same frames, per 10 ms frame (natural log; None: not measured)."""
     object_checks: tuple[WordCheck, ...] = ()
     """Each object word of the transcript verified against the phone loop (empty: not measured)."""
+    unsure: bool = False
+    """Refused only because the confidence lies in the confirm band (every other check passed): not to be acted
+    on, but it may be asked back ("Did you say ...?"). `accepted` stays False, so a caller that does not ask
+    refuses it as before."""
 
     @property
     def accepted(self) -> bool:

@@ -10,7 +10,7 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.instruction import Instruction
 from assistant.language.parser import Parser
 from assistant.speech.audio import Audio
-from assistant.speech.errors import AmbiguousSpeechError, NoSpeechError, RejectedSpeechError
+from assistant.speech.errors import AmbiguousSpeechError, NoSpeechError, RejectedSpeechError, UnsureSpeechError
 from assistant.speech.recognizer import Ambiguity, Recognition, Recognizer
 from assistant.speech.vad import contains_speech, speech_seconds
 
@@ -26,6 +26,22 @@ class UtteranceLimits:
 
     min_speech_seconds: float = 0.4
     max_speech_seconds: float = 6.5
+
+
+@dataclass(frozen=True)
+class Unsure:
+    """A decode in the confirm band that parses to an instruction: to be asked back, not acted on.
+
+    transcript: the words heard; instruction: what they parse to; confidence: the engine's (below the
+    acting threshold, at or above the confirm band's floor).
+    """
+
+    transcript: str
+    instruction: Instruction
+    confidence: float
+
+    def question(self) -> str:
+        return f"Did you say: {self.transcript}? Please say yes or no."
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,11 @@ class Heard:
     def ambiguity(self) -> Ambiguity | None:
         """The two objects to ask about, when that is why nothing was understood."""
         return self.error.ambiguity if isinstance(self.error, AmbiguousSpeechError) else None
+
+    @property
+    def unsure(self) -> Unsure | None:
+        """The instruction to ask back ("Did you say ...?"), when a confirm-band confidence is why it was not acted on."""
+        return self.error.unsure if isinstance(self.error, UnsureSpeechError) else None
 
     def instruction_or_raise(self) -> Instruction:
         if self.error is not None:
@@ -80,6 +101,16 @@ def understand(audio: Audio, recognizer: Recognizer, parser: Parser, context: Sc
         error = AmbiguousSpeechError(
             f"did not understand: {recognition.ambiguity.describe()}; which one?", recognition.ambiguity)
         return Heard(recognition, None, error, time.perf_counter() - start)
+    if not recognition.accepted and recognition.unsure:
+        try:
+            instruction = parser.parse(recognition.transcript)
+        except NotUnderstoodError:
+            pass  # unsure of words that are no instruction: refused as any low confidence
+        else:
+            unsure = Unsure(recognition.transcript, instruction, recognition.confidence or 0.0)
+            error = UnsureSpeechError(f"not sure I heard that right: {recognition.rejection}; did you say "
+                                      f"{recognition.transcript!r}?", unsure)
+            return Heard(recognition, None, error, time.perf_counter() - start)
     if not recognition.accepted:
         error = RejectedSpeechError(f"did not understand: {recognition.rejection}; please repeat")
         return Heard(recognition, None, error, time.perf_counter() - start)

@@ -56,6 +56,11 @@ class SpeechTry:
     accepted: bool
     error: str = ""
     seconds: float = 0.0
+    asked_back: bool = False
+    """The recognizer was unsure (confirm band) and asked "Did you say ...?"; `answer` is what the participant said."""
+    answer: str | None = None
+    confirmed: bool = False
+    """Asked back, answered "yes", and the answer heard as yes: taken (then `accepted` is True too)."""
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,11 @@ the table, the subject is one of the graspable objects there (`listening_for`). 
 not understand (silence, rejection, not an instruction), the participant repeats, as in the
 paper: up to `repeats` more times, each at a slightly different speed (-15, +15 words per
 minute). A well-formed but different instruction (misheard object or relation) is what a real
-robot would carry out; it is logged as a speech failure without running the arm.
+robot would carry out; it is logged as a speech failure without running the arm. An instruction
+heard with a confidence in the confirm band is asked back ("Did you say ...?", as `assistant
+session` asks): the participant answers truthfully in the same voice, "yes" when it is the
+instruction they gave, else "no" and they repeat; the answer is decoded with the answers-only
+grammar, and the try records that it was asked back and confirmed.
 
 Subject on the table (a study file whose `subject_start` is "table", `study make --pick`): the
 scene holds nothing, so each trial picks the subject from the table before it places it
@@ -318,6 +322,23 @@ def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Par
         synthesize(trial.text, voice, speed, out / relative, family)
         heard = understand(read_wav(out / relative), recognizer, parser, listening_for(trial.scene, subject_start))
         transcript = heard.recognition.transcript if heard.recognition else None
+        if heard.unsure is not None:  # asked back: the participant answers truthfully, in the same voice
+            asked = heard.unsure.instruction
+            answer = "yes" if (asked.subject, asked.reference, asked.relation) == (
+                trial.subject, trial.reference, trial.relation) else "no"
+            answer_path = out / relative.with_name(relative.stem + "_answer.wav")
+            synthesize(answer, voice, speed, answer_path, family)
+            reply = understand(read_wav(answer_path), recognizer, parser, SceneContext(answers=True))
+            heard_yes = reply.recognition is not None and parser.control(reply.recognition.transcript) == "yes"
+            confirmed = answer == "yes" and heard_yes
+            tries.append(SpeechTry(str(relative), speed, transcript, confirmed,
+                                   "" if confirmed else f"{heard.error}; answered {answer!r}, heard "
+                                   f"{reply.recognition.transcript if reply.recognition else None!r}",
+                                   round(heard.seconds, 3), asked_back=True, answer=answer, confirmed=confirmed))
+            if heard_yes:  # "yes" heard: the assistant carries out what it asked about (a misheard "no" too)
+                return asked, tuple(tries), None
+            error = heard.error
+            continue
         tries.append(SpeechTry(str(relative), speed, transcript, heard.ok, "" if heard.ok else str(heard.error),
                                round(heard.seconds, 3)))
         if heard.ok:
