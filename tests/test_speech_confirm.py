@@ -21,7 +21,7 @@ from assistant.speech.evaluation import Outcome
 from assistant.speech.manifest import Recording
 from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer, Thresholds, in_confirm_band
 from assistant.speech.recognizer import Recognition
-from assistant.speech.understanding import Heard, understand
+from assistant.speech.understanding import ANSWER_LIMITS, Heard, understand
 
 needs_espeak = pytest.mark.skipif(espeak_path() is None, reason="espeak-ng is not installed")
 TEXT = "put the can on top of the plate"
@@ -102,10 +102,11 @@ def test_the_answer_grammar_hears_yes_and_no_and_no_instruction(recognizer, pars
     jsgf = compile_jsgf(parser.vocabulary, SceneContext(answers=True))
     assert "yes" in jsgf and "cancel" in jsgf and "plate" not in jsgf and "undo" not in jsgf
     answers = SceneContext(answers=True)
-    for word in ("yes", "no"):
-        heard = understand(synthesize(word, tmp_path / f"{word}.wav", speed=130), recognizer, parser, answers)
-        assert heard.recognition is not None and heard.recognition.transcript == word
-    instruction = understand(synthesize(TEXT, tmp_path / "again.wav"), recognizer, parser, answers)
+    for word, speed in (("yes", 130), ("no", 130), ("yes", 200)):  # a quick "yes" is shorter than any instruction
+        audio = synthesize(word, tmp_path / f"{word}{speed}.wav", speed=speed)
+        heard = understand(audio, recognizer, parser, answers, ANSWER_LIMITS)
+        assert heard.recognition is not None and heard.recognition.transcript == word, (word, speed, heard.error)
+    instruction = understand(synthesize(TEXT, tmp_path / "again.wav"), recognizer, parser, answers, ANSWER_LIMITS)
     assert instruction.recognition is None or instruction.recognition.transcript != "yes"
 
 

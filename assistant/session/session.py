@@ -59,7 +59,7 @@ from assistant.scene.catalog import CATALOG
 from assistant.scene.sensing import SensorSettings
 from assistant.session.sources import Utterance
 from assistant.speech.recognizer import Recognizer
-from assistant.speech.understanding import Unsure, understand
+from assistant.speech.understanding import ANSWER_LIMITS, Unsure, understand
 from assistant.stages import StageLog
 
 MOTION_STAGES = ("clear", "pregrasp", "approach")
@@ -216,8 +216,10 @@ class Session:
         waits, only its answers are listened for."""
         if self.recognizer is None:
             return None, "no speech recognizer is loaded", None
-        context = SceneContext(answers=True) if self.state.asked_back else self.listening_context()
-        heard = understand(utterance.audio, self.recognizer, self.parser, context)
+        if self.state.asked_back:  # one word: its own grammar and length bounds
+            heard = understand(utterance.audio, self.recognizer, self.parser, SceneContext(answers=True), ANSWER_LIMITS)
+        else:
+            heard = understand(utterance.audio, self.recognizer, self.parser, self.listening_context())
         transcript = heard.recognition.transcript if heard.recognition is not None else None
         if heard.ok or (transcript and self.parser.control(transcript)):
             return transcript, None, None

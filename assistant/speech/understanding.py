@@ -28,6 +28,12 @@ class UtteranceLimits:
     max_speech_seconds: float = 6.5
 
 
+ANSWER_LIMITS = UtteranceLimits(min_speech_seconds=0.2, max_speech_seconds=2.0)
+"""How long the answer to a yes/no question can be: one word, so shorter than any instruction (espeak-ng
+says "yes" in 0.27-0.57 s and "no" in 0.21-0.60 s at 250-120 words per minute; under the instruction's 0.4 s
+a quick "yes" was refused undecoded) and no longer than "yes please" said slowly."""
+
+
 @dataclass(frozen=True)
 class Unsure:
     """A decode in the confirm band that parses to an instruction: to be asked back, not acted on.

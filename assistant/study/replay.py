@@ -79,7 +79,7 @@ from assistant.scene.sensing import SensorSettings
 from assistant.speech.audio import read_wav
 from assistant.speech.errors import NoSpeechError, RejectedSpeechError
 from assistant.speech.recognizer import Recognizer
-from assistant.speech.understanding import understand
+from assistant.speech.understanding import ANSWER_LIMITS, understand
 from assistant.speech.synthesis import DEFAULT_VOICE, check_tools, synthesize
 from assistant.study.log import TrialLog
 from assistant.study.records import SpeechTry, TrialRecord, failure_stage_of
@@ -328,7 +328,7 @@ def _hear(participant: Participant, trial: StudyTrial, repeats: int, parser: Par
                 trial.subject, trial.reference, trial.relation) else "no"
             answer_path = out / relative.with_name(relative.stem + "_answer.wav")
             synthesize(answer, voice, speed, answer_path, family)
-            reply = understand(read_wav(answer_path), recognizer, parser, SceneContext(answers=True))
+            reply = understand(read_wav(answer_path), recognizer, parser, SceneContext(answers=True), ANSWER_LIMITS)
             heard_yes = reply.recognition is not None and parser.control(reply.recognition.transcript) == "yes"
             confirmed = answer == "yes" and heard_yes
             tries.append(SpeechTry(str(relative), speed, transcript, confirmed,
