@@ -137,3 +137,26 @@ def test_a_session_asks_back_carries_out_on_yes_and_moves_nothing_on_no(recogniz
         done = session.handle(spoken("yes", "4"))
         assert done.get("confirmed") and done["moved"] and done["success"], done["reply"]
         assert done["instruction"]["subject"] == "can" and done["instruction"]["reference"] == "plate"
+
+
+@needs_espeak
+def test_a_replayed_participant_answers_what_is_asked_back_truthfully(recognizer, parser, tmp_path: Path):
+    """`study replay --speech audio`: an instruction asked back is confirmed by the participant's own "yes" (in
+    their voice, at their speed) and taken at that try; the try records that it was asked back."""
+    from assistant.study.make import MakeSettings, make_study
+    from assistant.study.replay import _hear
+
+    study = make_study(MakeSettings(participants=1, trials=3, seed=7), parser.vocabulary)
+    asked = []
+    for participant, trial in study.trials():
+        instruction, tries, _ = _hear(participant, trial, 0, parser, recognizer, tmp_path)
+        for t in tries:
+            if t.asked_back:
+                asked.append((trial, instruction, t))
+    assert asked, "none of the three phrasings was asked back"
+    for trial, instruction, t in asked:
+        said = parser.parse(t.transcript)
+        right = (said.subject, said.reference, said.relation) == (trial.subject, trial.reference, trial.relation)
+        assert t.answer == ("yes" if right else "no")
+        assert t.confirmed == t.accepted and (not t.confirmed or instruction == said)
+    assert any(t.confirmed for _, _, t in asked)  # a clear "yes" in the participant's voice is heard as yes
