@@ -33,6 +33,8 @@ ALLOWED = {
     ("motion/place.py", "candidate_yaws"): "the held object's shape: the robot knows what it was handed",
     ("motion/place.py", "way_home_after"): "the held object's size, to probe the way home past it",
     ("motion/place.py", "place"): "after the place: where the object came to rest (the measured error)",
+    ("motion/place.py", "hand_opens_free"): "the collision robot's own table and floor (the planning scene's, built "
+    "from perception; the exact ones only under --scene-knowledge oracle), left to the pick's own table margin",
 }
 IMPORTS_ALLOWED = {
     "placement/heatmaps.py": "OracleHeatmaps (--heatmaps oracle) is given the World",
