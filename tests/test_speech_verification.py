@@ -41,10 +41,10 @@ def _heard_in_its_bench_scene(recognizer, name: str) -> Recognition:
 
 
 def test_a_misheard_object_word_is_the_weakest_against_the_phone_loop(verifying):
-    # festival-ked says "... left of duck ...": the grammar decode hears "book" at confidence 0.92,
-    # above the shipped threshold (one of the regression set's two wrong moves).
+    # festival-ked says "... left of duck ...": the grammar decode hears "book" at confidence 0.91-0.92 (one of
+    # the regression set's two wrong moves; the last digit moves with what the process decoded before)
     heard = _heard_in_its_bench_scene(verifying, "festival-ked_pos_005.wav")
-    assert "left of book" in heard.transcript and heard.confidence >= 0.92
+    assert "left of book" in heard.transcript and heard.confidence >= 0.9
     checks = {c.words: c.margin for c in heard.object_checks}
     assert set(checks) == {"bottle", "book"}
     assert checks["book"] < -2.0 < checks["bottle"]  # the misheard word explains its frames far worse
