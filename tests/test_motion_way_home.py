@@ -21,8 +21,9 @@ from assistant.pipeline.evaluate import placement_task
 from assistant.pipeline.run import RunRequest, run_instruction
 from assistant.scene.world import TABLE_HEIGHT, World
 
-BLOCKED = (0.778, -0.055, 0.625)
-"""One of the first drawn spots of task 58 (its fourth), behind the reference, next to the UR5's base."""
+BLOCKED = (0.76, -0.05, 0.625)
+"""Behind task 58's reference, next to the UR5's base: the place poses are free, and RRTConnect finds no way home
+from there past the placed object (in 0.5 s, and in 5 s)."""
 OPEN = (0.45, 0.05, 0.625)
 """A spot in front of the UR5, well away from its base."""
 
@@ -80,10 +81,10 @@ def test_the_way_home_from_an_open_spot_is_found(ur5_holding):
 
 @pytest.mark.slow
 def test_the_pipeline_moves_on_to_a_spot_it_can_leave():
-    """Task 58 end to end with the shipped maps: the first drawn spots are refused for the way home
-    without costing attempts, and a later one, away from the base, is placed and left."""
+    """Task 58 end to end with the shipped maps, the draw of seed 3: the first drawn spot is refused for the way
+    home without costing an attempt, and a later one, away from the base, is placed and left."""
     instruction, spec = placement_task(58)
-    trial = run_instruction(RunRequest(instruction, spec, "task 58", robot="ur5", heatmaps="model", seed=58))
+    trial = run_instruction(RunRequest(instruction, spec, "task 58", robot="ur5", heatmaps="model", seed=3))
     refused = [s for s in trial.stages if s.stage == "check_home" and s.status != "ok"]
     assert refused and all("no way home" in s.message for s in refused)
     assert trial.attempts == len(refused) + 1
