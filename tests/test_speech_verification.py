@@ -48,8 +48,9 @@ def test_a_misheard_object_word_is_the_weakest_against_the_phone_loop(verifying)
     checks = {c.words: c.margin for c in heard.object_checks}
     assert set(checks) == {"bottle", "book"}
     assert checks["book"] < -2.0 < checks["bottle"]  # the misheard word explains its frames far worse
+    # past a confidence bound it clears, the object-word check is what refuses it, naming the word
     reason = rejection_reason(heard.confidence, heard.inner_pause_seconds, None, heard.transcript,
-                              Thresholds(min_confidence=0.92, min_object_margin=-2.0), heard.speech_margin,
+                              Thresholds(min_confidence=0.9, min_object_margin=-2.0), heard.speech_margin,
                               heard.object_checks)
     assert reason is not None and "'book' fits its audio worse than free phones do" in reason
 
