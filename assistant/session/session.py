@@ -26,9 +26,11 @@ Each utterance is one step, and every step is answered (`record["reply"]`):
   says little: docs/session.md, "Asking back");
 - anything else is answered with what was not understood, and nothing moves.
 
-After each step that moved the arm the assistant looks again (one frame, the perceived scene):
-where it now sees every object is the step's `objects` (the log's account of the table, which
-undo uses); the object in the gripper is "gripper". `response_seconds` is the time from the
+After each step that moved the arm the assistant looks again (one frame, the perceived scene,
+fused with the scene its earlier looks showed: an object that stayed put and that the arm did not
+touch keeps the footprint both frames allow, `assistant.perception.fusion`): where it now sees
+every object is the step's `objects` (the log's account of the table, which undo uses); the
+object in the gripper is "gripper". `response_seconds` is the time from the
 end of the utterance (the typed line, or the end of speech) to the first arm motion.
 """
 
