@@ -53,7 +53,7 @@ from assistant.motion.reach import ReachMap, load_reach_map
 from assistant.perception.scene_model import PerceivedScene
 from assistant.pipeline.run import Workspace, make_provider
 from assistant.pipeline.scene_knowledge import scene_model
-from assistant.placement.heatmaps import OracleHeatmaps
+from assistant.placement.heatmaps import Heatmaps, OracleHeatmaps
 from assistant.placement.sampler import held_radius, placement_mask
 from assistant.relation import Relation
 from assistant.scene.camera import Observation
@@ -118,12 +118,12 @@ def room_in_truth(workspace: Workspace, truth: Observation, reach: ReachMap) -> 
     world = workspace.world
     scene = scene_model(world, truth, "oracle", own_segments=(workspace.robot.body,))
     oracle = OracleHeatmaps(world)
-    maps: dict[str, object] = {}
+    maps: dict[str, Heatmaps] = {}  # per reference: the oracle's map of each relation
 
     def has_room(instruction: Instruction) -> bool:
-        if instruction.reference not in maps:
+        if instruction.reference not in maps:  # the oracle reads the reference from the world: no box
             maps[instruction.reference] = oracle.predict(truth, instruction.reference, None)  # type: ignore[arg-type]
-        holds = maps[instruction.reference].of(instruction.relation) >= CLEAR_ROOM  # type: ignore[attr-defined]
+        holds = maps[instruction.reference].of(instruction.relation) >= CLEAR_ROOM
         try:
             mask, _ = placement_mask(scene, instruction.reference, instruction.relation,
                                      held_radius(world.objects[instruction.subject].extents), reachable=reach,
