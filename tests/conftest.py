@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import io
+import json
+import shutil
 import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -65,3 +68,21 @@ def cli(capsys, monkeypatch) -> Callable[..., CliResult]:
         return CliResult(code, out, err)
 
     return run
+
+
+REGRESSION = Path(__file__).resolve().parents[1] / "recordings" / "voices_regression"
+"""The committed regression recordings: 16 files per synthesizer family with their manifest."""
+
+
+@pytest.fixture
+def regression_sample(tmp_path) -> Path:
+    """A folder of the regression set in small: per synthesizer family its first two instructions and its first
+    negative, with their manifest (enough for `bench asr --hold-out` to calibrate on two families)."""
+    rows = [json.loads(line) for line in (REGRESSION / "manifest.jsonl").read_text().splitlines()]
+    keep = [r for f in ("espeak", "festival-ked", "festival-slt")
+            for r in ([x for x in rows if x["family"] == f and x["relation"]][:2]
+                      + [x for x in rows if x["family"] == f and not x["relation"]][:1])]
+    for r in keep:
+        shutil.copy(REGRESSION / r["file"], tmp_path / r["file"])
+    (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in keep))
+    return tmp_path

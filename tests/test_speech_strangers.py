@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -150,15 +149,8 @@ def test_wake_phrase_makes_the_address_obligatory():
 
 
 @pytest.mark.slow
-def test_bench_hold_out_calibrates_without_the_held_out_family(tmp_path, capsys):
-    rows = [json.loads(line) for line in (REGRESSION / "manifest.jsonl").read_text().splitlines()]
-    keep = [r for f in ("espeak", "festival-ked", "festival-slt")
-            for r in ([x for x in rows if x["family"] == f and x["relation"]][:2]
-                      + [x for x in rows if x["family"] == f and not x["relation"]][:1])]
-    for r in keep:
-        shutil.copy(REGRESSION / r["file"], tmp_path / r["file"])
-    (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in keep))
-    code = main(["bench", "asr", "--recordings", str(tmp_path), "--hold-out", "festival-slt", "--json"])
+def test_bench_hold_out_calibrates_without_the_held_out_family(regression_sample, capsys):
+    code = main(["bench", "asr", "--recordings", str(regression_sample), "--hold-out", "festival-slt", "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert code == 0
     result = summary["results"][0]

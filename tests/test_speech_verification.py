@@ -112,18 +112,10 @@ def test_verify_without_hold_out_is_refused(capsys):
 
 
 @pytest.mark.slow
-def test_bench_hold_out_calibrates_the_verification_margins(tmp_path, capsys):
+def test_bench_hold_out_calibrates_the_verification_margins(regression_sample, capsys):
     import json
-    import shutil
 
-    rows = [json.loads(line) for line in (REGRESSION / "manifest.jsonl").read_text().splitlines()]
-    keep = [r for f in ("espeak", "festival-ked", "festival-slt")
-            for r in ([x for x in rows if x["family"] == f and x["relation"]][:2]
-                      + [x for x in rows if x["family"] == f and not x["relation"]][:1])]
-    for r in keep:
-        shutil.copy(REGRESSION / r["file"], tmp_path / r["file"])
-    (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in keep))
-    code = main(["bench", "asr", "--recordings", str(tmp_path), "--hold-out", "festival-slt", "--scene-objects", "4",
+    code = main(["bench", "asr", "--recordings", str(regression_sample), "--hold-out", "festival-slt", "--scene-objects", "4",
                  "--verify", "speech", "objects", "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert code == 0 and summary["verify"] == ["objects", "speech"] and summary["runner_up_margins"] == [0.0]
