@@ -1,11 +1,12 @@
-"""Two looks at one table: an object that stayed put keeps the tighter footprint, one that moved does not."""
+"""Two looks at one table: an object that stayed put keeps the tighter footprint, one that moved does not, one
+hidden since is remembered and one gone is forgotten."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from assistant.perception.fusion import fuse, intersect_convex, stayed_put
+from assistant.perception.fusion import fuse, hidden_in, intersect_convex, stayed_put
 from assistant.perception.polygons import polygon_area
 from assistant.perception.scene_model import perceive
 from assistant.pipeline.perception_bench import footprint_errors
@@ -79,6 +80,53 @@ def test_the_simulators_geometry_is_never_fused(looks):
     (_, whole), (_, hidden) = looks["whole"], looks["hidden"]
     oracle = replace(hidden, source="oracle")
     assert fuse(whole, oracle) is oracle
+
+
+DOMINO = {"name": "domino", "position": [0.552, -0.275], "yaw": 0.0}
+BOOK_IN_FRONT = {"name": "book", "position": [0.48, -0.32]}
+"""Between the camera and the domino lying flat: not a pixel of the domino shows past it."""
+
+
+@pytest.fixture(scope="module")
+def domino_looks():
+    looked = {}
+    for label, objects in (("whole", (DOMINO, SPONGE_AWAY)), ("hidden", (DOMINO, BOOK_IN_FRONT)),
+                           ("gone", (BOOK_IN_FRONT | {"position": [0.45, 0.2]},))):
+        world, scene = _look(*objects)
+        world.close()
+        looked[label] = scene
+    return looked
+
+
+def test_an_object_hidden_since_the_earlier_look_is_remembered_without_a_surface(domino_looks):
+    """The book set down in front of the domino hides it from the new frame; the domino is kept from the look that
+    saw it, marked remembered, with the footprint it had and no top to set anything on."""
+    whole, hidden = domino_looks["whole"], domino_looks["hidden"]
+    assert "domino" not in hidden.objects
+    assert hidden_in(hidden, whole, whole.objects["domino"])
+    fused = fuse(whole, hidden, touched={"book"})
+    kept = fused.objects["domino"]
+    assert kept.remembered and not hidden.objects["book"].remembered
+    assert np.array_equal(kept.footprint, whole.objects["domino"].footprint)
+    assert len(kept.top_pixels) == 0 and len(whole.objects["domino"].top_pixels) > 0
+    assert fused.objects["book"] is hidden.objects["book"]
+    # still hidden at the next look: still remembered, from the look that saw it
+    again = fuse(fused, hidden)
+    assert again.objects["domino"].remembered
+    assert np.array_equal(again.objects["domino"].points, whole.objects["domino"].points)
+
+
+def test_an_object_whose_place_the_new_frame_sees_is_forgotten(domino_looks):
+    """The domino taken away: the new frame sees the table where it lay, so it is gone, not hidden."""
+    whole, gone = domino_looks["whole"], domino_looks["gone"]
+    assert not hidden_in(gone, whole, whole.objects["domino"])
+    assert "domino" not in fuse(whole, gone).objects
+
+
+def test_a_hidden_object_of_a_class_the_arm_touched_is_not_remembered(domino_looks):
+    """The arm moved a domino since the look: what hides the old place says nothing about where it is now."""
+    whole, hidden = domino_looks["whole"], domino_looks["hidden"]
+    assert "domino" not in fuse(whole, hidden, touched={"domino"}).objects
 
 
 def test_convex_polygons_intersect_counter_clockwise():

@@ -216,3 +216,30 @@ def test_a_scripted_session_ends_with_every_object_where_its_log_says(tmp_path: 
 def report_start(path: Path) -> dict:
     """The table as the log's start line gives it."""
     return json.loads(path.read_text().splitlines()[0])["objects"]
+
+
+@pytest.mark.slow
+def test_a_reference_hidden_by_the_last_placement_is_remembered_and_used():
+    """The ball set down in front of the flat domino hides it from the camera; the session remembers the domino
+    from the look that saw it, and "left of the domino" is still carried out, and rated, against it."""
+    from assistant.language.grammar import load_vocabulary
+    from assistant.language.parser import Parser
+    from assistant.pipeline.run import Workspace, make_provider
+    from assistant.scene.scene_file import parse_scene
+    from assistant.session.session import Session, SessionSettings
+    from assistant.session.sources import TextSource
+
+    spec = parse_scene({"objects": [{"name": "domino", "position": [0.552, -0.275], "yaw": 0.0},
+                                    {"name": "ball", "position": [0.40, 0.15]}]})
+    with Workspace(spec, "test", "panda") as workspace:
+        provider, _ = make_provider("oracle", workspace.world)
+        session = Session(workspace, SessionSettings(heatmaps="oracle"), provider, Parser(load_vocabulary()))
+        first, second = TextSource(["put the ball in front of the domino", "put the ball to the left of the domino"],
+                                   "script")
+        record = session.handle(first)
+        assert record["success"], record.get("status")
+        assert session.view.scene.objects["domino"].remembered  # hidden in the look that ended the step
+        assert "domino" in session.table()  # the log still accounts for it
+        record = session.handle(second)
+        assert record["success"], record.get("status")  # rated against the true domino
+        assert not session.view.scene.objects["domino"].remembered  # the ball is gone from before it: seen again

@@ -206,7 +206,10 @@ def scene_facts(scene: PerceivedScene, image: Observation, exclude: Collection[s
         if name in exclude:
             continue
         centre = polygon_centroid(obj.footprint)
-        colors = color_distances(rgb[obj.pixels]) if len(obj.pixels) else {}  # none seen: no colour fits it
+        if obj.remembered:  # hidden now: its pixels show what hides it; its colour is the one seen then
+            colors = color_distances(np.asarray([obj.color], float).reshape(1, 3))
+        else:
+            colors = color_distances(rgb[obj.pixels]) if len(obj.pixels) else {}  # none seen: no colour fits it
         facts[name] = ObjectFacts(name, obj.type_name, colors,
                                   float(polygon_area(obj.seen_footprint) * max(obj.height, 1e-3)),
                                   float(centre @ viewer.right), float(centre @ viewer.forward))

@@ -183,6 +183,10 @@ class PerceivedObject:
     interior: PerceivedInterior | None = None
     kind: str = ""
     """The detector's class (a catalog type) when `name` is an instance id ("mug_2"); empty: `name` is the type."""
+    remembered: bool = False
+    """Not detected in the newest frame, kept from an earlier look because that frame shows something nearer the
+    camera where it was, not the table behind it (`perception.fusion`): hidden, not gone. Its pixels and points are
+    the earlier frame's; it has no top pixels (nothing can be set on what is not seen)."""
 
     @property
     def type_name(self) -> str:

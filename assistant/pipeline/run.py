@@ -37,7 +37,7 @@ from assistant.motion.planning import MotionStatus, get_collision_fn, plan_joint
 from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
-from assistant.perception.boxes import Box, boxes_from_segmentation
+from assistant.perception.boxes import Box, box_of_mask, boxes_from_segmentation
 from assistant.perception.scene_model import CannotSeeError, PerceivedScene
 from assistant.pipeline.images import TrialImages, write_trial_images
 from assistant.pipeline.referring import resolve_slots
@@ -205,8 +205,20 @@ def robot_holding(world: World, profile: RobotProfile, subject: str) -> Robot:
     return robot
 
 
-def seen_box(world: World, observation: Observation, reference: str, held: str) -> Box:
-    """The reference's box in the image, from segmentation; a CannotSeeError (exit 8) when it is hidden."""
+def seen_box(world: World, observation: Observation, reference: str, held: str,
+             scene: PerceivedScene | None = None) -> Box:
+    """The reference's box in the image, from segmentation; a CannotSeeError (exit 8) when it is hidden.
+
+    A reference the scene remembers from an earlier look (hidden now, `perception.fusion`) gets the box of the
+    pixels it had then: the attention mask falls where it stands, behind what hides it."""
+    kept = scene.objects.get(reference) if scene is not None else None
+    if kept is not None and kept.remembered:
+        height, width = observation.depth.shape[:2]
+        mask = np.zeros(height * width, bool)
+        mask[kept.pixels] = True
+        box = box_of_mask(mask.reshape(height, width))
+        if box is not None:
+            return box
     bodies = {name: handle.body for name, handle in world.objects.items() if name != held}
     visible = boxes_from_segmentation(observation.segmentation, bodies)
     if reference not in visible:
@@ -368,7 +380,7 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
                 notes.append(f"{instruction.described(slot).phrase()}: {meant}")
         instruction = replace(instruction, subject=subject, reference=reference)
         scene.require(instruction.reference)  # "I cannot see the box from here" (exit 8), before the arm moves
-        reference_box = seen_box(world, observation, instruction.reference, subject)
+        reference_box = seen_box(world, observation, instruction.reference, subject, scene)
         grasp = None
         if how == "pick":  # from the camera: "I cannot see the can", "the box is too big to grasp"
             otype = world.objects[subject].otype
