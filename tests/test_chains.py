@@ -77,3 +77,17 @@ def test_a_chain_draws_no_instruction_the_table_leaves_no_room_for():
     assert not crowded[Relation.LEFT] and crowded[Relation.RIGHT]
     assert free[Relation.LEFT]  # the tray was what took the room
     assert not crowded[Relation.ON_TOP] and not crowded[Relation.INSIDE]  # not a support, not a container
+
+
+def test_an_object_standing_on_another_is_sent_beside_it_but_not_on_it_again():
+    """The domino on the box: the next draw may take it off again, to a side of the box, never "on top" again; the
+    loaded box is no subject."""
+    import numpy as np
+
+    from assistant.relation import Relation
+    from assistant.session.chains import next_instruction
+
+    draws = [next_instruction(np.random.default_rng(seed), ["box", "domino"], {"box"}, {"domino": "box"}, 0.08)
+             for seed in range(20)]
+    assert all(d is not None and (d.subject, d.reference) == ("domino", "box") for d in draws)
+    assert {d.relation for d in draws} == {Relation.LEFT, Relation.RIGHT, Relation.IN_FRONT, Relation.BEHIND}

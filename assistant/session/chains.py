@@ -8,8 +8,9 @@ Chain `i` runs in the `i`-th generated scene from seed `first_seed` on (the scen
 --seed` shows, the subject the generator would hand over left out) in which a first instruction
 can be drawn; a scene with none (nothing on it the gripper can take, or nothing of that in the
 camera's view: a domino lying in a basket) is no chain task, is skipped and listed in the report.
-Its instructions are drawn, one at a time, from what the assistant's camera sees on the table
-then (the session's last look; the simulator's truth only rates): a subject the gripper can take (its class is one a hand
+Its instructions are drawn, one at a time, from what the assistant knows of the table then (the
+session's last look, fused with the earlier ones: an object hidden behind one set down in front of
+it is remembered, `perception.fusion`; the simulator's truth only rates): a subject the gripper can take (its class is one a hand
 lifts, its narrow side fits the open fingers), a reference among the others, a relation that
 reference affords (on top: it is a support; inside: a container; the four sides: any) and for
 which the table, as the simulator knows it, leaves room (`room_in_truth`: the benchmark draws
@@ -86,7 +87,7 @@ def next_instruction(rng: np.random.Generator, names: list[str], loaded: set[str
     subjects = [n for n in names if pickable(n, max_width) and n not in loaded]
     rng.shuffle(subjects)
     for subject in subjects:
-        references = [n for n in names if n != subject and n not in resting_on and resting_on.get(subject) != n]
+        references = [n for n in names if n != subject and n not in resting_on]
         rng.shuffle(references)
         for reference in references:
             otype = CATALOG[reference]
