@@ -141,6 +141,42 @@ def test_a_container_body_stays_inside_its_outline():
         p.disconnect(physicsClientId=client)
 
 
+def test_a_prism_meets_the_scene_at_its_own_faces_not_a_collision_margin_beyond():
+    """PyBullet grows a convex mesh shape by a millimetre of collision margin: the perceived prisms (an object's,
+    a container's walls) are built so that a distance query meets the prism itself, as a box shape's does, not
+    a millimetre beyond it (a hand over a bowl's wall would lose that millimetre)."""
+    import pybullet as p
+
+    from assistant.motion.planning_scene import _convex_body
+
+    square = np.array([[0.0, 0.0], [0.10, 0.0], [0.10, 0.10], [0.0, 0.10]])
+    outer = 0.085 * np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 32, endpoint=False)), np.sin(a)], axis=1)
+    opening = 0.07 * np.stack([np.cos(a), np.sin(a)], axis=1)
+    client = p.connect(p.DIRECT)
+    try:
+        probe = p.createMultiBody(0, p.createCollisionShape(p.GEOM_SPHERE, radius=0.002, physicsClientId=client),
+                                  -1, [0, 0, 0], physicsClientId=client)
+
+        def distance(body: int, x: float, y: float, z: float) -> float:
+            p.resetBasePositionAndOrientation(probe, [x, y, z], [0, 0, 0, 1], physicsClientId=client)
+            return min(point[8] for point in p.getClosestPoints(probe, body, 0.1, physicsClientId=client)) + 0.002
+
+        prism = _convex_body(client, square, 0.0, 0.05)
+        box = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.025],
+                                                          physicsClientId=client),
+                                -1, [0.05, 0.05, 1.025], physicsClientId=client)
+        for x, y, z, expected in [(0.13, 0.05, 0.02, 0.03), (0.05, -0.01, 0.02, 0.01), (0.05, 0.05, 0.06, 0.01)]:
+            assert distance(prism, x, y, z) == pytest.approx(expected, abs=1e-4)
+            assert distance(box, x, y, z + 1.0) == pytest.approx(expected, abs=1e-4)  # what a box shape meets
+        bowl = prisms_body(client, container_prisms(outer, opening, 0.0, 0.01, 0.07))
+        inner = 0.07 * np.cos(np.pi / 32) - 0.005  # 5 mm short of the middle of the opening's first edge
+        assert distance(bowl, inner * np.cos(np.pi / 32), inner * np.sin(np.pi / 32), 0.05) == pytest.approx(
+            0.005, abs=1e-4)  # the wall
+        assert distance(bowl, 0.0, 0.0, 0.03) == pytest.approx(0.02, abs=1e-4)  # the floor
+    finally:
+        p.disconnect(physicsClientId=client)
+
+
 @pytest.mark.parametrize("robot_name", ["panda", "pr2"])
 def test_the_planning_robot_has_the_collision_shapes_of_the_real_one_and_no_visuals(robot_name):
     """The planning scene loads its robot without visual meshes (it is never rendered): every link's

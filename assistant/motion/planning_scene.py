@@ -33,7 +33,7 @@ import numpy as np
 from assistant.errors import SimulationError
 from assistant.motion.profiles import RobotProfile
 from assistant.motion.robot import Robot
-from assistant.perception.polygons import clip_polygon, polygon_area, simplify_convex
+from assistant.perception.polygons import clip_polygon, polygon_area, shrink_polygon, simplify_convex
 from assistant.perception.scene_model import PerceivedObject, PerceivedScene
 from assistant.scene.assets import body_extents, build_body
 from assistant.scene.bullet import p
@@ -44,6 +44,10 @@ TABLE_THICKNESS = 0.04
 """Metres of slab under the perceived table plane (the arm never goes below the top anyway)."""
 SIMPLIFY = 0.002
 """Metres: outlines are simplified (inside the original hull) before they become shapes."""
+HULL_MARGIN = 0.001
+"""Metres: PyBullet's collision margin around a convex mesh shape (`createCollisionShape(GEOM_MESH, vertices=...)`),
+which distance queries include: built from the outline itself, every perceived prism (a container's walls, the
+table's top) was that much larger than the camera saw it."""
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,19 @@ class CollisionWorld:
 
 
 def _prism_vertices(outline: np.ndarray, bottom: float, top: float) -> list[list[float]]:
-    return [[float(x), float(y), float(z)] for z in (bottom, top) for x, y in outline]
+    """The vertices of a convex mesh shape whose collision surface is the prism `outline` x [bottom, top].
+
+    PyBullet grows a convex mesh shape by its collision margin (`HULL_MARGIN`: every distance query meets the hull of
+    the vertices dilated by it), so the vertices lie that far inside the outline, the bottom and the top; the surface
+    is then the prism's own, its edges rounded by the margin. A prism thinner than two margins keeps its outline (or
+    its middle height): there it stays the margin wider, on the safe side.
+    """
+    inner = shrink_polygon(outline, HULL_MARGIN)
+    if len(inner) < 3:
+        inner = outline
+    middle = 0.5 * (bottom + top)
+    low, high = min(bottom + HULL_MARGIN, middle), max(top - HULL_MARGIN, middle)
+    return [[float(x), float(y), float(z)] for z in (low, high) for x, y in inner]
 
 
 def _convex_body(client: int, outline: np.ndarray, bottom: float, top: float) -> int:
