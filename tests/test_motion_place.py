@@ -111,3 +111,49 @@ def test_no_higher_release_where_the_held_object_does_not_fit():
         usual = place_tcp_position(robot, np.array([0.55, 0.0, floor]), settings.release_clearance,
                                    settings.min_tcp_height)
         assert centre.tcp[2] > usual[2]
+
+
+def test_a_place_where_the_hand_meets_the_scene_at_the_target_is_not_searched_in_other_branches(monkeypatch):
+    """The hand and the held object hang from the TCP the same way in every IK branch: where they meet a bowl's
+    wall at the target (5 cm off its centre) at every yaw, each branch of each yaw collides there too, and
+    `place_poses` goes to no other branch; at the centre the hand is clear at every yaw."""
+    import assistant.motion.place as place_module
+    from assistant.motion.ik import solve_top_down
+    from assistant.motion.place import (PlaceSettings, blocked_at_target, branch_solutions, candidate_yaws,
+                                        place_poses, place_tcp_position)
+    from assistant.motion.planning import get_collision_fn, world_obstacles
+
+    world, robot = _held_world()
+    with world:
+        world.add_object("bowl", (0.55, 0.0))
+        floor = world.geometry("bowl").interior.z_min
+        obstacles = world_obstacles(robot)
+        settings = PlaceSettings(drop_heights=(0.0,))
+        collision = get_collision_fn(robot, obstacles, margin=settings.margin, held_margin=settings.held_margin,
+                                     hand_margin=settings.hand_margin)
+        yaws = candidate_yaws(robot, None)
+
+        def local_solutions(target):
+            tcp = place_tcp_position(robot, np.array(target), settings.release_clearance, settings.min_tcp_height)
+            return tcp, solve_top_down(robot.kinematics, tcp, yaws, prefer=robot.configuration(), settings=settings.ik)
+
+        with robot.saved_state():
+            _, centre = local_solutions([0.55, 0.0, floor])
+            assert len(centre) == len(yaws) and not any(blocked_at_target(robot, s.q, obstacles, settings)
+                                                        for s in centre)
+            tcp, off = local_solutions([0.60, 0.0, floor])
+            assert len(off) == len(yaws) and all(blocked_at_target(robot, s.q, obstacles, settings) for s in off)
+            others = branch_solutions(robot, tcp, yaws, settings, [s.q for s in off], robot.configuration())
+            assert others and all(collision(q) for _, q in others)  # no branch would have helped
+
+        searched: list[list[float]] = []
+
+        def spied(robot_, tcp_, yaws_, *args):
+            searched.append(list(yaws_))
+            return branch_solutions(robot_, tcp_, yaws_, *args)
+
+        monkeypatch.setattr(place_module, "branch_solutions", spied)
+        with robot.saved_state():
+            poses, status, message = place_poses(robot, np.array([0.60, 0.0, floor]), None, settings, obstacles)
+        assert poses is None and status is MotionStatus.IN_COLLISION and message == "place pose in collision"
+        assert searched == [[]]

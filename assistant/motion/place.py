@@ -211,7 +211,8 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
     drops a small thing into a basket. A higher release is only taken where the held object
     itself is clear at the height it lands on (`lands_clear`): where the object does not fit (a
     cube's corner over a bowl's wall), dropping it from higher lands it on what it would hit,
-    tilted.
+    tilted. A yaw whose hand or held object meets the scene at the release itself (`blocked_at_target`) is
+    not searched in the other branches: the hand hangs from the TCP the same way in all of them.
     """
     kin = robot.kinematics
     extend = get_extend_fn(settings.resolution)
@@ -253,14 +254,59 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
                 return poses, MotionStatus.OK, ""
         if not settings.try_branches:
             continue
+        # the hand and the held object hang from the TCP as in every other branch: a yaw where they meet the scene
+        # here is not searched again in the others (a hand too wide for a bowl at this spot is so in all of them)
+        blocked = {s.yaw for s in solutions if blocked_at_target(robot, s.q, obstacles, settings)}
         tried = [solution.q for solution in solutions]
-        for yaw, q in branch_solutions(robot, tcp, yaws, settings, tried, current):
+        for yaw, q in branch_solutions(robot, tcp, [y for y in yaws if y not in blocked], settings, tried, current):
             poses = checked(q, yaw, tcp, drop)
             if poses is not None:
                 return poses, MotionStatus.OK, ""
     if all(r.endswith("out of reach") for r in reasons):
         return None, MotionStatus.OUT_OF_REACH, f"no top-down IK solution above {np.round(target_xyz, 3).tolist()}"
     return None, MotionStatus.IN_COLLISION, "; ".join(sorted(set(reasons)))
+
+
+IK_SLACK = 0.001
+"""Metres: two IK solutions of one TCP pose (each within the IK tolerances of it) put the hand this close to each other
+at most, so a hand nearer the scene than its margin less this at one of them is within its margin at every one."""
+
+
+def wrist_links(robot: Robot) -> list[int]:
+    """The links with a collision shape that no arm joint moves relative to the TCP: the last arm joint's link and all
+    beyond it (the hand, its fingers set by the gripper alone)."""
+    last = robot.arm[-1]
+
+    def below_last(link: int) -> bool:
+        while link != -1:
+            if link == last:
+                return True
+            link = robot.link_parent[link]
+        return False
+
+    return [link for link in robot.moving_links() if below_last(link) and robot.has_collision_shape(link)]
+
+
+def blocked_at_target(robot: Robot, q: np.ndarray, obstacles: list[int], settings: PlaceSettings) -> bool:
+    """Does the hand or the held object meet the scene at the place pose `q` in every IK branch of its TCP pose?
+
+    The checks of the place pose's collision test (`get_collision_fn` as `place_poses` makes it) that the arm's
+    branch does not change: the wrist and hand links (`wrist_links`) against the obstacles with their margins, the
+    held object with `held_margin`, each less `IK_SLACK`. True means every configuration of this TCP pose collides, so
+    no branch search can help; False says nothing about the other branches. A probe: it moves the robot.
+    """
+    robot.set_configuration(q)
+    margins = {link: (settings.hand_margin if link in robot.gripper_link_ids else settings.margin) - IK_SLACK
+               for link in wrist_links(robot)}
+    widest = max(margins.values(), default=0.0)
+    for obstacle in obstacles:
+        for point in p.getClosestPoints(robot.body, obstacle, widest, physicsClientId=robot.client):
+            if point[3] in margins and point[8] <= margins[point[3]]:
+                return True
+    held = robot.held
+    return held is not None and any(
+        p.getClosestPoints(held.body, obstacle, settings.held_margin - IK_SLACK, physicsClientId=robot.client)
+        for obstacle in obstacles)
 
 
 def branch_solutions(robot: Robot, tcp: np.ndarray, yaws: list[float], settings: PlaceSettings,
