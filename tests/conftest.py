@@ -19,6 +19,22 @@ from assistant.pipeline.run import robot_holding
 from assistant.scene.world import World
 
 
+@pytest.fixture(autouse=True)
+def torch_threads_kept() -> Iterator[None]:
+    """Each test ends with torch's thread count as it began: an in-process command (`--threads`, default 2) sets it
+    for the process, as a process of its own would, and every later test's tensors ran on those threads (on a
+    loaded two-core machine OpenMP's spinning threads then made a second's forward passes ten times slower).
+
+    Only once torch is loaded (the lane's test modules load it on collection); a test that loads it itself keeps
+    what it sets.
+    """
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    yield
+    if torch is not None and torch.get_num_threads() != before:
+        torch.set_num_threads(before)
+
+
 @pytest.fixture
 def ur5_holding() -> Iterator[Callable[[int], tuple[World, Robot, str]]]:
     """`ur5_holding(seed)`: placement task `seed`'s world with the UR5 at home holding its subject.
