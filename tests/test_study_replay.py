@@ -73,7 +73,7 @@ def test_a_replay_that_stopped_before_any_trial_does_not_claim_the_folder(tmp_pa
     a folder whose manifest has no logged trial behind it is taken over: a text replay then runs in it."""
     from assistant.errors import AssistantError
 
-    study = make_study(MakeSettings(1, 1, 3), VOCABULARY)
+    study = make_study(MakeSettings(1, 1, 2), VOCABULARY)  # any one trial does: seed 2's puts a bottle into a tray
     with pytest.raises(AssistantError):
         replay_study(study, tmp_path, ReplaySettings(speech="audio", heatmaps="oracle"), VOCABULARY, progress=False)
     assert not (tmp_path / "replay.json").exists()
