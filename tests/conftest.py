@@ -22,8 +22,8 @@ from assistant.scene.world import World
 @pytest.fixture(autouse=True)
 def torch_threads_kept() -> Iterator[None]:
     """Each test ends with torch's thread count as it began: an in-process command (`--threads`, default 2) sets it
-    for the process, as a process of its own would, and every later test's tensors ran on those threads (on a
-    loaded two-core machine OpenMP's spinning threads then made a second's forward passes ten times slower).
+    for the process, as a process of its own would, and every later test's tensors ran on those threads (where
+    they outnumber the free cores, OpenMP's spinning threads wait on each other at every operation).
 
     Only once torch is loaded (the lane's test modules load it on collection); a test that loads it itself keeps
     what it sets.
@@ -102,3 +102,19 @@ def regression_sample(tmp_path) -> Path:
         shutil.copy(REGRESSION / r["file"], tmp_path / r["file"])
     (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in keep))
     return tmp_path
+
+
+@pytest.fixture(scope="session")
+def tiny_relnet(tmp_path_factory) -> Path:
+    """A RelNet checkpoint (8 base channels, untrained, step 7) that loads as a trained one does: for the commands
+    that read a RelNet file and the refusals that need one, without a training run."""
+    import torch
+
+    from assistant.models.checkpoint import save_checkpoint
+    from assistant.models.relnet import RelNet, RelNetConfig
+
+    torch.manual_seed(0)
+    model = RelNet(RelNetConfig(base_width=8))
+    path = tmp_path_factory.mktemp("relnet") / "relnet.pt"
+    save_checkpoint(path, {"config": model.config.to_json(), "model": model.state_dict(), "step": 7})
+    return path

@@ -96,8 +96,8 @@ def test_cache_and_hallucinate(tiny, checkpoint, tmp_path, capsys):
     (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--size", "30x20"], 2, "multiples of 8"),
     (["train", "relnet", "--data", "{tiny}", "--out", "{tmp}/r", "--base-width", "0"], 2, "8 or more channels"),
 ])
-def test_refusals_are_one_line(tiny, checkpoint, tmp_path, capsys, argv, code, message):
-    argv = [a.format(tiny=tiny, tmp=tmp_path, ckpt=checkpoint) for a in argv]
+def test_refusals_are_one_line(tiny, tiny_relnet, tmp_path, capsys, argv, code, message):
+    argv = [a.format(tiny=tiny, tmp=tmp_path, ckpt=tiny_relnet) for a in argv]  # a RelNet file that loads will do
     assert main(argv) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err

@@ -87,17 +87,6 @@ def test_train_spatial_refuses_an_init_that_is_not_a_spatial_relnet(tmp_path, ca
     assert not (tmp_path / "o" / "last.pt").exists()
 
 
-@pytest.fixture(scope="module")
-def tiny_relnet(tmp_path_factory) -> Path:
-    from assistant.models.relnet import RelNet, RelNetConfig
-
-    torch.manual_seed(0)
-    model = RelNet(RelNetConfig(base_width=8))
-    path = tmp_path_factory.mktemp("relnet") / "relnet.pt"
-    save_checkpoint(path, {"config": model.config.to_json(), "model": model.state_dict(), "step": 7})
-    return path
-
-
 def test_teacher_field_maps_are_the_smallest_subjects_field_upsampled(test_split, tiny_relnet):
     """The teacher-field diagnostic implants the smallest other object and reads the field as training does."""
     from assistant.dataset.format import Dataset
