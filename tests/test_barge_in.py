@@ -263,7 +263,7 @@ def test_wav_playback_in_real_time_takes_as_long_as_the_sound_and_a_cue_holds_a_
     from assistant.session.sources import WavPlayback
     from assistant.speech.audio import read_wav
 
-    path = sorted((Path(__file__).resolve().parents[1] / "recordings").glob("pos_*.wav"))[0]
+    path = Path(__file__).resolve().parents[1] / "recordings" / "neg_174.wav"  # a short one: 1.2 s of "what time is it"
     seconds = read_wav(path).seconds + 0.1 + 0.2  # the gap before it and the quiet after
     started = time.perf_counter()
     playback = WavPlayback([path], gap=0.1, realtime=True)
