@@ -123,11 +123,11 @@ def test_the_default_study_is_the_one_made_before_pick_existed():
     assert picked.participants[0].voice == handed.participants[0].voice
 
 
-def test_an_old_study_file_loads_with_its_subjects_in_the_gripper():
+def test_an_old_study_file_loads_with_its_subjects_in_the_gripper(pick_study):
     """A file without subject_start (the shipped one) reads as "gripper"; a pick study round-trips."""
     assert "subject_start" not in json.loads(PAPER.read_text())
     assert load_study(PAPER).subject_start == "gripper"
-    pick = make_study(MakeSettings(1, 2, 5, pick=True), VOCABULARY)
+    pick = pick_study
     again = parse_study(pick.to_json())
     assert again.subject_start == "table" and again.to_text() == pick.to_text()
 
@@ -137,23 +137,29 @@ def _hand_over_another(data: dict) -> None:
     scene["held"] = next(n for n in CATALOG if CATALOG[n].graspable and n not in [o["name"] for o in scene["objects"]])
 
 
+@pytest.fixture(scope="module")
+def pick_study():
+    """One small pick study (1 participant, 2 trials, seed 5), made once: each test takes its own `to_json()`."""
+    return make_study(MakeSettings(1, 2, 5, pick=True), VOCABULARY)
+
+
 @pytest.mark.parametrize("change, words", [
     (lambda d: d.update(subject_start="floor"), "subject_start 'floor': choose one of gripper, table"),
     (_hand_over_another, "participants[0].trials[1].scene: holds the "),
     (lambda d: d["participants"][0]["trials"][0]["scene"]["objects"].pop(1),
      "participants[0].trials[0].scene: no "),
 ])
-def test_a_pick_study_that_contradicts_itself_is_refused(change, words):
+def test_a_pick_study_that_contradicts_itself_is_refused(pick_study, change, words):
     """subject_start "table" with a held object, or without the subject on the table, names the trial."""
-    data = make_study(MakeSettings(1, 2, 5, pick=True), VOCABULARY).to_json()
+    data = pick_study.to_json()
     change(data)
     with pytest.raises(StudyFileError, match=words.replace("[", r"\[").replace("]", r"\]").replace(".", r"\.")):
         parse_study(data, where="s.json")
 
 
-def test_replaying_a_contradicting_pick_study_is_exit_2_and_writes_nothing(cli, tmp_path):
+def test_replaying_a_contradicting_pick_study_is_exit_2_and_writes_nothing(pick_study, cli, tmp_path):
     """A pick study whose trial hands an object over is bad input: the message names the field, no folder."""
-    data = make_study(MakeSettings(1, 2, 5, pick=True), VOCABULARY).to_json()
+    data = pick_study.to_json()
     _hand_over_another(data)
     study = tmp_path / "s.json"
     study.write_text(json.dumps(data))
