@@ -139,13 +139,20 @@ def test_in_order_holds_early_results_until_their_turn():
     assert [p for p, _ in in_order([(2, "c"), (0, "a"), (3, "d"), (1, "b")])] == [0, 1, 2, 3]
 
 
-def test_npz_files_are_the_same_bytes_for_the_same_arrays(tmp_path):
-    """No time stamp in the file: written twice (a second apart), the same bytes; np.load reads it as savez's."""
+def test_npz_files_are_the_same_bytes_for_the_same_arrays(tmp_path, monkeypatch):
+    """No time stamp in the file: every member carries zip's earliest date, and written again with the clock a day
+    on, the same bytes; np.load reads it as savez's."""
+    import zipfile
+
     arrays = dict(fields=np.arange(24, dtype=np.float16).reshape(1, 6, 2, 2), references=np.array(["bowl"]))
     write_npz_atomic(tmp_path / "a.npz", **arrays)
-    time.sleep(1.1)
-    write_npz_atomic(tmp_path / "b.npz", **arrays)
+    now = time.time()
+    with monkeypatch.context() as later:
+        later.setattr(time, "time", lambda: now + 86400.0)  # what zipfile would stamp a member with
+        write_npz_atomic(tmp_path / "b.npz", **arrays)
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    with zipfile.ZipFile(tmp_path / "a.npz") as archive:
+        assert [m.date_time for m in archive.infolist()] == [(1980, 1, 1, 0, 0, 0)] * 2
     with np.load(tmp_path / "a.npz") as data:
         assert np.array_equal(data["fields"], arrays["fields"]) and data["references"].tolist() == ["bowl"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "b.npz"]  # no temporary left
