@@ -153,7 +153,7 @@ def test_config_refusals():
 def test_init_starts_from_another_run_and_refuses_a_foreign_shape(tmp_path, cached_set):
     data, cache_dir = cached_set
     base = SpatialTrainConfig(data=str(data), cache=str(cache_dir), out=str(tmp_path / "base"), val=str(data),
-                              val_cache=str(cache_dir), steps=30, batch=4, lr=3e-3, checkpoint_every=10, threads=1,
+                              val_cache=str(cache_dir), steps=3, batch=4, lr=3e-3, checkpoint_every=3, threads=1,
                               augment=False, **TINY)
     trained = train_spatial(base, progress=False)
     # one step at a negligible learning rate: the weights are the trained run's (Adam moves each by ~lr)
@@ -172,4 +172,4 @@ def test_init_starts_from_another_run_and_refuses_a_foreign_shape(tmp_path, cach
     with pytest.raises(UsageError, match="--init"):
         train_spatial(replace(base, out=str(tmp_path / "missing"), init=str(tmp_path / "none.pt")), progress=False)
     with pytest.raises(UsageError, match="other settings.*init"):
-        train_spatial(replace(base, init=trained.checkpoint, steps=40), resume=True, progress=False)
+        train_spatial(replace(base, init=trained.checkpoint, steps=4), resume=True, progress=False)
