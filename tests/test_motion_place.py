@@ -157,3 +157,45 @@ def test_a_place_where_the_hand_meets_the_scene_at_the_target_is_not_searched_in
             poses, status, message = place_poses(robot, np.array([0.60, 0.0, floor]), None, settings, obstacles)
         assert poses is None and status is MotionStatus.IN_COLLISION and message == "place pose in collision"
         assert searched == [[]]
+
+
+def test_the_arm_keeps_the_repick_slack_too_where_it_lets_go():
+    """A post beside the hand, on the side the arm comes from, raised a little at a time until it is in the way: on
+    the last stretch before the hand could not let go, the arm above the hand clears the post by its margin but not
+    by its margin and the re-pick slack, and the hand may not let go there; with the slack on the hand alone it
+    would have (a grasp a few millimetres off would bring the wrist within its margin)."""
+    import pybullet as p
+
+    from assistant.motion.place import PlaceSettings, hand_opens_free, place_poses
+
+    world, robot = _held_world()
+    with world:
+        with robot.saved_state():
+            poses, _, message = place_poses(robot, np.array([0.5, 0.0, TABLE_HEIGHT]), None,
+                                            PlaceSettings(try_branches=False), [])
+        assert poses is not None, message
+        client, half = robot.client, 0.02
+        with robot.saved_state():
+            robot.set_configuration(poses.place)
+            wrist = np.array(p.getLinkState(robot.body, robot.link_index["panda_link5"],
+                                            physicsClientId=client)[0][:2])
+        towards_arm = (wrist - poses.tcp[:2]) / np.linalg.norm(wrist - poses.tcp[:2])
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[half, half, 0.05], physicsClientId=client)
+        post = p.createMultiBody(0, shape, basePosition=[2.0, 2.0, 0.0], physicsClientId=client)
+        usual = PlaceSettings()
+        hand_only = PlaceSettings(repick_slack=0.0, hand_margin=usual.hand_margin + usual.repick_slack)
+
+        def lets_go(top: float, settings: PlaceSettings) -> bool:
+            xy = poses.tcp[:2] + towards_arm * (0.1 + half)
+            p.resetBasePositionAndOrientation(post, [*xy, top - 0.05], [0, 0, 0, 1], physicsClientId=client)
+            with robot.saved_state():
+                return hand_opens_free(robot, poses.place, poses.approach, poses.tcp, poses.yaw, 0.0, [post], settings)
+
+        tops = np.arange(TABLE_HEIGHT + 0.10, TABLE_HEIGHT + 0.40, 0.002)
+        assert lets_go(tops[0], usual)  # a low post is no obstacle
+        decided = []
+        for top in tops:
+            if not lets_go(top, hand_only):
+                break
+            decided.append(not lets_go(top, usual))
+        assert decided and not decided[0] and any(decided)

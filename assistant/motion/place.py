@@ -110,9 +110,9 @@ class PlaceSettings:
     hand that puts an object down has room to open and take it again (`hand_opens_free`), and letting go does not
     push a neighbour."""
     repick_slack: float = 0.005
-    """How much farther the opened hand keeps from the objects around at the pose that would take the object again
-    (`hand_opens_free`), metres: the object lands a few millimetres from where it was let go, and the camera sees it
-    and its neighbours a few millimetres off."""
+    """How much farther the opened hand and the arm keep from the objects around at the pose that would take the
+    object again (`hand_opens_free`), metres: the object lands a few millimetres from where it was let go, and the
+    camera sees it and its neighbours a few millimetres off."""
     ik: IKSettings = IKSettings()
 
 
@@ -342,10 +342,11 @@ def hand_opens_free(robot: Robot, q: np.ndarray, approach: np.ndarray, tcp: np.n
                     obstacles: list[int], settings: PlaceSettings) -> bool:
     """Can the hand let go here and take the object again? Opened to `release_opening`, at the pose that holds the
     object once it rests (the TCP `release_clearance` below the place pose `q`) and on the straight way up from
-    there to `approach`, it keeps `hand_margin` and `repick_slack` (the hand) and `margin` (the arm) from every
-    obstacle but the table: what a pick of the placed object asks of the same yaw, with room for where it lands
-    and is seen (the table's clearance is the pick's own). A release `drop` higher up (into a deep container) is
-    only asked to let go, with `hand_margin`: from `q` up.
+    there to `approach`, it keeps `hand_margin` (the hand) or `margin` (the arm), and `repick_slack` more, from
+    every obstacle but the table: what a pick of the placed object asks of the same yaw, with room for where it
+    lands and is seen (the table's clearance is the pick's own). The arm gets the slack too: a wrist that cleared a
+    tall bottle by exactly its margin at the release does not at a grasp a few millimetres off. A release `drop`
+    higher up (into a deep container) is only asked to let go, with `hand_margin`: from `q` up.
 
     A probe: call inside `robot.saved_state()` (the fingers are set by joint resets only, no motor targets, so
     that a probe on the physics robot itself never opens its hand).
@@ -360,7 +361,7 @@ def hand_opens_free(robot: Robot, q: np.ndarray, approach: np.ndarray, tcp: np.n
     fingers = robot.gripper_for_width(release_opening(robot, settings))
     hand = robot.gripper_link_ids | set(robot.gripper)
     margins = {link: settings.hand_margin if link in hand else settings.margin for link in robot.moving_links()}
-    taking = {link: margin + (settings.repick_slack if link in hand else 0.0) for link, margin in margins.items()}
+    taking = {link: margin + settings.repick_slack for link, margin in margins.items()}
     table = {b for b in (robot.world.floor, robot.world.table) if b >= 0}
     around = [b for b in obstacles if b not in table]
     for joint, value in zip(robot.gripper, fingers):
