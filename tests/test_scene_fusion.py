@@ -135,3 +135,15 @@ def test_convex_polygons_intersect_counter_clockwise():
     overlap = intersect_convex(square, shifted)
     assert polygon_area(overlap) == pytest.approx(0.0025, rel=1e-4)
     assert len(intersect_convex(square, square + 0.5)) == 0
+
+
+def test_footprints_that_share_vertices_and_an_edge_intersect():
+    """Two looks' outlines agree where both frames saw the object: the same vertices, the same edge. Their overlap
+    is still found, and it is the smaller outline when one holds the other."""
+    hexagon = np.array([[0.0, 0.0], [0.04, -0.01], [0.08, 0.0], [0.09, 0.04], [0.05, 0.07], [0.0, 0.05]]) + 0.6
+    grown = np.vstack([hexagon[:3], np.array([[0.10, 0.05], [0.05, 0.10], [-0.01, 0.06]]) + 0.6])  # behind an occluder
+    assert polygon_area(grown) > polygon_area(hexagon)
+    overlap = intersect_convex(hexagon, grown)
+    assert polygon_area(overlap) == pytest.approx(polygon_area(hexagon), rel=1e-9)
+    assert polygon_area(intersect_convex(grown[::-1], hexagon)) == pytest.approx(polygon_area(hexagon), rel=1e-9)
+
