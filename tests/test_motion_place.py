@@ -199,3 +199,23 @@ def test_the_arm_keeps_the_repick_slack_too_where_it_lets_go():
                 break
             decided.append(not lets_go(top, usual))
         assert decided and not decided[0] and any(decided)
+
+
+def test_a_place_comes_straight_down_in_one_ik_branch():
+    """The approach pose is solved from the place pose; where that lands in another branch (a joint swung round,
+    the hand not upright on the way down), the yaw is refused, as a pick refuses such a descent. Near the base,
+    where the folded arm's approach often lands elsewhere, every place offered keeps each joint within the bound."""
+    from assistant.motion.place import PlaceSettings, place_poses
+
+    world, robot = _held_world()
+    with world:
+        usual = PlaceSettings()
+        for x, y in ((0.55, -0.11), (0.5, 0.0), (0.6, 0.15)):
+            with robot.saved_state():
+                poses, status, message = place_poses(robot, np.array([x, y, TABLE_HEIGHT]), None, usual, [])
+            assert poses is not None, message
+            assert float(np.max(np.abs(poses.approach - poses.place))) <= usual.max_descent_joint
+        with robot.saved_state():
+            poses, status, message = place_poses(robot, np.array([0.5, 0.0, TABLE_HEIGHT]), None,
+                                                 PlaceSettings(max_descent_joint=0.0, try_branches=False), [])
+        assert poses is None and "the descent swings a joint" in message

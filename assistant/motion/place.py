@@ -92,6 +92,10 @@ class PlaceSettings:
     """Joint step between collision checks, radians."""
     descend_speed: float = 0.4
     """Joint speed limit of the descent and the retreat, rad/s."""
+    max_descent_joint: float = 1.0
+    """Largest joint change between the approach and the place pose, radians, as a pick's
+    (`PickSettings.max_descent_joint`): more is another IK branch, whose joint-space "descent" does not keep the
+    hand upright above the target, and which a pick of the placed object could not reverse."""
     max_yaws: int = 4
     """How many IK solutions (yaws) are checked for collisions before giving up."""
     ik_branches: int = 3
@@ -227,6 +231,9 @@ def place_poses(robot: Robot, target_xyz: np.ndarray, yaw_hint: float | None, se
         approach = solve_ik(kin, approach_pose, seeds=[q], settings=settings.ik)
         if not approach.success:
             reasons.append("approach out of reach")
+            return None
+        if float(np.max(np.abs(approach.q - q))) > settings.max_descent_joint:
+            reasons.append(f"the descent swings a joint by more than {settings.max_descent_joint:.1f} rad")
             return None
         if collision(q):
             reasons.append("place pose in collision")
@@ -421,7 +428,8 @@ def other_branches(robot: Robot, poses: PlacePoses, yaw_hint: float | None, sett
                 continue
             approach = solve_ik(kin, top_down_pose(poses.tcp + np.array([0, 0, settings.approach_height]), yaw),
                                 seeds=[solution.q], settings=one_seed)
-            if (not approach.success or collision(solution.q) or collision(approach.q)
+            if (not approach.success or float(np.max(np.abs(approach.q - solution.q))) > settings.max_descent_joint
+                    or collision(solution.q) or collision(approach.q)
                     or not segment_is_free(approach.q, solution.q, extend, collision)):
                 continue
             found.append(PlacePoses(solution.q, approach.q, yaw, poses.tcp))
