@@ -34,7 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from assistant.perception.polygons import points_in_polygon_by, polygon_area
+from assistant.perception.polygons import clip_polygon, points_in_polygon_by, polygon_area
 from assistant.perception.scene_model import PerceivedObject, PerceivedScene
 
 TOLERANCE = 0.005
@@ -66,8 +66,8 @@ def stayed_put(earlier: PerceivedObject, now: PerceivedObject, tolerance: float 
 def intersect_convex(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The intersection of two convex polygons (K, 2), counter-clockwise; empty (0, 2) when they do not overlap.
 
-    Sutherland-Hodgman: `a` clipped by each edge of `b`, in float64. Two looks' footprints often share vertices and
-    edges (the part of the outline that both frames saw), where OpenCV's `intersectConvexConvex` finds no overlap.
+    `a` clipped by each edge of `b` (`clip_polygon`, float64). Two looks' footprints often share vertices and edges
+    (the part of the outline that both frames saw), where OpenCV's `intersectConvexConvex` finds no overlap.
     """
     a, b = np.asarray(a, float), np.asarray(b, float)
     if len(a) < 3 or len(b) < 3:
@@ -78,19 +78,11 @@ def intersect_convex(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         b = b[::-1]
     polygon = a
     for start, end in zip(b, np.roll(b, -1, axis=0)):
+        edge = end - start
+        outward = np.array([edge[1], -edge[0]])  # a counter-clockwise polygon's inside is left of each edge
+        polygon = clip_polygon(polygon, outward, float(outward @ start))
         if len(polygon) == 0:
             break
-        edge = end - start
-        side = edge[0] * (polygon[:, 1] - start[1]) - edge[1] * (polygon[:, 0] - start[0])  # >= 0: inside (left)
-        following = np.roll(polygon, -1, axis=0)
-        following_side = np.roll(side, -1)
-        kept = []
-        for point, nxt, s_point, s_next in zip(polygon, following, side, following_side):
-            if s_point >= 0:
-                kept.append(point)
-            if (s_point >= 0) != (s_next >= 0):  # the edge crosses the clipping line
-                kept.append(point + (nxt - point) * (s_point / (s_point - s_next)))
-        polygon = np.asarray(kept, float).reshape(-1, 2)
     if len(polygon) < 3 or polygon_area(polygon) <= 1e-12:
         return np.zeros((0, 2))
     return polygon
