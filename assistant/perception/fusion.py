@@ -34,7 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from assistant.perception.polygons import clip_polygon, points_in_polygon_by, polygon_area
+from assistant.perception.polygons import intersect_convex, points_in_polygon_by, polygon_area
 from assistant.perception.scene_model import PerceivedObject, PerceivedScene
 
 TOLERANCE = 0.005
@@ -61,31 +61,6 @@ def stayed_put(earlier: PerceivedObject, now: PerceivedObject, tolerance: float 
         if len(seen) and float(np.min(points_in_polygon_by(np.asarray(seen, float), other))) < -tolerance:
             return False
     return True
-
-
-def intersect_convex(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The intersection of two convex polygons (K, 2), counter-clockwise; empty (0, 2) when they do not overlap.
-
-    `a` clipped by each edge of `b` (`clip_polygon`, float64). Two looks' footprints often share vertices and edges
-    (the part of the outline that both frames saw), where OpenCV's `intersectConvexConvex` finds no overlap.
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if len(a) < 3 or len(b) < 3:
-        return np.zeros((0, 2))
-    if polygon_area(a) < 0:
-        a = a[::-1]
-    if polygon_area(b) < 0:
-        b = b[::-1]
-    polygon = a
-    for start, end in zip(b, np.roll(b, -1, axis=0)):
-        edge = end - start
-        outward = np.array([edge[1], -edge[0]])  # a counter-clockwise polygon's inside is left of each edge
-        polygon = clip_polygon(polygon, outward, float(outward @ start))
-        if len(polygon) == 0:
-            break
-    if len(polygon) < 3 or polygon_area(polygon) <= 1e-12:
-        return np.zeros((0, 2))
-    return polygon
 
 
 def hidden_in(now: PerceivedScene, earlier_scene: PerceivedScene, obj: PerceivedObject,

@@ -103,3 +103,43 @@ def points_in_polygon_by(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     lengths = np.maximum(np.linalg.norm(edges, axis=1), 1e-12)
     inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1) / lengths[:, None]
     return ((points[:, None, :] - polygon[None]) * inward[None]).sum(-1).min(axis=1)
+
+
+def intersect_convex(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The intersection of two convex polygons (K, 2), counter-clockwise; empty (0, 2) when they do not overlap.
+
+    `a` clipped by each edge of `b` (`clip_polygon`, float64). Two looks' footprints often share vertices and edges
+    (the part of the outline that both frames saw), where OpenCV's `intersectConvexConvex` finds no overlap.
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(a) < 3 or len(b) < 3:
+        return np.zeros((0, 2))
+    if polygon_area(a) < 0:
+        a = a[::-1]
+    if polygon_area(b) < 0:
+        b = b[::-1]
+    polygon = a
+    for start, end in zip(b, np.roll(b, -1, axis=0)):
+        edge = end - start
+        outward = np.array([edge[1], -edge[0]])  # a counter-clockwise polygon's inside is left of each edge
+        polygon = clip_polygon(polygon, outward, float(outward @ start))
+        if len(polygon) == 0:
+            break
+    if len(polygon) < 3 or polygon_area(polygon) <= 1e-12:
+        return np.zeros((0, 2))
+    return polygon
+
+
+def convex_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """The distance between two convex polygons (K, 2), metres; 0 when they touch or overlap."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if len(intersect_convex(a, b)):
+        return 0.0
+
+    def to_edges(points: np.ndarray, polygon: np.ndarray) -> float:
+        start, edge = polygon, np.roll(polygon, -1, axis=0) - polygon
+        rel = points[:, None, :] - start[None]
+        t = np.clip((rel * edge[None]).sum(-1) / np.maximum((edge * edge).sum(-1), 1e-18)[None], 0.0, 1.0)
+        return float(np.linalg.norm(rel - t[..., None] * edge[None], axis=-1).min())
+
+    return min(to_edges(a, b), to_edges(b, a))
