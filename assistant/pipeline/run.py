@@ -8,7 +8,8 @@ or leaves it open: a subject that stands in the scene is then picked first (`ass
 a grasp chosen from the perceived object), any other is put in the gripper. `run_instruction`
 opens a `Workspace` (world and robot) for one instruction; `assistant session` keeps one and calls
 the same `carry_out` for each. Candidates are drawn from heatmap x placement mask (free surface, footprint, and the
-robot's cached coarse reach map), then each is checked exactly for reach and collisions with the
+robot's cached coarse reach map; in a session, those that would leave a nearby object no clear
+grasp go last: `neighbour_grasps`), then each is checked exactly for reach and collisions with the
 arm's IK, and the arm tries the first `max_attempts` feasible ones until a place succeeds; spots
 the arm could not get home from once the object stands there are refused before it moves and
 do not count (up to `max_home_refusals` of them).
@@ -34,12 +35,14 @@ from assistant.motion.grasp import grasp_target
 from assistant.motion.ik import solve_ik
 from assistant.motion.pick import PickSettings, pick
 from assistant.motion.planning import MotionStatus, get_collision_fn, plan_joint_motion, world_obstacles
+from assistant.motion.hand import HandShape
 from assistant.motion.profiles import RobotProfile, get_profile
 from assistant.motion.reach import load_reach_map
 from assistant.motion.robot import Robot
 from assistant.perception.boxes import Box, box_of_mask, boxes_from_segmentation
 from assistant.perception.scene_model import CannotSeeError, PerceivedScene
 from assistant.pipeline.images import TrialImages, write_trial_images
+from assistant.pipeline.neighbour_grasps import free_grasps, keep_grasps_first
 from assistant.pipeline.referring import resolve_slots
 from assistant.pipeline.scene_knowledge import scene_model
 from assistant.pipeline.trial import Trial
@@ -107,6 +110,9 @@ class RunRequest:
     camera (`assistant.pipeline.referring`), and words that fit several objects or none stop the run."""
     subject_id: str | None = None
     """The same for a subject picked from the table."""
+    keep_neighbours_graspable: bool = False
+    """Try first the candidates that leave every graspable object near them a clear grasp (`neighbour_grasps`): a
+    session's, which picks objects again; a single run keeps the sampler's order."""
 
 
 def default_scene() -> SceneSpec:
@@ -242,6 +248,7 @@ class Workspace:
             self.world.close()
             raise
         self._planning: PlanningScene | None = None
+        self._hand: HandShape | None = None
         self.placed_with: dict[str, np.ndarray] = {}
         """The arm's configuration that last put each object down: a pick of it starts its IK there."""
 
@@ -259,6 +266,14 @@ class Workspace:
         self._planning.sync(self.robot.configuration())
         self._planning.update(scene, exclude=(held,) if held else ())
         return self._planning
+
+    def hand_shape(self) -> HandShape:
+        """The robot's hand body above its fingers (`HandShape`), measured once, on a collision robot of its own (the
+        physics robot may be holding an object)."""
+        if self._hand is None:
+            with PlanningScene(self.profile) as planning:
+                self._hand = HandShape.of(planning.robot)
+        return self._hand
 
     def on_table(self) -> list[str]:
         """The objects in the scene, the held one left out."""
@@ -404,6 +419,12 @@ def carry_out(workspace: Workspace, request: RunRequest, provider: HeatmapProvid
                                                request.sampler)
         except NoPlacementError as error:
             raise NoPlacementError(f"no place {_phrase(instruction)}: {error}") from None
+        if request.keep_neighbours_graspable:
+            shapes = {name: handle.otype.shape for name, handle in world.objects.items() if handle.otype.graspable}
+            hand = workspace.hand_shape()
+            extents = world.objects[subject].extents
+            grasps = free_grasps(scene, subject, shapes, profile, hand)
+            candidates = keep_grasps_first(candidates, grasps, held_radius(extents), float(extents[2]), hand)
 
     planning: PlanningScene | None = None
     if request.scene_knowledge == "perceived":

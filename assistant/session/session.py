@@ -270,7 +270,8 @@ class Session:
         request = RunRequest(instruction, workspace.spec, workspace.label, robot=settings.robot,
                              heatmaps=settings.heatmaps, spatial_weights=settings.spatial_weights,
                              seed=settings.seed + self.step, out=out, transcript=utterance.text,
-                             sensor=settings.sensor, scene_knowledge=settings.scene_knowledge)
+                             sensor=settings.sensor, scene_knowledge=settings.scene_knowledge,
+                             keep_neighbours_graspable=True)
         view = self.view or self._look(settings.seed + self.step)  # before `started`: a look it waits for counts
         started = time.perf_counter()
         self.view = None  # used once: the step changes the scene
