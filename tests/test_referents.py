@@ -154,3 +154,34 @@ def test_look_alikes_nothing_tells_apart_are_offered_by_distinct_ordinals():
     phrases = [candidate.label.phrase("mug") for candidate in _labels(pool)]
     assert len(set(phrases)) == 4, phrases
     assert phrases[3] == "the fourth mug"
+
+
+def test_eval_referring_resolves_every_unique_description_and_asks_about_the_rest(cli):
+    """Three generated scenes of look-alikes, typed: every description that fits one object picks it, the bare
+    type and a colour nobody has are each asked about, and nothing is chosen that was not meant; the figures add
+    up over the categories."""
+    result = cli("eval", "referring", "--scenes", "3", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    categories = report["by_category"]
+    assert set(categories) == {"unique", "ambiguous", "no_fit"}
+    assert categories["unique"]["referent_accuracy"] == 1.0 and categories["unique"]["questions_per_instruction"] == 0
+    for asked in ("ambiguous", "no_fit"):
+        assert categories[asked]["instructions"] > 0 and categories[asked]["questions_per_instruction"] == 1.0
+    assert report["all"]["wrong_moves"] == 0 and report["failures"] == []
+    assert report["all"]["instructions"] == sum(c["instructions"] for c in categories.values())
+    assert {key.split(":")[0] for key in report["by_attribute"]} == set(categories)
+    text = cli("eval", "referring", "--scenes", "1")
+    assert text.returncode == 0 and "wrong moves" in text.stdout.lower()
+
+
+@pytest.mark.slow
+def test_eval_referring_by_speech_hears_each_description_through_the_scenes_grammar(cli):
+    """One scene said by espeak-ng and heard by PocketSphinx: every instruction is accounted for (resolved, asked
+    about or not understood), and no object is moved on a guess about an ambiguous one."""
+    result = cli("eval", "referring", "--scenes", "1", "--speech", "audio", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["input"] != "typed text" and report["all"]["instructions"] > 0
+    for asked in ("ambiguous", "no_fit"):
+        assert report["by_category"][asked]["wrong_moves"] == 0
