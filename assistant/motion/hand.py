@@ -24,6 +24,7 @@ import pybullet as p
 from assistant.motion.ik import solve_ik, top_down_pose
 from assistant.motion.reach import reach_grid
 from assistant.motion.robot import Robot
+from assistant.perception.polygons import polygon_area
 from assistant.scene.world import TABLE_HEIGHT
 
 
@@ -81,12 +82,8 @@ class HandShape:
         (x0, x1), (y0, y1) = self.x_range, self.y_range
         corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
         outline = np.array([np.asarray(center, float) + x * x_axis + y * y_axis for x, y in corners])
-        return outline if _area(outline) > 0 else outline[::-1]
+        return outline if polygon_area(outline) > 0 else outline[::-1]
 
-
-def _area(polygon: np.ndarray) -> float:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
 def _measuring_positions(robot: Robot):
