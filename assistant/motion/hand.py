@@ -16,6 +16,7 @@ it holds for every profile.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,6 @@ from assistant.motion.reach import reach_grid
 from assistant.motion.robot import Robot
 from assistant.perception.polygons import polygon_area
 from assistant.scene.world import TABLE_HEIGHT
-
 
 MEASURE_BELOW_HOME = (0.0, 0.1, 0.2)
 """How far below the home TCP (metres) a top-down pose to measure the hand at is looked for first."""
@@ -85,8 +85,7 @@ class HandShape:
         return outline if polygon_area(outline) > 0 else outline[::-1]
 
 
-
-def _measuring_positions(robot: Robot):
+def _measuring_positions(robot: Robot) -> Iterator[np.ndarray]:
     """TCP positions to try a top-down pose at: below the home TCP, then over the table's cells."""
     kin = robot.kinematics
     home_tcp = kin.world_T_tcp(kin.home)[:3, 3]

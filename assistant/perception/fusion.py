@@ -50,7 +50,10 @@ HIDDEN_MARGIN = 0.02
 standing in front of it, and how much farther to count as seen past it: beyond depth noise."""
 MAX_SEEN_THROUGH = 0.1
 """The largest fraction of a hidden object's earlier pixels at which the new frame may see past where it was, for
-it to be kept (`remember_hidden`)."""
+it to be kept (`hidden_in`)."""
+MIN_HIDDEN = 0.5
+"""The smallest fraction of those pixels at which the new frame must show something nearer, or no depth, for it to
+be kept: an object the detector merely missed, with nothing in front of it, is not remembered."""
 
 
 def stayed_put(earlier: PerceivedObject, now: PerceivedObject, tolerance: float = TOLERANCE) -> bool:
@@ -77,7 +80,7 @@ def hidden_in(now: PerceivedScene, earlier_scene: PerceivedScene, obj: Perceived
     is_now[seen] = np.linalg.norm(new_points[seen] - now.camera_position, axis=1)
     seen_through = seen & (is_now > was + margin)
     in_front = seen & (is_now < was - margin)
-    return bool(seen_through.mean() <= max_seen_through and (in_front | ~seen).mean() >= 0.5)
+    return bool(seen_through.mean() <= max_seen_through and (in_front | ~seen).mean() >= MIN_HIDDEN)
 
 
 def remembered(obj: PerceivedObject) -> PerceivedObject:

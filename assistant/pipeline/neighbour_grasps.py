@@ -1,7 +1,7 @@
 """Placements that leave the objects around them graspable, tried before those that do not.
 
-    targets = free_grasps(scene, held="can", shapes=shapes, profile=profile, hand=HandShape.of(robot))
-    candidates = keep_grasps_first(candidates, targets, radius, height, hand)
+    grasps = free_grasps(scene, held="can", shapes=shapes, profile=profile, hand=HandShape.of(robot))
+    candidates = keep_grasps_first(candidates, grasps, radius, height, hand)
 
 A session picks objects again. A can set down to the left of a cube whose right a teddy bear
 takes leaves no yaw at which the hand fits round the cube, and the next "put the cube ..."
@@ -89,7 +89,8 @@ def free_grasps(scene: PerceivedScene, held: str, shapes: Mapping[str, str], pro
             target = grasp_target(obj, shapes[name], profile, scene.plane, settings, neighbours=neighbours)
         except TooBigToGraspError:
             continue
-        around = [Obstacle(n.footprint, n.top_z) for n in neighbours if len(n.footprint) >= 3 and n.name != target.support]
+        around = [Obstacle(n.footprint, n.top_z) for n in neighbours
+                  if len(n.footprint) >= 3 and n.name != target.support]
         yaws = tuple(yaw for yaw in target.yaws if grasp_clear(target, yaw, around, hand, settings))
         if yaws:
             found[name] = FreeGrasp(target, yaws)
