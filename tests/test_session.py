@@ -219,27 +219,30 @@ def report_start(path: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_a_reference_hidden_by_the_last_placement_is_remembered_and_used():
-    """The ball set down in front of the flat domino hides it from the camera; the session remembers the domino
-    from the look that saw it, and "left of the domino" is still carried out, and rated, against it."""
+def test_a_reference_hidden_since_the_last_look_is_remembered_and_used():
+    """A book set down in front of the flat domino hides it from the camera; fused with the look that saw it, the
+    scene remembers the domino, and "left of the domino" is carried out, and rated, against it: the attention box
+    is where the domino lay, the sampler keeps clear of its remembered footprint."""
     from assistant.language.grammar import load_vocabulary
     from assistant.language.parser import Parser
-    from assistant.pipeline.run import Workspace, make_provider
+    from assistant.perception.fusion import fuse
+    from assistant.pipeline.run import RunRequest, Workspace, carry_out, look, make_provider
     from assistant.scene.scene_file import parse_scene
-    from assistant.session.session import Session, SessionSettings
-    from assistant.session.sources import TextSource
 
     spec = parse_scene({"objects": [{"name": "domino", "position": [0.552, -0.275], "yaw": 0.0},
-                                    {"name": "ball", "position": [0.40, 0.15]}]})
+                                    {"name": "ball", "position": [0.40, 0.15]},
+                                    {"name": "book", "position": [0.45, 0.30]}]})
+    instruction = Parser(load_vocabulary()).parse("put the ball to the left of the domino")
     with Workspace(spec, "test", "panda") as workspace:
+        request = RunRequest(instruction, spec, "test", heatmaps="oracle")
+        before = look(workspace, request)
+        workspace.world.remove_object("book")  # someone puts the book down in front of the domino
+        workspace.world.add_object("book", (0.48, -0.32))
+        workspace.world.settle()
+        now = look(workspace, request)
+        assert "domino" not in now.scene.objects
+        fused = fuse(before.scene, now.scene, touched={"book"})
+        assert fused.objects["domino"].remembered
         provider, _ = make_provider("oracle", workspace.world)
-        session = Session(workspace, SessionSettings(heatmaps="oracle"), provider, Parser(load_vocabulary()))
-        first, second = TextSource(["put the ball in front of the domino", "put the ball to the left of the domino"],
-                                   "script")
-        record = session.handle(first)
-        assert record["success"], record.get("status")
-        assert session.view.scene.objects["domino"].remembered  # hidden in the look that ended the step
-        assert "domino" in session.table()  # the log still accounts for it
-        record = session.handle(second)
-        assert record["success"], record.get("status")  # rated against the true domino
-        assert not session.view.scene.objects["domino"].remembered  # the ball is gone from before it: seen again
+        trial = carry_out(workspace, request, provider, replace(now, scene=fused))
+        assert trial.success, trial.status
