@@ -1,4 +1,5 @@
-"""A pick of an object the arm put down starts its IK where the arm let go of it: the branch that fitted there."""
+"""A pick of an object the arm put down starts its IK where the arm let go of it: the branch that fitted there; and
+its descent keeps to the vertical line."""
 
 from __future__ import annotations
 
@@ -45,3 +46,30 @@ def test_a_grasp_yaw_near_the_hand_that_let_go_is_taken_as_that_hands():
     assert taken[0] == pytest.approx(math.radians(90.0)) and taken[1:] == seen[1:]
     assert hinted_yaws(seen, []) == seen
     assert hinted_yaws(seen, [math.radians(-90.0) + 2 * math.pi])[1] == pytest.approx(3 * math.pi / 2)
+
+
+def test_the_descent_keeps_the_tcp_on_the_vertical_line(panda):
+    """A 10 cm descent to a grasp near the base: the waypoints of `straight_line` hold the TCP within a millimetre
+    of the vertical through the grasp at every waypoint, and the joint moves between them (1 cm apart) stray no
+    more than 2 mm, where one joint-space move from the top can swing it centimetres aside."""
+    import math
+
+    from assistant.motion.ik import solve_ik, top_down_pose
+    from assistant.motion.pick import PickSettings, straight_line
+
+    kin = panda
+    for x, y, yaw in ((0.5235, -0.0016, 0.0), (0.45, 0.2, math.pi / 4), (0.6, -0.25, -math.pi / 2)):
+        bottom, top = np.array([x, y, 0.7288]), np.array([x, y, 0.8288])
+        above = solve_ik(kin, top_down_pose(top, yaw), seeds=[kin.home, *kin.seeds])
+        assert above.success
+        line = straight_line(kin, above.q, top, bottom, yaw, PickSettings())
+        assert line is not None and len(line) == 11
+
+        def aside(q: np.ndarray) -> float:
+            tcp = kin.world_T_tcp(q)[:3, 3]
+            return float(np.hypot(tcp[0] - x, tcp[1] - y))
+
+        assert max(aside(q) for q in line) < 1e-3
+        between = [a + t * (b - a) for a, b in zip(line[:-1], line[1:]) for t in np.linspace(0, 1, 5)]
+        assert max(aside(q) for q in between) < 2e-3
+        assert abs(kin.world_T_tcp(line[-1])[2, 3] - bottom[2]) < 1e-3

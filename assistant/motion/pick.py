@@ -12,7 +12,7 @@ the first that fails:
 2. `plan_pregrasp`  OMPL plan from the current configuration to the pre-grasp pose;
 3. `pregrasp`       execute it, the fingers opening to `GraspTarget.opening` (the object's width
                     and a margin, not wider than that, so that they come down clear of a neighbour);
-4. `grasp_descend`  the straight segment down around the object, slowly;
+4. `grasp_descend`  the straight segment down around the object, slowly (IK waypoints on the line);
 5. `close`          the fingers close on it (position control against their force limit);
 6. `grasp_check`    the hand feels the grasp: at least two gripper links touch the object (its
                     contacts) and the fingers stopped open, not shut on nothing (their width);
@@ -82,6 +82,12 @@ class PickSettings:
     """Damped least-squares iterations per seed of that search (a seed that converges does so well within)."""
     max_descent_joint: float = 1.0
     """Largest joint change of the straight descent from the pre-grasp pose, radians (more: another branch)."""
+    line_step: float = 0.01
+    """The descent and the lift follow the vertical line through IK waypoints this far apart, metres: a straight
+    joint-space move between the pre-grasp and the grasp pose swings the TCP sideways by up to 2 cm on the way,
+    and the fingers, a few millimetres clear of the object on each side, sweep it away."""
+    max_step_joint: float = 0.3
+    """Largest joint change between two neighbouring waypoints of that line, radians (more: the IK jumped branch)."""
     ik: IKSettings = IKSettings()
 
 
@@ -158,7 +164,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
                          f"no grasp of the {target.name}: " + _summary(reasons))
     if chosen is None:  # after the block: the stage is logged when it ends
         return done()
-    yaw, grasp_q, pregrasp_q = chosen
+    yaw, grasp_q, pregrasp_q, descent = chosen
 
     with log.timed(Stage.PLAN_PREGRASP) as stage:
         with checker.saved_state():
@@ -178,7 +184,7 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return done(yaw)
 
     with log.timed(Stage.GRASP_DESCEND) as stage:
-        result = run(np.stack([robot.configuration(), grasp_q]))
+        result = run(np.vstack([robot.configuration()[None], descent[1:]]))
         stage.report(result.status, result.message)
     if not result.ok:
         return done(yaw)
@@ -199,9 +205,9 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return done(yaw)
 
     with log.timed(Stage.LIFT) as stage:
-        lifted = solve_ik(kin, top_down_pose(np.array([*target.center, target.tcp_z + grasp.lift_height]), yaw),
-                          seeds=[robot.configuration()], settings=settings.ik)
-        result = run(np.stack([robot.configuration(), lifted.q if lifted.success else pregrasp_q]))
+        bottom = np.array([*target.center, target.tcp_z])
+        up = straight_line(kin, robot.configuration(), bottom, bottom + [0, 0, grasp.lift_height], yaw, settings)
+        result = run(up if up is not None else np.stack([robot.configuration(), pregrasp_q]))
         stage.report(result.status, result.message)
     if not result.ok:
         if result.halted:  # held, on its way up: it stays in the hand, ready to be carried
@@ -217,6 +223,27 @@ def pick(robot: Robot, target: GraspTarget, settings: PickSettings = PickSetting
         return done(yaw)
     robot.ignore_held_contacts()
     return done(yaw)
+
+
+Grasp = tuple[float, np.ndarray, np.ndarray, np.ndarray]
+"""A chosen grasp: its yaw, the grasp and pre-grasp configurations, and the straight descent between them."""
+
+
+def straight_line(kin: Kinematics, start_q: np.ndarray, start: np.ndarray, end: np.ndarray, yaw: float,
+                  settings: PickSettings = PickSettings()) -> np.ndarray | None:
+    """Joint waypoints (N, dof), from `start_q` (at the top-down TCP pose `start`), that keep the TCP on the
+    straight segment to `end` at `yaw`: IK every `line_step` metres, each from the one before; None where one does
+    not converge or jumps more than `max_step_joint` (it left the branch)."""
+    steps = max(1, math.ceil(float(np.linalg.norm(np.asarray(end) - start)) / settings.line_step))
+    one = replace(settings.ik, random_seeds=0)
+    line = [np.asarray(start_q, float)]
+    for t in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        solution = solve_ik(kin, top_down_pose(start + t * (np.asarray(end) - start), yaw), seeds=[line[-1]],
+                            settings=one)
+        if not solution.success or float(np.max(np.abs(solution.q - line[-1]))) > settings.max_step_joint:
+            return None
+        line.append(solution.q)
+    return np.stack(line)
 
 
 def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: PickSettings,
@@ -240,7 +267,7 @@ def _branches(kin: Kinematics, pose: np.ndarray, current: np.ndarray, settings: 
 
 def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, everything: list[int],
                  around: list[int], current: np.ndarray,
-                 hints: Sequence[np.ndarray] = ()) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, list[str]]:
+                 hints: Sequence[np.ndarray] = ()) -> tuple[Grasp | None, list[str]]:
     """The first (yaw, grasp q, pre-grasp q) that is collision-free, and why the others were not.
 
     Pass one takes each yaw (best first) in the branch its usual IK seeds give. Only when none of
@@ -248,7 +275,8 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
     way (a 7-DoF arm reaching close to its own base folds its elbow either way, and one way its
     links meet): where the hand itself came too close to something, the yaw fixes the hand's pose
     whatever the branch. The pre-grasp pose is solved from the grasp pose, and the descent
-    between them must be a short joint motion free of everything but the object itself. Moves
+    between them must be a short joint motion that keeps the TCP on the vertical line (`straight_line`), free of
+    everything but the object itself. Moves
     `checker`: call inside its `saved_state()`.
     """
     kin = checker.kinematics
@@ -273,7 +301,7 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
     reasons: list[str] = []
     hand_blocked: set[float] = set()
 
-    def check(yaw: float, at: np.ndarray, first_pass: bool) -> tuple[float, np.ndarray, np.ndarray] | None:
+    def check(yaw: float, at: np.ndarray, first_pass: bool) -> Grasp | None:
         label = f"yaw {math.degrees(yaw):.0f}"
         ik = settings.ik if first_pass else replace(settings.ik, random_seeds=0)
         above = solve_ik(kin, top_down_pose(position + [0, 0, grasp.approach_height], yaw), seeds=[at], settings=ik)
@@ -283,14 +311,21 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
         if float(np.max(np.abs(above.q - at))) > settings.max_descent_joint:
             reasons.append(f"{label}: the descent swings a joint by more than {settings.max_descent_joint:.1f} rad")
             return None
+        line = straight_line(kin, above.q, position + [0, 0, grasp.approach_height], position, yaw, settings)
+        if line is None:
+            reasons.append(f"{label}: no straight descent (the IK leaves its branch on the way down)")
+            return None
+        at = line[-1]
         if free(above.q):
             culprit = first_collision(checker, everything, above.q, margin=margin, hand_margin=hand) or ("?", "")
             where = "pre-grasp pose in collision"
         else:
-            waypoints = [at, *extend(above.q, at)]
+            waypoints = [at]
+            for upper, lower in zip(line[-2::-1], line[:0:-1]):  # from the grasp pose up
+                waypoints += extend(lower, upper)
             hit = next((i for i, q in enumerate(waypoints) if free_around(q)), None)
             if hit is None:
-                return yaw, at, above.q
+                return yaw, at, above.q, line
             culprit = (first_collision(checker, objects, waypoints[hit], margin=margin, hand_margin=hand)
                        or first_collision(checker, support, waypoints[hit], margin=settings.table_margin)
                        or ("?", ""))
