@@ -85,7 +85,8 @@ class PickSettings:
     line_step: float = 0.01
     """The descent and the lift follow the vertical line through IK waypoints this far apart, metres: a straight
     joint-space move between the pre-grasp and the grasp pose swings the TCP sideways by up to 2 cm on the way,
-    and the fingers, a few millimetres clear of the object on each side, sweep it away."""
+    and the fingers, a few millimetres clear of the object on each side, sweep it away. Where the IK cannot track
+    the line (`straight_line` is None), the one joint-space move is taken, its collisions checked as ever."""
     max_step_joint: float = 0.3
     """Largest joint change between two neighbouring waypoints of that line, radians (more: the IK jumped branch)."""
     ik: IKSettings = IKSettings()
@@ -312,9 +313,8 @@ def _grasp_poses(checker: Robot, target: GraspTarget, settings: PickSettings, ev
             reasons.append(f"{label}: the descent swings a joint by more than {settings.max_descent_joint:.1f} rad")
             return None
         line = straight_line(kin, above.q, position + [0, 0, grasp.approach_height], position, yaw, settings)
-        if line is None:
-            reasons.append(f"{label}: no straight descent (the IK leaves its branch on the way down)")
-            return None
+        if line is None:  # the IK cannot track the line here (a wrist near its limit): one joint move, as checked
+            line = np.stack([above.q, at])
         at = line[-1]
         if free(above.q):
             culprit = first_collision(checker, everything, above.q, margin=margin, hand_margin=hand) or ("?", "")
