@@ -20,6 +20,12 @@ clipping of an overdriven preamplifier. The manifest records each file's family,
     apt-get install -y espeak-ng sox festival festvox-kdlpc16k festvox-us-slt-hts
     python scripts/make_voice_corpus.py                   # recordings/voices/ (not committed)
     python scripts/make_voice_corpus.py --regression      # recordings/voices_regression/ (committed, small)
+    python scripts/make_voice_corpus.py --adaptation      # recordings/voices_adaptation/ (not committed)
+
+The adaptation set is for adapting the acoustic model on a mix of families and testing it on the
+family left out (`assistant train asr --families ...`, then `bench asr --hold-out`): other sentences
+than the scored sets (none equal to one of recordings/voices/, voices_regression/ or recordings/),
+its own negatives, the same voices, noises and channel.
 """
 
 from __future__ import annotations
@@ -37,7 +43,9 @@ import numpy as np
 from scipy.io import wavfile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from make_recordings import NEAR_MISS, NOISES, OFF_TOPIC, PITCHES, SPEEDS, VOICES, mix, noise  # noqa: E402
+from make_recordings import (  # noqa: E402
+    ADAPTATION_NEGATIVES, NEAR_MISS, NOISES, OFF_TOPIC, PITCHES, SPEEDS, VOICES, mix, noise,
+)
 
 from assistant.language import load_vocabulary  # noqa: E402
 from assistant.speech import synthesis  # noqa: E402
@@ -54,8 +62,10 @@ CHANNELS = (
     (40, 0, False), (70, -6, False), (None, -20, False),
     (50, -12, False), (None, 6, True), (30, 0, True),
 )
-POSITIVES = {"full": 40, "regression": 10}
-NEGATIVES = {"full": None, "regression": 6}  # None: every OFF_TOPIC and NEAR_MISS sentence
+POSITIVES = {"full": 40, "regression": 10, "adaptation": 400}
+NEGATIVES = {"full": None, "regression": 6, "adaptation": None}  # None: every sentence of its negatives
+SCORED_SETS = ("voices", "voices_regression", ".")
+"""recordings/ folders whose sentences an adaptation set must not say."""
 
 
 def run(*cmd: str) -> None:
@@ -105,11 +115,34 @@ def utterance(family: str, text: str, rng: random.Random, tmp: Path) -> tuple[np
                      "reverb": reverb, "level_db": level_db, "clipped": clipped}
 
 
-def write_family(family: str, out: Path, size: str, tmp: Path) -> list[dict]:
+def scored_sentences(recordings: Path) -> set[str]:
+    """Every sentence said in the scored sets (recordings/, its voices/ and voices_regression/)."""
+    texts = set()
+    for folder in SCORED_SETS:
+        manifest = recordings / folder / "manifest.jsonl"
+        if manifest.is_file():
+            texts |= {json.loads(line)["text"] for line in manifest.read_text().splitlines() if line.strip()}
+    return texts
+
+
+def sentences(size: str, family: str, recordings: Path) -> list[dict]:
+    """The instructions a family says: shared by the families in the scored sets; for adaptation, a
+    family's own draw, with every sentence of a scored set left out."""
+    if size != "adaptation":
+        return instruction_sentences(load_vocabulary(), POSITIVES[size], random.Random(f"{SEED}-{size}"))
+    scored = scored_sentences(recordings)
+    drawn = instruction_sentences(load_vocabulary(), 2 * POSITIVES[size], random.Random(f"{SEED}-{size}-{family}"))
+    return [item for item in drawn if item["text"] not in scored][:POSITIVES[size]]
+
+
+def write_family(family: str, out: Path, size: str, tmp: Path, recordings: Path) -> list[dict]:
     """The family's instructions and negatives; file names are prefixed with the family."""
     rng = random.Random(f"{SEED}-{family}-{size}")
-    items = instruction_sentences(load_vocabulary(), POSITIVES[size], random.Random(f"{SEED}-{size}"))
-    negatives = [(t, "original") for t in OFF_TOPIC] + [(t, "near_miss") for t in NEAR_MISS]
+    items = sentences(size, family, recordings)
+    if size == "adaptation":
+        negatives = [(t, "adaptation") for t in ADAPTATION_NEGATIVES]
+    else:
+        negatives = [(t, "original") for t in OFF_TOPIC] + [(t, "near_miss") for t in NEAR_MISS]
     if NEGATIVES[size] is not None:
         negatives = random.Random(SEED).sample(negatives, NEGATIVES[size])
     rows = []
@@ -124,17 +157,19 @@ def write_family(family: str, out: Path, size: str, tmp: Path) -> list[dict]:
         wavfile.write(out / name, SAMPLE_RATE, samples)
         rows.append({"file": name, "text": text, "subject": None, "reference": None, "relation": None,
                      **info, "set": subset})
-    if size == "full":  # noise alone, through the same channel (no family voice: the family's own draw)
+    if size != "regression":  # noise alone, through the same channel (no family voice: the family's own draw)
         for k, (kind, level) in enumerate((("pinknoise", 0.1), ("brownnoise", 0.3))):
             name = f"{family}_neg_noise_{k}.wav"
-            signal = noise(kind, 2.5 + k, tmp)[int(0.5 * SAMPLE_RATE):]
+            skip = 1.5 if size == "adaptation" else 0.5  # an adaptation set's noise: other samples
+            signal = noise(kind, 2.5 + k + skip - 0.5, tmp)[int(skip * SAMPLE_RATE):]
             reverb, level_db, clipped = rng.choice(CHANNELS)
             samples = far_field(np.round(level * signal / np.max(np.abs(signal)) * 32767).astype(np.int16),
                                 reverb, level_db, clipped, tmp)
             wavfile.write(out / name, SAMPLE_RATE, samples)
             rows.append({"file": name, "text": "", "subject": None, "reference": None, "relation": None,
                          "family": family, "voice": None, "noise": kind, "snr_db": None, "reverb": reverb,
-                         "level_db": level_db, "clipped": clipped, "set": "original"})
+                         "level_db": level_db, "clipped": clipped,
+                         "set": "adaptation" if size == "adaptation" else "original"})
     return rows
 
 
@@ -145,11 +180,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--regression", action="store_true",
                         help=f"the small committed regression set: {POSITIVES['regression']} instructions and "
                              f"{NEGATIVES['regression']} negatives per family")
+    parser.add_argument("--adaptation", action="store_true",
+                        help=f"an adaptation set: {POSITIVES['adaptation']} other instructions and "
+                             f"{len(ADAPTATION_NEGATIVES)} other negatives per family (recordings/voices_adaptation/)")
     parser.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES))
     args = parser.parse_args(argv)
-    size = "regression" if args.regression else "full"
+    if args.regression and args.adaptation:
+        parser.error("--regression and --adaptation are two different sets: give one")
+    size = "regression" if args.regression else "adaptation" if args.adaptation else "full"
     recordings = Path(__file__).resolve().parents[1] / "recordings"
-    out = args.out or recordings / ("voices_regression" if args.regression else "voices")
+    out = args.out or recordings / {"full": "voices", "regression": "voices_regression",
+                                    "adaptation": "voices_adaptation"}[size]
     needed = {"espeak-ng": "espeak-ng", "sox": "sox", "text2wave": "festival festvox-kdlpc16k festvox-us-slt-hts"}
     for tool, package in needed.items():
         if shutil.which(tool) is None:
@@ -161,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         for family in args.families:
             for old in out.glob(f"{family}_*.wav"):
                 old.unlink()
-            rows += write_family(family, out, size, Path(tmp_name))
+            rows += write_family(family, out, size, Path(tmp_name), recordings)
             print(f"{family}: {sum(r['family'] == family for r in rows)} files", file=sys.stderr)
     manifest = out / "manifest.jsonl"
     kept = []

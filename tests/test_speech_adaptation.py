@@ -142,6 +142,16 @@ def test_cli_train_asr_without_a_manifest_says_how_to_make_one(tmp_path, cli):
     assert "manifest" in done.stderr
 
 
+def test_cli_train_asr_names_the_families_a_manifest_has(tmp_path, cli):
+    rows = [{"file": f"{family}.wav", "text": "put the mug in the box", "subject": "mug", "reference": "box",
+             "relation": "inside", "family": family} for family in ("espeak", "festival-ked")]
+    (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
+    done = cli("train", "asr", "--recordings", tmp_path, "--out", tmp_path / "model", "--families", "festival-slt")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "festival-slt not in" in done.stderr and "espeak, festival-ked" in done.stderr
+    assert not (tmp_path / "model").exists()
+
+
 # --- the whole adaptation (slow) ------------------------------------------------------------------
 
 TOOLS_PRESENT = all(shutil.which(t) for t in ("espeak-ng", "sox", "sphinx_fe", "pocketsphinx_mdef_convert"))

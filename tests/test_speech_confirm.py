@@ -4,6 +4,7 @@ before. Real PocketSphinx on espeak-ng speech synthesized here."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,7 +19,8 @@ from assistant.scene.catalog import CATALOG
 from assistant.session.speaker import espeak_path, synthesize
 from assistant.speech.holdout import decide, figures
 from assistant.speech.evaluation import Outcome
-from assistant.speech.manifest import Recording
+from assistant.speech.audio import read_wav
+from assistant.speech.manifest import Recording, load_manifest
 from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer, Thresholds, in_confirm_band
 from assistant.speech.recognizer import Recognition
 from assistant.speech.understanding import ANSWER_LIMITS, Heard, understand
@@ -28,6 +30,7 @@ TEXT = "put the can on top of the plate"
 SESSION_CONTEXT = SceneContext(frozenset(n for n, t in CATALOG.items() if t.graspable),
                                frozenset(["box", "bowl", "book", "plate", "can"]), controls=True)
 """What `assistant session` listens for in the default scene (`Session.listening_context`)."""
+HUMAN = Path(__file__).resolve().parents[1] / "recordings" / "human_regression"
 BELOW = "put the can in the bowl"
 """Clear espeak-ng speech decoded right, but at a confidence below the band (0.75 in that context)."""
 
@@ -46,11 +49,37 @@ def test_the_band_lies_below_the_acting_threshold_and_every_other_check_still_re
     shipped = Thresholds()
     assert shipped.confirm_confidence < shipped.min_confidence
     middle = (shipped.confirm_confidence + shipped.min_confidence) / 2
+    verified = shipped.min_speech_margin + 1.0
     assert in_confirm_band(middle, 0.1, None, TEXT, shipped)
-    assert not in_confirm_band(shipped.min_confidence, 0.1, None, TEXT, shipped)  # acted on: nothing to ask
+    assert not in_confirm_band(shipped.min_confidence, 0.1, None, TEXT, shipped, verified)  # acted on: nothing to ask
     assert not in_confirm_band(shipped.confirm_confidence - 0.01, 0.1, None, TEXT, shipped)  # refused
     assert not in_confirm_band(middle, shipped.max_inner_pause_seconds + 0.5, None, TEXT, shipped)  # inner pause
     assert not in_confirm_band(middle, 0.1, None, TEXT, replace(shipped, confirm_confidence=shipped.min_confidence))
+
+
+def test_a_confident_decode_that_fails_verification_is_asked_back_not_acted_on():
+    """The flat phone loop doubts the words: above the acting confidence the decode is asked back; with the band
+    closed it is refused; the band itself never needs the verification."""
+    shipped = Thresholds()
+    weak = shipped.min_speech_margin - 1.0
+    assert in_confirm_band(0.97, 0.1, None, TEXT, shipped, weak)
+    assert in_confirm_band(0.97, 0.1, None, TEXT, shipped, None)  # not measured: asked, never acted on
+    assert not in_confirm_band(0.97, 0.1, None, TEXT, replace(shipped, confirm_confidence=shipped.min_confidence), weak)
+    assert shipped.lenient.min_speech_margin == -math.inf and shipped.lenient.min_confidence == shipped.confirm_confidence
+
+
+def test_a_reading_fitted_into_an_instruction_is_asked_back_not_carried_out(recognizer, parser):
+    """Real human speech: a 6 s LibriVox sentence ("had he married a more amiable woman ...") that the grammar decode
+    hears as an instruction above the acting confidence, in the 4-object scene `bench asr` draws for it; its words
+    fit the audio far worse than free phones do (about -3 per frame), so it is asked back, and nothing moves."""
+    recording = load_manifest(HUMAN)[0]
+    context = SceneContext.restricted(["block"], ["ball", "book", "domino", "tray"])
+    heard = understand(read_wav(recording.path), recognizer, parser, context)
+    r = heard.recognition
+    assert r is not None and r.transcript == "can you move a block in the ball for me please"
+    assert r.confidence >= recognizer.thresholds.min_confidence  # the confidence alone would act on it
+    assert r.speech_margin is not None and r.speech_margin < recognizer.thresholds.min_speech_margin
+    assert not heard.ok and heard.unsure is not None and "free phones" in r.rejection
 
 
 def test_a_decode_in_the_band_counts_as_asked_back_never_as_a_wrong_move(parser: Parser, tmp_path: Path):

@@ -43,13 +43,14 @@ def test_regression_set_is_small_and_names_family_and_voice():
 
 
 def test_rejection_reason_applies_each_threshold():
-    t = Thresholds(min_confidence=0.8, max_inner_pause_seconds=1.0, min_runner_up_margin=0.2)
+    t = Thresholds(min_confidence=0.8, max_inner_pause_seconds=1.0, min_runner_up_margin=0.2,
+                   min_speech_margin=-math.inf)  # no verification: these decodes have no flat-loop margin
     close = Ambiguity("reference", "bowl", "ball", 0.05)
     assert "low confidence" in rejection_reason(0.79, 0.0, None, "put mug in box", t)
     assert "fit no instruction word" in rejection_reason(0.95, 1.5, None, "put mug in box", t)
     assert "ambiguous between bowl and ball" in rejection_reason(0.95, 0.2, close, "put mug in bowl", t)
     assert rejection_reason(0.95, 0.2, Ambiguity("reference", "bowl", "ball", 0.5), "x", t) is None
-    assert rejection_reason(0.95, None, close, "x", Thresholds(0.8, 1.0, 0.0)) is None  # margin 0: off
+    assert rejection_reason(0.95, None, close, "x", Thresholds(0.8, 1.0, 0.0, -math.inf)) is None  # margin 0: off
 
 
 def _outcome(family: str, expected: tuple[str, str, str] | None, transcript: str, confidence: float,
@@ -78,8 +79,8 @@ def test_calibration_refuses_every_calibration_negative_and_keeps_wrong_moves_ra
     assert f["accepted_right"] == 1 and f["refused"] == 2
     # decide() re-applies the thresholds the way the recognizer does
     assert decide(outcomes[0], t, parser).right
-    assert not decide(outcomes[4], Thresholds(0.6, 1.0, 0.0), parser).accepted
-    assert decide(outcomes[4], Thresholds(0.6, math.inf, 0.0), parser).accepted
+    assert not decide(outcomes[4], Thresholds(0.6, 1.0, 0.0, -math.inf), parser).accepted
+    assert decide(outcomes[4], Thresholds(0.6, math.inf, 0.0, -math.inf), parser).accepted
 
 
 def test_speech_seconds_spans_first_to_last_loud_frame():
@@ -177,3 +178,20 @@ def test_calibration_with_the_runner_up_check_off_never_uses_it():
 def test_no_runner_up_without_hold_out_is_refused(capsys):
     code = main(["bench", "asr", "--recordings", str(REGRESSION), "--no-runner-up"])
     assert code == 2 and "--hold-out" in capsys.readouterr().err
+
+
+def test_a_voice_adaptation_set_says_none_of_the_scored_sentences(monkeypatch):
+    """`make_voice_corpus.py --adaptation`: each family its own draw of other sentences than any scored set's."""
+    import sys
+
+    repo = Path(__file__).resolve().parents[1]
+    monkeypatch.syspath_prepend(str(repo / "scripts"))
+    corpus = __import__("make_voice_corpus")
+    scored = corpus.scored_sentences(repo / "recordings")
+    assert len(scored) > 200  # recordings/ and the committed voices_regression/
+    drawn = {family: [item["text"] for item in corpus.sentences("adaptation", family, repo / "recordings")]
+             for family in corpus.FAMILIES}
+    for texts in drawn.values():
+        assert len(texts) == corpus.POSITIVES["adaptation"] and not scored & set(texts)
+    assert drawn["espeak"] != drawn["festival-slt"]
+    sys.modules.pop("make_voice_corpus", None)

@@ -25,10 +25,13 @@ REGRESSION = Path(__file__).resolve().parents[1] / "recordings" / "voices_regres
 
 @pytest.fixture(scope="module")
 def verifying():
-    """The shipped recognizer with both verifications measured (thresholds far below any real margin)."""
+    """The shipped recognizer with both verifications measured (thresholds far below any real margin) on whatever
+    would be acted on from the lowest confidence `bench asr --hold-out` calibrates over (no confirm band)."""
+    from assistant.speech.holdout import MEASURING
     from assistant.speech.pocketsphinx_engine import PocketSphinxConfig, PocketSphinxRecognizer
 
-    return PocketSphinxRecognizer(load_vocabulary(), PocketSphinxConfig(min_speech_margin=-1e9, min_object_margin=-1e9))
+    return PocketSphinxRecognizer(load_vocabulary(), PocketSphinxConfig(
+        min_confidence=MEASURING.min_confidence, min_speech_margin=-1e9, min_object_margin=-1e9))
 
 
 def _heard_in_its_bench_scene(recognizer, name: str) -> Recognition:
@@ -50,7 +53,8 @@ def test_a_misheard_object_word_is_the_weakest_against_the_phone_loop(verifying)
     assert checks["book"] < -2.0 < checks["bottle"]  # the misheard word explains its frames far worse
     # past a confidence bound it clears, the object-word check is what refuses it, naming the word
     reason = rejection_reason(heard.confidence, heard.inner_pause_seconds, None, heard.transcript,
-                              Thresholds(min_confidence=0.9, min_object_margin=-2.0), heard.speech_margin,
+                              Thresholds(min_confidence=0.9, min_speech_margin=-math.inf, min_object_margin=-2.0),
+                              heard.speech_margin,
                               heard.object_checks)
     assert reason is not None and "'book' fits its audio worse than free phones do" in reason
 
@@ -63,9 +67,13 @@ def test_a_clear_instruction_verifies_close_to_the_phone_loop(verifying):
     assert all(-1.0 < c.margin < 1.0 for c in heard.object_checks)
 
 
-def test_the_phone_loop_is_decoded_only_for_what_would_be_accepted(verifying):
-    # an off-topic negative the confidence check refuses (0.49): no flat phone-loop decode for it
-    heard = _heard_in_its_bench_scene(verifying, "espeak_neg_000.wav")
+def test_the_phone_loop_is_decoded_only_for_what_would_be_accepted():
+    # an off-topic negative the shipped confidence check refuses (0.49; 0.78 after some other decodes in the same
+    # process): no flat phone-loop decode for it
+    from assistant.speech.pocketsphinx_engine import PocketSphinxConfig, PocketSphinxRecognizer
+
+    shipped = PocketSphinxRecognizer(load_vocabulary(), PocketSphinxConfig(min_speech_margin=-1e9, min_object_margin=-1e9))
+    heard = _heard_in_its_bench_scene(shipped, "espeak_neg_000.wav")
     assert not heard.accepted and "low confidence" in heard.rejection
     assert heard.speech_margin is None and heard.object_checks == ()
 
@@ -77,8 +85,9 @@ def test_verification_thresholds_refuse_weak_or_unmeasured_margins():
     assert "not measured" in rejection_reason(0.9, 0.0, None, "put mug in box", t, None, ())
     assert "'box' fits its audio worse" in rejection_reason(0.9, 0.0, None, "put mug in box", t, -0.5, checks)
     assert rejection_reason(0.9, 0.0, None, "x", t, -0.5, (WordCheck("mug", -0.5),)) is None
-    assert rejection_reason(0.9, 0.0, None, "x", Thresholds(0.8), None, ()) is None  # off: not looked at
-    assert not Thresholds().verifies and t.verifies
+    off = Thresholds(0.8, min_speech_margin=-math.inf)
+    assert rejection_reason(0.9, 0.0, None, "x", off, None, ()) is None  # off: not looked at
+    assert not off.verifies and t.verifies and Thresholds().verifies  # the speech margin is on as shipped
 
 
 def _outcome(expected: tuple[str, str, str] | None, transcript: str, confidence: float, speech: float) -> Outcome:

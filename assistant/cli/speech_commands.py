@@ -81,6 +81,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="folder with manifest.jsonl, e.g. recordings/adaptation "
                        "(python scripts/make_recordings.py --adaptation)")
     adapt.add_argument("--out", type=Path, required=True, metavar="DIR", help="model directory to write")
+    adapt.add_argument("--families", nargs="+", metavar="FAMILY",
+                       help="adapt on these families of the manifest only (e.g. espeak festival-ked of "
+                       "recordings/voices_adaptation, to test on the family left out with bench asr --hold-out)")
     add_output_options(adapt, "print the model card as JSON")
     adapt.set_defaults(handler=run_train_asr)
 
@@ -236,8 +239,16 @@ def run_train_asr(args: argparse.Namespace) -> int:
     from assistant.speech.manifest import load_manifest
 
     recordings = load_manifest(args.recordings)
-    tools = find_tools()  # before reading a thousand audio files: say what to install first
     source = f"assistant train asr --recordings {args.recordings} --out {args.out}"
+    if args.families:
+        present = sorted({r.family for r in recordings if r.family is not None})
+        unknown = [f for f in args.families if f not in present]
+        if unknown:
+            raise UsageError(f"--families: {', '.join(unknown)} not in {args.recordings}/manifest.jsonl "
+                             f"(its families: {', '.join(present) or 'none'})")
+        recordings = [r for r in recordings if r.family in args.families]
+        source += " --families " + " ".join(args.families)
+    tools = find_tools()  # before reading a thousand audio files: say what to install first
     model = adapt_acoustic_model(recordings, args.out, load_vocabulary(), source=source, tools=tools,
                                  report=lambda message: print(f"assistant: {message}", file=sys.stderr))
     if args.json:
@@ -324,7 +335,8 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
                "runner_up_margins": list(margins), "verify": sorted(args.verify),
                "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins)
                            for family in wanted],
-               "shipped": shipped(outcomes, parser),
+               "shipped": shipped(outcomes, parser, margins=margins, speech_margins=speech_margins,
+                                  object_margins=object_margins),
                "decodes": decode_rows(outcomes)}
     if args.json:
         print_json(summary)

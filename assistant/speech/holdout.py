@@ -150,14 +150,19 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
     return best
 
 
-def shipped(outcomes: list[Outcome], parser: Parser, thresholds: Thresholds = Thresholds()) -> dict[str, object]:
-    """Each family under the shipped thresholds (in-family: they were chosen on all of them), and the confirm
-    band's floor `calibrate_confirm` chooses on every family with instructions."""
+def shipped(outcomes: list[Outcome], parser: Parser, thresholds: Thresholds = Thresholds(),
+            margins: tuple[float, ...] = (0.0,), speech_margins: tuple[float, ...] = (-math.inf,),
+            object_margins: tuple[float, ...] = (-math.inf,)) -> dict[str, object]:
+    """Each family under the shipped thresholds (in-family: they were chosen on all of them); the thresholds
+    `calibrate` and `calibrate_confirm` choose on every family with instructions (how a default is chosen);
+    the confirm band's floor `calibrate_confirm` chooses for the shipped thresholds."""
     families = sorted({o.recording.family or "?" for o in outcomes})
     calibration = [o for o in outcomes if o.recording.family in calibration_families(outcomes)]
-    return {"thresholds": {"min_confidence": thresholds.min_confidence,
-                           "confirm_confidence": thresholds.confirm_confidence},
+    chosen = calibrate(calibration, parser, margins, speech_margins, object_margins)
+    chosen = replace(chosen, confirm_confidence=calibrate_confirm(calibration, chosen, parser))
+    return {"thresholds": _described(thresholds),
             "confirm_confidence_calibrated": calibrate_confirm(calibration, thresholds, parser),
+            "calibrated_on_all": _described(chosen),
             "per_family": {f: figures([o for o in outcomes if (o.recording.family or "?") == f], thresholds, parser)
                            for f in families}}
 
@@ -207,6 +212,16 @@ def _finite(value: float) -> float | None:
     return None if math.isinf(value) else value
 
 
+def _described(thresholds: Thresholds) -> dict[str, float | None]:
+    """Thresholds for JSON (a check that is off: null)."""
+    return {"min_confidence": thresholds.min_confidence,
+            "max_inner_pause_seconds": _finite(thresholds.max_inner_pause_seconds),
+            "min_runner_up_margin": thresholds.min_runner_up_margin,
+            "min_speech_margin": _finite(thresholds.min_speech_margin),
+            "min_object_margin": _finite(thresholds.min_object_margin),
+            "confirm_confidence": thresholds.confirm_confidence}
+
+
 def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
              margins: tuple[float, ...] = RUNNER_UP_MARGINS, speech_margins: tuple[float, ...] = (-math.inf,),
              object_margins: tuple[float, ...] = (-math.inf,)) -> dict[str, object]:
@@ -220,12 +235,7 @@ def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
     return {
         "held_out": family,
         "calibrated_on": sorted({o.recording.family or "?" for o in rest}),
-        "thresholds": {"min_confidence": thresholds.min_confidence,
-                       "max_inner_pause_seconds": _finite(thresholds.max_inner_pause_seconds),
-                       "min_runner_up_margin": thresholds.min_runner_up_margin,
-                       "min_speech_margin": _finite(thresholds.min_speech_margin),
-                       "min_object_margin": _finite(thresholds.min_object_margin),
-                       "confirm_confidence": thresholds.confirm_confidence},
+        "thresholds": _described(thresholds),
         "held_out_figures": {"files": len(held), "full_accuracy_decoded": decoded_accuracy(held),
                              **figures(held, thresholds, parser), **false_accepts(held, thresholds, parser),
                              **timing(held)},

@@ -70,7 +70,10 @@ class Thresholds:
     min_confidence: float = 0.92
     max_inner_pause_seconds: float = 0.5
     min_runner_up_margin: float = 0.0  # 0 turns the runner-up decodes off
-    min_speech_margin: float = -math.inf  # -inf: no utterance verification against the flat phone loop
+    min_speech_margin: float = -1.4
+    """Utterance verification against the flat phone loop, per frame (-inf: off). A decode that fails it is asked
+    back (the confirm band), not acted on. Calibrated with the confidence on all three families; held out it
+    accepts more instructions rightly and no more wrongly (docs/speech.md, "Verification")."""
     min_object_margin: float = -math.inf  # -inf: no object-word verification against the flat phone loop
     confirm_confidence: float = 0.83
     """The confirm band [confirm_confidence, min_confidence): a decode that passes every other check is not
@@ -80,9 +83,17 @@ class Thresholds:
     min_confidence or above: no band."""
 
     @property
+    def band_open(self) -> bool:
+        return self.confirm_confidence < self.min_confidence
+
+    @property
     def lenient(self) -> Thresholds:
-        """The same checks with the confidence threshold lowered to the confirm band's floor."""
-        return replace(self, min_confidence=min(self.confirm_confidence, self.min_confidence))
+        """What the confirm band asks: the confidence down to the band's floor, and no verification against
+        the flat phone loop (a decode the verification doubts is asked back, not acted on). No band: the same."""
+        if not self.band_open:
+            return self
+        return replace(self, min_confidence=self.confirm_confidence, min_speech_margin=-math.inf,
+                       min_object_margin=-math.inf)
 
     @property
     def verifies(self) -> bool:
@@ -119,8 +130,11 @@ def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Am
 def in_confirm_band(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None, transcript: str,
                     thresholds: Thresholds, speech_margin: float | None = None,
                     object_checks: tuple[WordCheck, ...] = ()) -> bool:
-    """Whether a decode is refused only for its confidence, and that lies in the confirm band: ask it back."""
-    return (confidence < thresholds.min_confidence
+    """Whether a decode is not to be acted on but asked back: refused under `thresholds`, accepted under
+    their confirm band (`Thresholds.lenient`: a confidence in the band, or a failed verification)."""
+    return (thresholds.band_open
+            and rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds,
+                                 speech_margin, object_checks) is not None
             and rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds.lenient,
                                  speech_margin, object_checks) is None)
 
@@ -132,6 +146,8 @@ class PocketSphinxConfig:
 
     language_weight: float = 8.0  # grammar decode -lw (8 instead of PocketSphinx's 15: better on the tuning half)
     phone_language_weight: float = 15.0  # phone-loop decode -lw (kept: lower is slower, no gain)
+    phone_beam: float = 1e-48
+    """The phone loop's beams (-beam, -pbeam; 1e-48 is PocketSphinx's default)."""
     # Frequency warping (VTLN, inverse_linear) of the front end. 0.92 was chosen on the even-indexed
     # recordings and holds on the odd ones; 1.0 turns it off. It is a mild global
     # warp (human VTLN factors span about 0.88-1.12); re-check it on real speakers.
@@ -220,7 +236,8 @@ class PocketSphinxRecognizer:
         self._grammar = Decoder(lw=config.language_weight, **common)
         self._grammar.add_jsgf_string(GRAMMAR_SEARCH, self._jsgf(None))
         self._grammar.activate_search(GRAMMAR_SEARCH)
-        self._phones = Decoder(lw=config.phone_language_weight, **common)
+        self._phones = Decoder(lw=config.phone_language_weight, beam=config.phone_beam, pbeam=config.phone_beam,
+                               **common)
         self._phones.add_allphone_file(
             PHONE_SEARCH, str(model_dir() / "en-us" / "en-us-phone.lm.bin")
         )
@@ -374,21 +391,18 @@ class PocketSphinxRecognizer:
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
             strict = self.thresholds
-            thresholds = strict.lenient  # every check at the confirm band's floor; the band decided last
-            unverified = replace(thresholds, min_speech_margin=-math.inf, min_object_margin=-math.inf)
-            rejection = rejection_reason(confidence, inner_pause, None, transcript, unverified)
-            if rejection is None and thresholds.verifies:  # the flat loop only for what would be accepted
+            band = replace(strict.lenient, min_speech_margin=-math.inf, min_object_margin=-math.inf)
+            rejection = rejection_reason(confidence, inner_pause, None, transcript, band)
+            # The flat loop only for what the other checks would act on; the band asks without it.
+            if rejection is None and strict.verifies and confidence >= strict.min_confidence:
                 speech_margin, object_checks = self._verify(pcm, transcript)
-                rejection = rejection_reason(confidence, inner_pause, None, transcript, thresholds,
-                                             speech_margin, object_checks)
-            if rejection is None and thresholds.min_runner_up_margin > 0:
+            if rejection is None and strict.min_runner_up_margin > 0:
                 runner_up = self._runner_up(pcm, transcript, grammar_score, frames, context)
-                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, thresholds,
-                                             speech_margin, object_checks)
-            if rejection is None:  # passed at the band's floor: below min_confidence it is only unsure
+                rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, band)
+            if rejection is None:  # passed the band's checks: refused by the strict ones, it is only unsure
                 rejection = rejection_reason(confidence, inner_pause, runner_up, transcript, strict,
                                              speech_margin, object_checks)
-                unsure = rejection is not None
+                unsure = rejection is not None and strict.band_open
         return Recognition(
             transcript=transcript,
             confidence=round(confidence, 4),
