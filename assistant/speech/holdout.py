@@ -135,7 +135,7 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
     calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
     stricter thresholds). With no such thresholds: the strictest of the grid. `margins`: the
     runner-up margins tried ((0.0,): the check off, as shipped); `speech_margins`, `object_margins`:
-    the phone-loop verification thresholds tried ((-inf,): off, as shipped)."""
+    the phone-loop verification thresholds tried ((-inf,): off)."""
     best_key = None
     best = Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
     for c, pause, margin, speech, word in itertools.product(CONFIDENCES, INNER_PAUSES, margins,

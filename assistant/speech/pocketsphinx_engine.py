@@ -18,11 +18,12 @@ it was not tuned on (`assistant bench asr --hold-out FAMILY`, docs/speech.md):
   reference) left out; when that best other reading scores almost as well, the two readings differ
   in an object word and the recognizer reports the ambiguity instead of acting on either;
 - an optional *wake phrase* ("robot"): the grammar's optional first word becomes obligatory;
-- optional *utterance and word verification* against a flat phone loop (no phone LM: every phone may
-  follow every other), decoded only when every other check would accept: the grammar path's acoustic
-  score over the frames of its words against the phone loop's on the same frames (`speech_margin`),
-  and the same for each object word alone (`object_checks`). Measured on held-out families, neither
-  is on by default (docs/speech.md, "Verification against a flat phone loop").
+- *utterance verification* against a flat phone loop (no phone LM: every phone may follow every
+  other), decoded only when every other check would act: the grammar path's acoustic score over the
+  frames of its words against the phone loop's on the same frames (`speech_margin`); a decode that
+  fails it is asked back, not acted on. The same for each object word alone (`object_checks`) is
+  measured and optional: held out it did not generalise (docs/speech.md, "Verification against a
+  flat phone loop").
 
 Neither N-best rescoring nor lattice word posteriors replace the phone loop: under a JSGF search
 `nbest()` offers no alternatives, and word posteriors separate negatives worse (the measurements,
@@ -159,7 +160,8 @@ class PocketSphinxConfig:
     max_inner_pause_seconds: float = Thresholds.max_inner_pause_seconds
     min_speech_margin: float = Thresholds.min_speech_margin
     min_object_margin: float = Thresholds.min_object_margin
-    """Verification against the flat phone loop (-inf: off, as shipped; held-out figures in docs/speech.md)."""
+    """Verification against the flat phone loop (-inf: off; the speech margin ships on, the object words' off;
+    held-out figures in docs/speech.md)."""
     confirm_confidence: float = Thresholds.confirm_confidence
     """The floor of the confirm band (`Thresholds.confirm_confidence`): asked back, not acted on."""
     min_runner_up_margin: float = Thresholds.min_runner_up_margin
