@@ -185,3 +185,11 @@ def test_eval_referring_by_speech_hears_each_description_through_the_scenes_gram
     assert report["input"] != "typed text" and report["all"]["instructions"] > 0
     for asked in ("ambiguous", "no_fit"):
         assert report["by_category"][asked]["wrong_moves"] == 0
+    assert 0.0 <= report["all"]["asked_back_per_instruction"] <= 1.0  # "Did you say ...?", answered truthfully
+
+
+def test_eval_referring_says_a_voice_only_aloud(cli):
+    done = cli("eval", "referring", "--scenes", "1", "--voice", "festival-slt")
+    assert done.returncode == 2 and "add --speech audio" in done.stderr and "Traceback" not in done.stderr
+    wrong = cli("eval", "referring", "--scenes", "1", "--speech", "audio", "--voice", "flite")
+    assert wrong.returncode == 2 and "festival-slt" in wrong.stderr

@@ -191,3 +191,19 @@ def renamed(parser: argparse.ArgumentParser | argparse._ActionsContainer, old: s
     parser.add_argument(old, dest=new.dest, action=_Renamed, new=new.option_strings[0], type=new.type,
                         nargs=new.nargs, metavar=new.metavar, append=isinstance(new, argparse._AppendAction),
                         default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def add_voice_option(parser: argparse.ArgumentParser) -> None:
+    """--voice FAMILY: the synthesizer family that says the instructions, with --speech audio."""
+    lazy_choices(parser.add_argument("--voice", default="espeak", metavar="FAMILY",
+                                     help="--speech audio: the synthesizer family that speaks (default espeak; "
+                                     "festival-ked, festival-slt: voices the speech settings were not tuned on)"),
+                 "assistant.speech.synthesis", "FAMILIES")
+
+
+def check_voice_option(args: argparse.Namespace) -> None:
+    """A --voice other than the default says the instructions aloud: it needs --speech audio."""
+    from assistant.errors import UsageError
+
+    if args.voice != "espeak" and args.speech != "audio":
+        raise UsageError(f"--voice {args.voice} says the instructions aloud: add --speech audio")

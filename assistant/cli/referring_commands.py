@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from assistant.cli.groups import command_group
-from assistant.cli.options import add_first_scene_option, add_output_options
+from assistant.cli.options import add_first_scene_option, add_output_options, add_voice_option, check_voice_option
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
@@ -22,8 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     referring.add_argument("--scenes", type=int, default=60, help="number of scenes (default 60)")
     add_first_scene_option(referring, 0)
     referring.add_argument("--speech", choices=("text", "audio"), default="text",
-                           help="text (default): the instructions as typed; audio: said by espeak-ng and heard by "
-                           "PocketSphinx with the scene's grammar (needs espeak-ng and sox)")
+                           help="text (default): the instructions as typed; audio: said by a synthesizer (--voice) "
+                           "and heard by PocketSphinx with the scene's grammar (needs espeak-ng and sox)")
+    add_voice_option(referring)
     add_sensor_arguments(referring)
     add_output_options(referring, "print the report as JSON")
     referring.set_defaults(handler=_eval_referring)
@@ -34,8 +35,9 @@ def _eval_referring(args: argparse.Namespace) -> int:
 
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
+    check_voice_option(args)
     report = evaluate_referring(args.scenes, args.first_scene, sensor_from_args(args), progress=not args.json,
-                                speech=args.speech).to_json()
+                                speech=args.speech, voice=args.voice).to_json()
     if args.json:
         print_json(report)
         return 0

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from assistant.cli.executor_options import add_executor_options, executor_from_args
 from assistant.cli.options import (add_heatmaps_option, add_output_options, add_required_renamed, add_robot_option,
+                                   add_voice_option, check_voice_option,
                                    lazy_choices, renamed)
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
@@ -57,10 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "0..2 (default 2)"))
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
-    lazy_choices(replay.add_argument("--voice", default="espeak", metavar="FAMILY",
-                                     help="--speech audio: the synthesizer family that speaks (default espeak; "
-                                     "festival-ked, festival-slt: voices the speech settings were not tuned on)"),
-                 "assistant.speech.synthesis", "FAMILIES")
+    add_voice_option(replay)
     add_executor_options(replay, "trial")
     add_output_options(replay, "print a summary as JSON")
     replay.set_defaults(handler=_replay)
@@ -116,8 +114,7 @@ def _replay(args: argparse.Namespace) -> int:
 
     if not 0 <= args.retries < len(REPEAT_SPEED_STEPS):
         raise UsageError(f"--retries {args.retries}: give 0..{len(REPEAT_SPEED_STEPS) - 1}")
-    if args.voice != "espeak" and args.speech != "audio":
-        raise UsageError(f"--voice {args.voice} says the instructions aloud: add --speech audio")
+    check_voice_option(args)
     check_output_folder(args.out, "--out")
     study = load_study(args.study)
     vocabulary = load_vocabulary()

@@ -19,9 +19,12 @@ simulator's ground truth (the colour term it was painted in, its true size and p
 
 The target type is the reference ("put the ball left of the red mug", the subject in the
 gripper) or, for a type the gripper can pick, the subject ("put the red mug left of the plate").
-With `speech="audio"` each instruction is said by espeak-ng and heard by PocketSphinx with the
-scene's grammar first (`Listener`); a recognizer's own question ("the book or the brick?") counts
-as a question, a "please repeat" as not understood (nothing moves either way). The words are
+With `speech="audio"` each instruction is said by a synthesizer family (espeak-ng by default, or a festival
+voice the speech settings were not tuned on) and heard by PocketSphinx with the scene's grammar first
+(`Listener`); a recognizer's own question ("the book or the brick?") counts as a question, a "please
+repeat" as not understood (nothing moves either way). An instruction the recognizer is unsure of is
+asked back ("Did you say ...?", counted as asked back); the simulated person answers truthfully in the
+same voice, and what the recognizer hears in the answer decides (a "no" heard: not understood). The words are
 resolved exactly as `assistant run` resolves them, from the camera frame and the
 perceived scene (`assistant.pipeline.referring.resolve_slots`); the arm is not driven (how well
 it then places is `eval placement`'s measure). A *wrong move* is an object chosen that was not
@@ -42,6 +45,7 @@ from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
 from assistant.perception.color_names import FOCAL_COLORS
+from assistant.perception.scene_model import CannotSeeError
 from assistant.pipeline.referring import ClarificationNeeded, resolve_slots
 from assistant.pipeline.scene_knowledge import scene_model
 from assistant.relation import DIRECTIONAL
@@ -95,23 +99,28 @@ class Tally:
     questions: int = 0
     wrong: int = 0
     not_understood: int = 0
+    asked_back: int = 0
+    """Instructions the recognizer was unsure of and asked back ("Did you say ...?"), whatever the answer."""
 
-    def add(self, outcome: str) -> None:
+    def add(self, outcome: str, asked_back: bool = False) -> None:
         self.instructions += 1
         setattr(self, outcome, getattr(self, outcome) + 1)
+        self.asked_back += asked_back
 
     def to_json(self, meant: bool = True) -> dict:
         """`meant`: the words fit one object, so accuracy means something (else a question is the right outcome)."""
         n = max(self.instructions, 1)
         return {"instructions": self.instructions, "referent_accuracy": round(self.correct / n, 4) if meant else None,
                 "questions_per_instruction": round(self.questions / n, 4), "wrong_moves": self.wrong,
-                "wrong_move_rate": round(self.wrong / n, 4), "not_understood": self.not_understood}
+                "wrong_move_rate": round(self.wrong / n, 4), "not_understood": self.not_understood,
+                "asked_back_per_instruction": round(self.asked_back / n, 4)}
 
 
 @dataclass
 class ReferringReport:
     scenes: int
     speech: str = "text"
+    voice: str = "espeak"
     seconds: float = 0.0
     skipped: int = 0
     by_category: dict[str, Tally] = field(default_factory=lambda: defaultdict(Tally))
@@ -124,12 +133,12 @@ class ReferringReport:
     def to_json(self) -> dict:
         total = Tally()
         for tally in self.by_category.values():
-            for name in ("instructions", "correct", "questions", "wrong", "not_understood"):
+            for name in ("instructions", "correct", "questions", "wrong", "not_understood", "asked_back"):
                 setattr(total, name, getattr(total, name) + getattr(tally, name))
         def meant(key: str) -> bool:
             return key.startswith("unique")
 
-        data = {"input": "typed text" if self.speech == "text" else "synthesized speech (espeak-ng, PocketSphinx)",
+        data = {"input": "typed text" if self.speech == "text" else f"synthesized speech ({self.voice}, PocketSphinx)",
                 "scenes": self.scenes, "skipped_scenes": self.skipped,
                 "seconds": round(self.seconds, 1), "all": total.to_json(meant=False),
                 "by_category": {k: v.to_json(meant(k)) for k, v in sorted(self.by_category.items())},
@@ -256,50 +265,65 @@ def instructions_for(case: Case, world, viewer: ViewerFrame, rng: np.random.Gene
 
 
 class Listener:
-    """Spoken instructions: espeak-ng says the text (`assistant.speech.synthesis`), PocketSphinx hears it with
-    the scene's grammar (the objects on the table and the subject), and the parser reads the transcript."""
+    """Spoken instructions: a synthesizer family says the text (`assistant.speech.synthesis`), PocketSphinx hears
+    it with the scene's grammar (the objects on the table and the subject), and the parser reads the transcript."""
 
-    def __init__(self, folder: Path, engine: str = "pocketsphinx") -> None:
+    def __init__(self, folder: Path, engine: str = "pocketsphinx", family: str = "espeak") -> None:
         from assistant.speech.engines import make_recognizer
         from assistant.speech.synthesis import check_tools
 
-        check_tools()
+        check_tools(family)
         self.vocabulary = load_vocabulary()
         self.recognizer = make_recognizer(engine, self.vocabulary)
         self.folder = folder
+        self.family = family
         self.count = 0
+
+    def _say(self, text: str):
+        from assistant.speech.audio import read_wav
+        from assistant.speech.synthesis import DEFAULT_VOICE, synthesize
+
+        self.count += 1
+        wav = synthesize(text, DEFAULT_VOICE, DEFAULT_VOICE.speed, self.folder / f"{self.count:05d}.wav", self.family)
+        audio = read_wav(wav)
+        wav.unlink(missing_ok=True)
+        return audio
 
     def hear(self, text: str, parser: Parser, case: Case):
         """The instruction heard, or the NotUnderstoodError (an AmbiguousSpeechError is the recognizer's question)."""
         from dataclasses import replace
 
         from assistant.language.context import SceneContext
-        from assistant.speech.audio import read_wav
         from assistant.speech.understanding import understand
-        from assistant.speech.synthesis import DEFAULT_VOICE, synthesize
 
         on_table = sorted({o.name for o in case.spec.objects})
-        subjects = [case.held] if case.held else [n for n, t in CATALOG.items() if t.graspable]
-        self.count += 1
-        wav = synthesize(text, DEFAULT_VOICE, DEFAULT_VOICE.speed, self.folder / f"{self.count:05d}.wav")
-        heard = understand(read_wav(wav), self.recognizer, parser, replace(SceneContext.restricted(subjects, on_table),
-                                                                                 referring=True))
-        wav.unlink(missing_ok=True)
-        return heard
+        # the held subject, or one to pick: a graspable object on the table (as study replays listen)
+        subjects = [case.held] if case.held else [n for n in on_table if CATALOG[n].graspable]
+        return understand(self._say(text), self.recognizer, parser,
+                          replace(SceneContext.restricted(subjects, on_table), referring=True))
+
+    def answer(self, meant: bool, parser: Parser) -> bool:
+        """Say "yes" (`meant`) or "no" to "Did you say ...?"; whether the recognizer heard a yes."""
+        from assistant.language.context import SceneContext
+        from assistant.speech.understanding import ANSWER_LIMITS, understand
+
+        reply = understand(self._say("yes" if meant else "no"), self.recognizer, parser, SceneContext(answers=True),
+                           ANSWER_LIMITS)
+        return reply.recognition is not None and parser.control(reply.recognition.transcript) == "yes"
 
 
 def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings = SensorSettings(),
-                       progress: bool = False, speech: str = "text") -> ReferringReport:
+                       progress: bool = False, speech: str = "text", voice: str = "espeak") -> ReferringReport:
     """Run the cases `first_scene` .. `first_scene + scenes - 1` (see the module docstring); `speech` "audio"
-    says each instruction through espeak-ng and PocketSphinx (`Listener`) instead of typing it."""
+    says each instruction in the synthesizer family `voice` and hears it with PocketSphinx (`Listener`)."""
     import tempfile
 
     from tqdm import tqdm
 
     parser = Parser(load_vocabulary())
-    report = ReferringReport(scenes, speech=speech)
+    report = ReferringReport(scenes, speech=speech, voice=voice)
     folder = tempfile.TemporaryDirectory(prefix="assistant-referring-")
-    listener = Listener(Path(folder.name)) if speech == "audio" else None
+    listener = Listener(Path(folder.name), family=voice) if speech == "audio" else None
     start = time.perf_counter()
     for seed in tqdm(range(first_scene, first_scene + scenes), disable=not progress, desc="scenes"):
         case = make_case(seed)
@@ -318,11 +342,12 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
             viewer = ViewerFrame.from_camera_pose(truth.world_T_camera)
             rng = np.random.default_rng(20_000 + seed)
             for item in instructions_for(case, world, viewer, rng):
-                outcome, got = _judge_one(parser, item, case, scene, observation, listener, report.decode_seconds)
+                outcome, got, asked_back = _judge_one(parser, item, case, scene, observation, listener,
+                                                      report.decode_seconds)
                 for tally in (report.by_category[item["category"]],
                               report.by_attribute[f"{item['category']}:{item['attribute']}"],
                               report.by_slot[f"{item['category']}:{case.slot}"]):
-                    tally.add(outcome)
+                    tally.add(outcome, asked_back)
                 if outcome != "correct" and not (outcome == "questions" and item["meant"] is None):
                     report.failures.append({"seed": seed, **item, "outcome": outcome, "got": got})
     report.seconds = time.perf_counter() - start
@@ -330,14 +355,16 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
     return report
 
 
-def _judge_one(parser: Parser, item: dict, case: Case, scene, observation,
-               listener: Listener | None = None, latencies: list[float] | None = None) -> tuple[str, str | None]:
-    """"correct", "questions", "wrong" or "not_understood" (asked to repeat), and what was chosen (or asked)."""
+def _judge_one(parser: Parser, item: dict, case: Case, scene, observation, listener: Listener | None = None,
+               latencies: list[float] | None = None) -> tuple[str, str | None, bool]:
+    """"correct", "questions", "wrong" or "not_understood" (asked to repeat), what was chosen (or asked), and
+    whether the recognizer asked the instruction back ("Did you say ...?")."""
+    asked_back = False
     if listener is None:
         try:
             instruction = parser.parse(item["text"])
         except NotUnderstoodError as error:
-            return "not_understood", str(error)
+            return "not_understood", str(error), asked_back
     else:
         from assistant.speech.errors import AmbiguousSpeechError
 
@@ -345,16 +372,29 @@ def _judge_one(parser: Parser, item: dict, case: Case, scene, observation,
         if latencies is not None:
             latencies.append(heard.seconds)
         if isinstance(heard.error, AmbiguousSpeechError):
-            return "questions", str(heard.error)
-        if heard.error is not None:
-            return "not_understood", str(heard.error)
+            return "questions", str(heard.error), asked_back
         instruction = heard.instruction
+        if heard.unsure is not None:  # asked back: the person answers truthfully
+            asked_back = True
+            instruction = heard.unsure.instruction
+            if not listener.answer(_same_words(instruction, parser.parse(item["text"])), parser):
+                return "not_understood", f"{heard.error}; the answer was not heard as yes", asked_back
+        elif heard.error is not None:
+            return "not_understood", str(heard.error), asked_back
     try:
         subject, reference = resolve_slots(instruction, scene, observation, held=case.held,
                                            pick=case.slot == "subject")
     except ClarificationNeeded as error:
-        return "questions", error.clarification.question
+        return "questions", error.clarification.question, asked_back
+    except CannotSeeError as error:  # a misheard object the camera does not show: refused, nothing moves
+        return "not_understood", f"refused: {error} (heard {instruction.text!r})", asked_back
     chosen = reference if case.slot == "reference" else subject
     if item["meant"] is not None and chosen == item["meant"]:
-        return "correct", chosen
-    return "wrong", f"{chosen} (heard {instruction.text!r})" if listener is not None else chosen
+        return "correct", chosen, asked_back
+    return "wrong", f"{chosen} (heard {instruction.text!r})" if listener is not None else chosen, asked_back
+
+
+def _same_words(asked, meant) -> bool:
+    """Whether the instruction asked back is the one said: the same slots and the same descriptions."""
+    return ((asked.subject, asked.reference, asked.relation, asked.subject_description, asked.reference_description)
+            == (meant.subject, meant.reference, meant.relation, meant.subject_description, meant.reference_description))
