@@ -189,3 +189,22 @@ def test_a_replayed_participant_answers_what_is_asked_back_truthfully(recognizer
         assert t.answer == ("yes" if right else "no")
         assert t.confirmed == t.accepted and (not t.confirmed or instruction == said)
     assert any(t.confirmed for _, _, t in asked)  # a clear "yes" in the participant's voice is heard as yes
+
+
+def test_a_grammar_with_referring_words_is_decided_by_its_own_thresholds(recognizer):
+    """The optional words that tell look-alikes apart lower every path's confidence, so such a grammar has its own,
+    lower, calibrated thresholds; an adapted model keeps its card's threshold in every grammar."""
+    from assistant.speech.adaptation import AdaptedModel
+    from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS, PocketSphinxConfig
+
+    plain = SceneContext.restricted(["ball"], ["mug", "box"])
+    assert recognizer.thresholds_for(plain) == recognizer.thresholds == Thresholds()
+    assert recognizer.thresholds_for(replace(plain, referring=True)) == REFERRING_THRESHOLDS
+    assert REFERRING_THRESHOLDS.min_confidence < Thresholds().min_confidence and REFERRING_THRESHOLDS.band_open
+    model = AdaptedModel(Path("m"), "map", 100, 300.0, 0.92, 0.909, 10, "2026-12-17", "")
+    assert model.recognizer_config(PocketSphinxConfig()).referring_thresholds is None
+
+
+def test_bench_asr_hears_referring_words_only_in_a_scene(cli):
+    done = cli("bench", "asr", "--referring")
+    assert done.returncode == 2 and "add --scene-objects N" in done.stderr and "Traceback" not in done.stderr

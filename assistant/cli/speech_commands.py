@@ -95,6 +95,9 @@ def add_asr_bench(bench: argparse._SubParsersAction) -> None:
     asr.add_argument("--scene-objects", type=int, metavar="N",
                      help="hear each file in a simulated scene: the subject held, the reference among N objects on "
                      "the table (as `run --wav` and study replays listen); default: every object")
+    asr.add_argument("--referring", action="store_true",
+                     help="--scene-objects: the scene's grammar holds the words that tell look-alikes apart "
+                     "('the red mug'), as a scene with two objects of one type is heard")
     asr.add_argument("--hold-out", nargs="+", metavar="FAMILY",
                      help="leave-one-family-out: decode the voice corpus once (default --recordings "
                      "recordings/voices, python scripts/make_voice_corpus.py), then for each FAMILY calibrate "
@@ -288,14 +291,17 @@ def run_bench_asr(args: argparse.Namespace) -> int:
         raise UsageError("--no-runner-up is a --hold-out calibration choice: add --hold-out FAMILY|each")
     if args.verify and not args.hold_out:
         raise UsageError("--verify is a --hold-out calibration choice: add --hold-out FAMILY|each")
+    if args.referring and args.scene_objects is None:
+        raise UsageError("--referring hears each file in a scene's grammar: add --scene-objects N")
     if args.hold_out:
         return _bench_hold_out(args, vocabulary, load_manifest(args.recordings or default_recordings_dir() / "voices"))
     recognizer = _recognizer(args, vocabulary)
     recordings = load_manifest(args.recordings)
-    evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects)
+    evaluation = evaluate(recordings, recognizer, Parser(vocabulary), table_size=args.scene_objects,
+                          referring=args.referring)
     model = acoustic_model_of(recognizer)
     summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model),
-               "scene_objects": args.scene_objects, **evaluation.summary()}
+               "scene_objects": args.scene_objects, "referring": args.referring, **evaluation.summary()}
     if args.json:
         print_json(summary)
     else:
@@ -307,6 +313,7 @@ def run_bench_asr(args: argparse.Namespace) -> int:
 
 def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
+    from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS, Thresholds
     from assistant.speech.holdout import (
         MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, decode_rows, hold_out, shipped)
 
@@ -322,20 +329,21 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     margins = RUNNER_UP_MARGINS if runner_up else (0.0,)
     speech_margins = SPEECH_MARGINS if "speech" in args.verify else (-math.inf,)
     object_margins = OBJECT_MARGINS if "objects" in args.verify else (-math.inf,)
-    recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,
+    recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence, referring_thresholds=None,
                              max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
                              min_runner_up_margin=MEASURING.min_runner_up_margin if runner_up else 0.0,
                              **(VERIFYING if args.verify else {}))
     parser = Parser(vocabulary)
-    evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects)
+    evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects, referring=args.referring)
     outcomes = list(evaluation.outcomes)
     summary = {"engine": recognizer.name, "acoustic_model": None if recognizer.config.acoustic_model is None
-               else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects,
+               else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects, "referring": args.referring,
                "wake": args.wake, "families": families,
                "runner_up_margins": list(margins), "verify": sorted(args.verify),
                "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins)
                            for family in wanted],
-               "shipped": shipped(outcomes, parser, margins=margins, speech_margins=speech_margins,
+               "shipped": shipped(outcomes, parser, REFERRING_THRESHOLDS if args.referring else Thresholds(),
+                                  margins=margins, speech_margins=speech_margins,
                                   object_margins=object_margins),
                "decodes": decode_rows(outcomes)}
     if args.json:

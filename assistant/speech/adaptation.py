@@ -98,9 +98,10 @@ class AdaptedModel:
 
     def recognizer_config(self, base: PocketSphinxConfig = PocketSphinxConfig()) -> PocketSphinxConfig:
         """Decoder settings for this model: its features' warp and its calibrated threshold (calibrated
-        without the runner-up check, so that check stays off, as it was when the card was written)."""
+        without the runner-up check, so that check stays off, as it was when the card was written), in
+        every grammar (the referring thresholds are the default model's)."""
         return replace(base, acoustic_model=self.path, warp=self.warp, min_confidence=self.min_confidence,
-                       min_runner_up_margin=0.0)
+                       min_runner_up_margin=0.0, referring_thresholds=None)
 
     def describe(self) -> str:
         return (f"acoustic model {self.path} ({self.method}-adapted on {self.utterances} utterances, "

@@ -10,7 +10,7 @@ Two views, because a grammar decoder both mishears and refuses:
 from __future__ import annotations
 
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -117,11 +117,13 @@ class Evaluation:
         }
 
 
-def simulated_scene(index: int, recording: Recording, objects: list[str], table_size: int) -> SceneContext:
+def simulated_scene(index: int, recording: Recording, objects: list[str], table_size: int,
+                    referring: bool = False) -> SceneContext:
     """The scene a recording is heard in: the robot holds the expected subject, and the expected
     reference stands among `table_size - 1` other objects drawn with `index` as the seed (a
     negative gets a drawn subject and table). What `assistant run --wav` and the study replays
-    listen for (`assistant.pipeline.run.listening_context`)."""
+    listen for (`assistant.pipeline.run.listening_context`); `referring`: with the words that tell
+    look-alikes apart in the grammar, as a scene with two objects of one type is heard."""
     rng = np.random.default_rng(index)
     expected = recording.expected
     if expected is None:
@@ -130,11 +132,11 @@ def simulated_scene(index: int, recording: Recording, objects: list[str], table_
         subject = expected.subject
         others = [o for o in objects if o not in (expected.subject, expected.reference)]
         table = [expected.reference, *rng.choice(others, table_size - 1, replace=False).tolist()]
-    return SceneContext.restricted([subject], table)
+    return replace(SceneContext.restricted([subject], table), referring=referring)
 
 
 def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser,
-             table_size: int | None = None) -> Evaluation:
+             table_size: int | None = None, referring: bool = False) -> Evaluation:
     """Run every recording through `understand` and parse its transcript for the decoded view.
 
     With `table_size`, each recording is heard in its `simulated_scene` (objects: the parser's).
@@ -142,7 +144,7 @@ def evaluate(recordings: list[Recording], recognizer: Recognizer, parser: Parser
     outcomes = []
     objects = sorted(parser.vocabulary.objects)
     for index, recording in enumerate(recordings):
-        context = simulated_scene(index, recording, objects, table_size) if table_size else None
+        context = simulated_scene(index, recording, objects, table_size, referring) if table_size else None
         audio = read_wav(recording.path)
         heard = understand(audio, recognizer, parser, context)
         decoded = None

@@ -102,6 +102,15 @@ class Thresholds:
         return self.min_speech_margin > -math.inf or self.min_object_margin > -math.inf
 
 
+REFERRING_THRESHOLDS = Thresholds(min_confidence=0.87, max_inner_pause_seconds=0.5, min_runner_up_margin=0.0,
+                                  min_speech_margin=-1.9, confirm_confidence=0.79)
+"""The thresholds in a grammar with the words that tell look-alikes apart ("the red mug", `SceneContext.referring`).
+Those optional words lower every path's score against the phone loop, so the same utterance scores lower there
+(clear espeak-ng speech by about 0.8 in log-odds). Calibrated as `Thresholds` are, on the three synthesizer families
+heard in 4-object scenes with that grammar (`bench asr --hold-out each --scene-objects 4 --verify speech
+--referring`, docs/speech.md)."""
+
+
 def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None,
                      transcript: str, thresholds: Thresholds, speech_margin: float | None = None,
                      object_checks: tuple[WordCheck, ...] = ()) -> str | None:
@@ -176,6 +185,9 @@ class PocketSphinxConfig:
     acoustic_model: Path | None = None
     """A model directory in place of the wheel's en-us one: one that `assistant train asr` adapted
     (`assistant.speech.adaptation.AdaptedModel.recognizer_config` sets warp and threshold to match)."""
+    referring_thresholds: Thresholds | None = REFERRING_THRESHOLDS
+    """The thresholds where the grammar holds the referring words (None: the ones above in every grammar, as for
+    an adapted model, whose card's threshold was calibrated without them, or when measuring)."""
 
 
 def model_dir() -> Path:
@@ -253,6 +265,12 @@ class PocketSphinxRecognizer:
         c = self.config
         return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin,
                           c.min_speech_margin, c.min_object_margin, c.confirm_confidence)
+
+    def thresholds_for(self, context: SceneContext | None) -> Thresholds:
+        """The thresholds that decide a decode heard with `context`'s grammar."""
+        if context is not None and context.referring and self.config.referring_thresholds is not None:
+            return replace(self.config.referring_thresholds, min_runner_up_margin=self.config.min_runner_up_margin)
+        return self.thresholds
 
     def _flat_loop(self):
         """A phone loop without a phone LM (uniform transitions): its segments' acoustic scores add up to
@@ -392,7 +410,7 @@ class PocketSphinxRecognizer:
             _, phone_score = self._decode(self._phones, pcm)
             margin = (grammar_score - phone_score) * 1000.0 / frames
             confidence = 1.0 / (1.0 + math.exp(-max(min(margin, 50.0), -50.0)))
-            strict = self.thresholds
+            strict = self.thresholds_for(context)
             band = replace(strict.lenient, min_speech_margin=-math.inf, min_object_margin=-math.inf)
             rejection = rejection_reason(confidence, inner_pause, None, transcript, band)
             # The flat loop only for what the other checks would act on; the band asks without it.
