@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import statistics
@@ -43,7 +44,7 @@ def main() -> int:
 
     vocabulary = load_vocabulary()
     words = Parser(vocabulary)
-    recognizer = PocketSphinxRecognizer(vocabulary, replace(PocketSphinxConfig(), min_confidence=0.0))
+    recognizer = PocketSphinxRecognizer(vocabulary, replace(PocketSphinxConfig(), min_confidence=0.0, min_speech_margin=-math.inf))
     runs = []
     with tempfile.TemporaryDirectory() as scratch:
         paths = [Path(scratch) / "instruction.wav", Path(scratch) / "stop.wav"]

@@ -3,6 +3,7 @@ there; the listener hears "stop" while a step runs and asks for the halt, and qu
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -61,13 +62,13 @@ def test_without_a_halt_the_arm_reaches_the_goal(panda_world):
 
 
 def _recognizer(vocabulary):
-    """PocketSphinx as the session uses it, its confidence rejection off: espeak-ng's voice scores below the
-    threshold calibrated for the grammar of a 4-object scene, and what is tested here is the loop, not that."""
+    """PocketSphinx as the session uses it, its confidence rejection and verification off: espeak-ng's voice scores
+    below the thresholds calibrated for the grammar of a 4-object scene, and what is tested here is the loop."""
     from dataclasses import replace
 
     from assistant.speech.pocketsphinx_engine import PocketSphinxConfig, PocketSphinxRecognizer
 
-    return PocketSphinxRecognizer(vocabulary, replace(PocketSphinxConfig(), min_confidence=0.0))
+    return PocketSphinxRecognizer(vocabulary, replace(PocketSphinxConfig(), min_confidence=0.0, min_speech_margin=-math.inf))
 
 
 STOP = "stop"

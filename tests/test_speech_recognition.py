@@ -62,7 +62,7 @@ def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
     assert accuracy["reference"] >= 0.84
     assert accuracy["full"] >= 0.77
     rates = pocketsphinx_evaluation.accepted_rates()
-    assert rates["accepted_correct"] >= 0.21
+    assert rates["accepted_correct"] >= 0.18  # 0.196 as shipped: the speech margin asks back some the confidence took
     assert rates["accepted_wrong"] <= 0.03
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -97,11 +98,12 @@ class AdaptedModel:
     """Whom the model is for: the voices it was adapted on, no one else (the card says so)."""
 
     def recognizer_config(self, base: PocketSphinxConfig = PocketSphinxConfig()) -> PocketSphinxConfig:
-        """Decoder settings for this model: its features' warp and its calibrated threshold (calibrated
-        without the runner-up check, so that check stays off, as it was when the card was written), in
-        every grammar (the referring thresholds are the default model's)."""
+        """Decoder settings for this model: its features' warp and its calibrated threshold, in every grammar. It was
+        calibrated without the runner-up check and without verification against the flat phone loop, so both stay
+        off, as they were when the card was written (the speech margin and the referring thresholds are the default
+        model's)."""
         return replace(base, acoustic_model=self.path, warp=self.warp, min_confidence=self.min_confidence,
-                       min_runner_up_margin=0.0, referring_thresholds=None)
+                       min_runner_up_margin=0.0, min_speech_margin=-math.inf, referring_thresholds=None)
 
     def describe(self) -> str:
         return (f"acoustic model {self.path} ({self.method}-adapted on {self.utterances} utterances, "
