@@ -55,7 +55,8 @@ def test_pocketsphinx_accuracy(pocketsphinx_evaluation):
     summary = pocketsphinx_evaluation.summary()
     print("\nPocketSphinx over recordings/:", summary)
     accuracy = pocketsphinx_evaluation.slot_accuracy()
-    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786; accepted right / wrong 0.226 / 0.018
+    # measured: relation 0.887, subject 0.923, reference 0.857, full 0.786; accepted right 0.196 as shipped
+    # (0.226 / wrong 0.018 with the confidence alone)
     # (the shipped refusal threshold 0.92, calibrated on three synthesizer families, trades right for wrong)
     assert accuracy["relation"] >= 0.87
     assert accuracy["subject"] >= 0.91
