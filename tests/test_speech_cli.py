@@ -52,7 +52,7 @@ def test_listen_mic_without_portaudio_or_device(capsys):
 
 def test_vosk_without_model_names_the_option(capsys, monkeypatch):
     monkeypatch.delenv("VOSK_MODEL_PATH", raising=False)
-    code, _, _, err = run(capsys, "listen", "--wav", "x.wav", "--engine", "vosk")
+    code, _, _, err = run(capsys, "listen", "--wav", "recordings/pos_001.wav", "--engine", "vosk")
     assert code == 6 and "--vosk-model" in err and "VOSK_MODEL_PATH" in err
 
 

@@ -82,11 +82,23 @@ def add_spatial_weights_option(parser: argparse.ArgumentParser) -> argparse.Acti
                                help="Spatial-RelNet weights for --heatmaps model/auto (default: the shipped ones)")
 
 
+ENGINE_HELP = ("recognizer (auto: vosk when a model is given, pocketsphinx with an adapted --acoustic-model, "
+               "else whisper)")
+
+
+ENGINE_HELP_NO_ADAPTED = "--speech audio: recognizer (auto: whisper when its weights are installed, else pocketsphinx)"
+
+
+def add_engine_option(parser: argparse.ArgumentParser, engine_help: str = ENGINE_HELP) -> None:
+    """`--engine NAME`: which recognizer hears the audio input (`assistant.speech.engines.ENGINES`)."""
+    lazy_choices(parser.add_argument("--engine", default="auto", help=engine_help),
+                 "assistant.speech.engines", "ENGINES")
+
+
 def add_recognizer_options(parser: argparse.ArgumentParser,
                            engine_help: str = "speech engine for --wav/--mic") -> None:
     """`--engine`, `--vosk-model DIR`, `--acoustic-model DIR`: which recognizer hears the audio input."""
-    lazy_choices(parser.add_argument("--engine", default="auto", help=engine_help),
-                 "assistant.speech.engines", "ENGINES")
+    add_engine_option(parser, engine_help)
     parser.add_argument("--vosk-model", type=Path, metavar="DIR", help="Vosk model directory (or $VOSK_MODEL_PATH)")
     parser.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="adapted PocketSphinx model from `assistant train asr` (or $ASSISTANT_ACOUSTIC_MODEL)")

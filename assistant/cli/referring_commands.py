@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from assistant.cli.groups import command_group
-from assistant.cli.options import add_first_scene_option, add_output_options, add_voice_option, check_voice_option
+from assistant.cli.options import (ENGINE_HELP_NO_ADAPTED, add_engine_option, add_first_scene_option, add_output_options, add_voice_option,
+                                   check_voice_option)
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError
@@ -23,8 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_first_scene_option(referring, 0)
     referring.add_argument("--speech", choices=("text", "audio"), default="text",
                            help="text (default): the instructions as typed; audio: said by a synthesizer (--voice) "
-                           "and heard by PocketSphinx with the scene's grammar (needs espeak-ng and sox)")
+                           "and heard with the scene's grammar (needs espeak-ng and sox)")
     add_voice_option(referring)
+    add_engine_option(referring, ENGINE_HELP_NO_ADAPTED)
     add_sensor_arguments(referring)
     add_output_options(referring, "print the report as JSON")
     referring.set_defaults(handler=_eval_referring)
@@ -37,7 +39,7 @@ def _eval_referring(args: argparse.Namespace) -> int:
         raise UsageError("--scenes must be at least 1")
     check_voice_option(args)
     report = evaluate_referring(args.scenes, args.first_scene, sensor_from_args(args), progress=not args.json,
-                                speech=args.speech, voice=args.voice).to_json()
+                                speech=args.speech, voice=args.voice, engine=args.engine).to_json()
     if args.json:
         print_json(report)
         return 0

@@ -140,15 +140,17 @@ def _instruction(args: argparse.Namespace, spec):
     parser = Parser(vocabulary)
     if args.text is not None:
         return parser.parse(args.text), None
+    if args.mic:
+        from assistant.speech.microphone import check_microphone, record_utterance
+
+        check_microphone()  # before the recognizer loads: a missing device is said at once
+    else:
+        audio = read_wav(args.wav)
     recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
     print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
     if args.mic:
-        from assistant.speech.microphone import record_utterance
-
         print("assistant: listening... (speak now)", file=sys.stderr)
         audio = record_utterance()
-    else:
-        audio = read_wav(args.wav)
     context = None if args.listen_any else listening_context(spec)
     if context is not None:
         print(f"assistant: listening for {context.describe()} (--listen-any: every object)", file=sys.stderr)

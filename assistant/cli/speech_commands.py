@@ -21,17 +21,16 @@ import sys
 from pathlib import Path
 
 from assistant.cli.groups import command_group
-from assistant.cli.options import add_output_options, add_recognizer_options
+from assistant.cli.options import ENGINE_HELP, add_output_options, add_recognizer_options
 from assistant.cli.output import print_json
 from assistant.errors import AssistantError, UsageError
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.grammar import load_vocabulary
 from assistant.language.parser import Parser
-from assistant.speech.engines import acoustic_model_of, describe_recognizer, make_recognizer
+from assistant.speech.engines import acoustic_model_of, describe_recognizer, make_recognizer, resolve_engine
 from assistant.speech.prompts import EnrolmentSettings
 
 NOT_UNDERSTOOD_EXIT = NotUnderstoodError.exit_code
-ENGINE_HELP = "recognizer (auto: vosk when a model is given, else pocketsphinx)"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -181,17 +180,22 @@ def run_listen(args: argparse.Namespace) -> int:
     from assistant.speech.understanding import understand
 
     vocabulary = load_vocabulary()
+    if args.mic:
+        from assistant.speech.microphone import check_microphone, record_utterance
+
+        check_microphone()  # before the recognizer loads: a missing device is said at once
+        sources = [("microphone", lambda: record_utterance(timeout_seconds=args.timeout))]
+    elif len(args.wav) == 1:  # one file: a bad one is the command's error, said before the recognizer loads
+        audio = read_wav(args.wav[0])
+        sources = [(str(args.wav[0]), lambda: audio)]
+    else:
+        sources = [(str(path), lambda path=path: read_wav(path)) for path in args.wav]
     recognizer = _recognizer(args, vocabulary)
     print(f"assistant: engine: {describe_recognizer(recognizer)}", file=sys.stderr)
     parser = Parser(vocabulary)
     failures = 0
     if args.mic:
-        from assistant.speech.microphone import record_utterance
-
         print("assistant: listening... (speak now)", file=sys.stderr)
-        sources = [("microphone", lambda: record_utterance(timeout_seconds=args.timeout))]
-    else:
-        sources = [(str(path), lambda path=path: read_wav(path)) for path in args.wav]
     for name, load in sources:
         try:
             audio = load()
@@ -265,19 +269,18 @@ def run_train_asr(args: argparse.Namespace) -> int:
 
 
 def _recognizer(args: argparse.Namespace, vocabulary, **thresholds):
-    """The engine the flags name; --wake and `thresholds` replace the PocketSphinx settings."""
+    """The engine the flags name, with --wake; `thresholds` replace the PocketSphinx settings."""
     from dataclasses import replace
 
     from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
 
-    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model)
-    changes = {**thresholds, **({"wake": args.wake} if getattr(args, "wake", None) else {})}
-    if not changes:
+    recognizer = make_recognizer(args.engine, vocabulary, args.vosk_model, acoustic_model=args.acoustic_model,
+                                 wake=getattr(args, "wake", None))
+    if not thresholds:
         return recognizer
     if not isinstance(recognizer, PocketSphinxRecognizer):
-        raise UsageError(f"--wake and --hold-out need the pocketsphinx engine, not {recognizer.name} "
-                         "(use --engine pocketsphinx)")
-    return PocketSphinxRecognizer(vocabulary, replace(recognizer.config, **changes))
+        raise UsageError(f"these settings are PocketSphinx's, not {recognizer.name}'s (use --engine pocketsphinx)")
+    return PocketSphinxRecognizer(vocabulary, replace(recognizer.config, **thresholds))
 
 
 def run_bench_asr(args: argparse.Namespace) -> int:
@@ -315,7 +318,8 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
     from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS, Thresholds
     from assistant.speech.holdout import (
-        MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, decode_rows, hold_out, shipped)
+        CONFIDENCES, MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, WHISPER_CONFIDENCES,
+        WHISPER_OBJECT_MARGINS, decode_rows, hold_out, shipped)
 
     families = sorted({r.family for r in recordings if r.family})
     wanted = families if args.hold_out == ["each"] else args.hold_out
@@ -325,26 +329,37 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
         raise UsageError(f"--hold-out {' '.join(unknown or wanted) or 'each'}: {where} has the families "
                          f"{', '.join(families) or 'none'}; hold out one of them or 'each' "
                          "(regenerate with: python scripts/make_voice_corpus.py)")
-    runner_up = not (args.no_runner_up or args.verify)
-    margins = RUNNER_UP_MARGINS if runner_up else (0.0,)
-    speech_margins = SPEECH_MARGINS if "speech" in args.verify else (-math.inf,)
-    object_margins = OBJECT_MARGINS if "objects" in args.verify else (-math.inf,)
-    recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence, referring_thresholds=None,
-                             max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
-                             min_runner_up_margin=MEASURING.min_runner_up_margin if runner_up else 0.0,
-                             **(VERIFYING if args.verify else {}))
+    if resolve_engine(args.engine, args.vosk_model, acoustic_model=args.acoustic_model) == "whisper":
+        from assistant.speech.whisper_engine import WHISPER_THRESHOLDS
+
+        recognizer = _recognizer(args, vocabulary)
+        if args.verify or args.no_runner_up:
+            raise UsageError("--verify and --no-runner-up are PocketSphinx checks; the whisper engine has its own "
+                             "(drop them, or use --engine pocketsphinx)")
+        margins, speech_margins, object_margins = (0.0,), (-math.inf,), WHISPER_OBJECT_MARGINS
+        confidences, shipped_thresholds = WHISPER_CONFIDENCES, WHISPER_THRESHOLDS
+    else:  # pocketsphinx (vosk has no hold-out calibration: the settings below refuse it)
+        runner_up = not (args.no_runner_up or args.verify)
+        margins = RUNNER_UP_MARGINS if runner_up else (0.0,)
+        speech_margins = SPEECH_MARGINS if "speech" in args.verify else (-math.inf,)
+        object_margins = OBJECT_MARGINS if "objects" in args.verify else (-math.inf,)
+        confidences, shipped_thresholds = CONFIDENCES, REFERRING_THRESHOLDS if args.referring else Thresholds()
+        recognizer = _recognizer(args, vocabulary, min_confidence=MEASURING.min_confidence,
+                                 referring_thresholds=None, max_inner_pause_seconds=MEASURING.max_inner_pause_seconds,
+                                 min_runner_up_margin=MEASURING.min_runner_up_margin if runner_up else 0.0,
+                                 **(VERIFYING if args.verify else {}))
     parser = Parser(vocabulary)
     evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects, referring=args.referring)
     outcomes = list(evaluation.outcomes)
-    summary = {"engine": recognizer.name, "acoustic_model": None if recognizer.config.acoustic_model is None
-               else str(recognizer.config.acoustic_model), "scene_objects": args.scene_objects, "referring": args.referring,
+    model = acoustic_model_of(recognizer)
+    summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model), "scene_objects": args.scene_objects, "referring": args.referring,
                "wake": args.wake, "families": families,
                "runner_up_margins": list(margins), "verify": sorted(args.verify),
-               "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins)
+               "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins, confidences)
                            for family in wanted],
-               "shipped": shipped(outcomes, parser, REFERRING_THRESHOLDS if args.referring else Thresholds(),
-                                  margins=margins, speech_margins=speech_margins,
-                                  object_margins=object_margins),
+               "shipped": shipped(outcomes, parser, shipped_thresholds, margins=margins,
+                                  speech_margins=speech_margins, object_margins=object_margins,
+                                  confidences=confidences),
                "decodes": decode_rows(outcomes)}
     if args.json:
         print_json(summary)

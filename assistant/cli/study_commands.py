@@ -18,8 +18,8 @@ from functools import partial
 from pathlib import Path
 
 from assistant.cli.executor_options import add_executor_options, executor_from_args
-from assistant.cli.options import (add_heatmaps_option, add_output_options, add_required_renamed, add_robot_option,
-                                   add_voice_option, check_voice_option,
+from assistant.cli.options import (ENGINE_HELP, add_engine_option, add_heatmaps_option, add_output_options,
+                                   add_required_renamed, add_robot_option, add_voice_option, check_voice_option,
                                    lazy_choices, renamed)
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_scene_knowledge_option, add_sensor_arguments, sensor_from_args
@@ -58,6 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "0..2 (default 2)"))
     replay.add_argument("--acoustic-model", type=Path, metavar="DIR",
                         help="--speech audio: an adapted PocketSphinx model (assistant train asr)")
+    add_engine_option(replay, "--speech audio: " + ENGINE_HELP)
     add_voice_option(replay)
     add_executor_options(replay, "trial")
     add_output_options(replay, "print a summary as JSON")
@@ -108,7 +109,7 @@ def _make(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from assistant.language.grammar import load_vocabulary
     from assistant.outputs import check_output_folder
-    from assistant.speech.engines import find_acoustic_model, make_recognizer
+    from assistant.speech.engines import find_acoustic_model, make_recognizer, resolve_engine
     from assistant.study.replay import REPEAT_SPEED_STEPS, ReplaySettings, replay_study
     from assistant.study.study_file import load_study
 
@@ -120,13 +121,14 @@ def _replay(args: argparse.Namespace) -> int:
     vocabulary = load_vocabulary()
     model = find_acoustic_model(args.acoustic_model)  # $ASSISTANT_ACOUSTIC_MODEL too: recorded either way
     model = None if model is None else str(model.resolve())
+    engine = resolve_engine(args.engine, acoustic_model=model)
     settings = ReplaySettings(args.speech, args.robot, args.heatmaps, args.retries, model,
                               sensor=sensor_from_args(args, default=study.sensor),
-                              scene_knowledge=args.scene_knowledge or study.scene_knowledge, voice=args.voice)
+                              scene_knowledge=args.scene_knowledge or study.scene_knowledge, engine=engine,
+                              voice=args.voice)
     with executor_from_args(args) as executor:  # before anything is written: a missing Ray is exit 6
         result = replay_study(study, args.out, settings, vocabulary,
-                              recognizer_factory=partial(make_recognizer, "pocketsphinx", vocabulary,
-                                                         acoustic_model=model),
+                              recognizer_factory=partial(make_recognizer, engine, vocabulary, acoustic_model=model),
                               progress=not args.json, executor=executor)
     if result.repaired:
         print("assistant: note: cut a torn last line (an interrupted write) from the log", file=sys.stderr)

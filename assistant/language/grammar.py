@@ -247,6 +247,19 @@ def compile_jsgf(vocabulary: Vocabulary, context: SceneContext | None = None) ->
     return "\n".join(lines) + "\n"
 
 
+def require_wake(jsgf: str, wake: str | None) -> str:
+    """`jsgf` with its optional first address slot made obligatory: the instruction must start with `wake`
+    (None: unchanged). A wake phrase that is not that slot's word is a GrammarError."""
+    if wake is None:
+        return jsgf
+    slot = f"public <instruction> = [{wake}]"
+    if slot not in jsgf:
+        raise GrammarError(
+            f"wake phrase {wake!r} is not the first optional address slot of grammar/vocabulary.toml "
+            f"([fillers] before = [[{wake!r}], ...]); use one that is")
+    return jsgf.replace(slot, f"public <instruction> = {wake}", 1)
+
+
 def _referring_rules(vocabulary: Vocabulary, articles: str, references: tuple[str, ...]) -> tuple[dict[str, str], list[str]]:
     """The optional words that tell objects apart, as rule references for the subject and the reference, and
     their rules: size and colour before a subject; place, size and colour before a reference and a place or

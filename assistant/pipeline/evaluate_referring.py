@@ -20,7 +20,7 @@ simulator's ground truth (the colour term it was painted in, its true size and p
 The target type is the reference ("put the ball left of the red mug", the subject in the
 gripper) or, for a type the gripper can pick, the subject ("put the red mug left of the plate").
 With `speech="audio"` each instruction is said by a synthesizer family (espeak-ng by default, or a festival
-voice the speech settings were not tuned on) and heard by PocketSphinx with the scene's grammar first
+voice the speech settings were not tuned on) and heard by the recognizer (`--engine`) with the scene's grammar first
 (`Listener`); a recognizer's own question ("the book or the brick?") counts as a question, a "please
 repeat" as not understood (nothing moves either way). An instruction the recognizer is unsure of is
 asked back ("Did you say ...?", counted as asked back); the simulated person answers truthfully in the
@@ -138,7 +138,7 @@ class ReferringReport:
         def meant(key: str) -> bool:
             return key.startswith("unique")
 
-        data = {"input": "typed text" if self.speech == "text" else f"synthesized speech ({self.voice}, PocketSphinx)",
+        data = {"input": "typed text" if self.speech == "text" else f"synthesized speech ({self.voice}, {self.engine})",
                 "scenes": self.scenes, "skipped_scenes": self.skipped,
                 "seconds": round(self.seconds, 1), "all": total.to_json(meant=False),
                 "by_category": {k: v.to_json(meant(k)) for k, v in sorted(self.by_category.items())},
@@ -268,7 +268,7 @@ class Listener:
     """Spoken instructions: a synthesizer family says the text (`assistant.speech.synthesis`), PocketSphinx hears
     it with the scene's grammar (the objects on the table and the subject), and the parser reads the transcript."""
 
-    def __init__(self, folder: Path, engine: str = "pocketsphinx", family: str = "espeak") -> None:
+    def __init__(self, folder: Path, engine: str = "auto", family: str = "espeak") -> None:
         from assistant.speech.engines import make_recognizer
         from assistant.speech.synthesis import check_tools
 
@@ -313,9 +313,10 @@ class Listener:
 
 
 def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings = SensorSettings(),
-                       progress: bool = False, speech: str = "text", voice: str = "espeak") -> ReferringReport:
+                       progress: bool = False, speech: str = "text", voice: str = "espeak",
+                       engine: str = "auto") -> ReferringReport:
     """Run the cases `first_scene` .. `first_scene + scenes - 1` (see the module docstring); `speech` "audio"
-    says each instruction in the synthesizer family `voice` and hears it with PocketSphinx (`Listener`)."""
+    says each instruction in the synthesizer family `voice` and hears it with `engine` (`Listener`)."""
     import tempfile
 
     from tqdm import tqdm
@@ -323,7 +324,7 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
     parser = Parser(load_vocabulary())
     report = ReferringReport(scenes, speech=speech, voice=voice)
     folder = tempfile.TemporaryDirectory(prefix="assistant-referring-")
-    listener = Listener(Path(folder.name), family=voice) if speech == "audio" else None
+    listener = Listener(Path(folder.name), engine=engine, family=voice) if speech == "audio" else None
     start = time.perf_counter()
     for seed in tqdm(range(first_scene, first_scene + scenes), disable=not progress, desc="scenes"):
         case = make_case(seed)

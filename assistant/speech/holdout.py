@@ -21,12 +21,17 @@ from assistant.speech.evaluation import Evaluation, Outcome
 from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
 
 CONFIDENCES = tuple(round(0.7 + 0.01 * i, 2) for i in range(30))
+"""PocketSphinx's confidence (the grammar path against the phone loop) over the range where it separates."""
+WHISPER_CONFIDENCES = tuple(round(0.02 * i, 2) for i in range(1, 50))
+"""Whisper's confidence (the grammar path against its free choice, per word) spreads over all of (0, 1)."""
 INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
 RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
 SPEECH_MARGINS = (-math.inf, *(round(-2.0 + 0.1 * i, 1) for i in range(21)))
 """Utterance verification against the flat phone loop, per frame (-inf: off)."""
 OBJECT_MARGINS = (-math.inf, *(round(-4.0 + 0.5 * i, 1) for i in range(9)))
 """Object-word verification against the flat phone loop, per frame (-inf: off)."""
+WHISPER_OBJECT_MARGINS = (-math.inf, -12.0, -10.0, -8.0, -6.0, -5.0, -4.0, -3.0, -2.0, -1.0)
+"""Whisper's object-word check: the word's log-probability against Whisper's free choice (-inf: off)."""
 VERIFYING = {"min_speech_margin": -1e9, "min_object_margin": -1e9}
 """Recognizer settings that measure both verifications on whatever the other checks would accept."""
 MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=math.inf, min_runner_up_margin=1e-9)
@@ -113,13 +118,14 @@ def figures(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> 
     }
 
 
-def calibrate_confirm(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser) -> float:
+def calibrate_confirm(outcomes: list[Outcome], thresholds: Thresholds, parser: Parser,
+                      confidences: tuple[float, ...] = CONFIDENCES) -> float:
     """The confirm band's floor: the lowest confidence of the grid (at most `thresholds.min_confidence`) at which
     every family of `outcomes` still refuses MIN_NEGATIVES_REFUSED_OUTRIGHT of its negatives without asking
     back. The band's other checks are `thresholds`' (min_confidence: no band)."""
     families = {o.recording.family for o in outcomes}
     best = thresholds.min_confidence
-    for c in sorted((c for c in CONFIDENCES if c < thresholds.min_confidence), reverse=True):
+    for c in sorted((c for c in confidences if c < thresholds.min_confidence), reverse=True):
         band = replace(thresholds, confirm_confidence=c)
         if any(figures([o for o in outcomes if o.recording.family == f], band, parser)
                ["negatives_refused_outright_rate"] < MIN_NEGATIVES_REFUSED_OUTRIGHT for f in families):
@@ -130,15 +136,16 @@ def calibrate_confirm(outcomes: list[Outcome], thresholds: Thresholds, parser: P
 
 def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...] = RUNNER_UP_MARGINS,
               speech_margins: tuple[float, ...] = (-math.inf,),
-              object_margins: tuple[float, ...] = (-math.inf,)) -> Thresholds:
+              object_margins: tuple[float, ...] = (-math.inf,),
+              confidences: tuple[float, ...] = CONFIDENCES) -> Thresholds:
     """The thresholds that accept the most calibration instructions rightly while refusing every
     calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
     stricter thresholds). With no such thresholds: the strictest of the grid. `margins`: the
     runner-up margins tried ((0.0,): the check off, as shipped); `speech_margins`, `object_margins`:
-    the phone-loop verification thresholds tried ((-inf,): off)."""
+    the phone-loop verification thresholds tried ((-inf,): off); `confidences`: the engine's grid."""
     best_key = None
-    best = Thresholds(CONFIDENCES[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
-    for c, pause, margin, speech, word in itertools.product(CONFIDENCES, INNER_PAUSES, margins,
+    best = Thresholds(confidences[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
+    for c, pause, margin, speech, word in itertools.product(confidences, INNER_PAUSES, margins,
                                                             speech_margins, object_margins):
         t = Thresholds(c, pause, margin, speech, word, confirm_confidence=c)  # no band: acting decides
         f = figures(outcomes, t, parser)
@@ -152,16 +159,17 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
 
 def shipped(outcomes: list[Outcome], parser: Parser, thresholds: Thresholds = Thresholds(),
             margins: tuple[float, ...] = (0.0,), speech_margins: tuple[float, ...] = (-math.inf,),
-            object_margins: tuple[float, ...] = (-math.inf,)) -> dict[str, object]:
+            object_margins: tuple[float, ...] = (-math.inf,),
+            confidences: tuple[float, ...] = CONFIDENCES) -> dict[str, object]:
     """Each family under the shipped thresholds (in-family: they were chosen on all of them); the thresholds
     `calibrate` and `calibrate_confirm` choose on every family with instructions (how a default is chosen);
     the confirm band's floor `calibrate_confirm` chooses for the shipped thresholds."""
     families = sorted({o.recording.family or "?" for o in outcomes})
     calibration = [o for o in outcomes if o.recording.family in calibration_families(outcomes)]
-    chosen = calibrate(calibration, parser, margins, speech_margins, object_margins)
-    chosen = replace(chosen, confirm_confidence=calibrate_confirm(calibration, chosen, parser))
+    chosen = calibrate(calibration, parser, margins, speech_margins, object_margins, confidences)
+    chosen = replace(chosen, confirm_confidence=calibrate_confirm(calibration, chosen, parser, confidences))
     return {"thresholds": _described(thresholds),
-            "confirm_confidence_calibrated": calibrate_confirm(calibration, thresholds, parser),
+            "confirm_confidence_calibrated": calibrate_confirm(calibration, thresholds, parser, confidences),
             "calibrated_on_all": _described(chosen),
             "per_family": {f: figures([o for o in outcomes if (o.recording.family or "?") == f], thresholds, parser)
                            for f in families}}
@@ -224,14 +232,15 @@ def _described(thresholds: Thresholds) -> dict[str, float | None]:
 
 def hold_out(outcomes: list[Outcome], family: str, parser: Parser,
              margins: tuple[float, ...] = RUNNER_UP_MARGINS, speech_margins: tuple[float, ...] = (-math.inf,),
-             object_margins: tuple[float, ...] = (-math.inf,)) -> dict[str, object]:
+             object_margins: tuple[float, ...] = (-math.inf,),
+             confidences: tuple[float, ...] = CONFIDENCES) -> dict[str, object]:
     """Calibrate on every family but `family` (and but negatives-only ones); score `family` (held out)
     and, marked as in-family, the families calibrated on."""
     held = [o for o in outcomes if o.recording.family == family]
     rest = [o for o in outcomes if o.recording.family != family
             and o.recording.family in calibration_families(outcomes)]
-    thresholds = calibrate(rest, parser, margins, speech_margins, object_margins)
-    thresholds = replace(thresholds, confirm_confidence=calibrate_confirm(rest, thresholds, parser))
+    thresholds = calibrate(rest, parser, margins, speech_margins, object_margins, confidences)
+    thresholds = replace(thresholds, confirm_confidence=calibrate_confirm(rest, thresholds, parser, confidences))
     return {
         "held_out": family,
         "calibrated_on": sorted({o.recording.family or "?" for o in rest}),

@@ -32,6 +32,14 @@ def input_devices(instead: str = " or use --wav FILE") -> list[str]:
     return [d["name"] for d in sd.query_devices() if d.get("max_input_channels", 0) > 0]
 
 
+def check_microphone(instead: str = " or use --wav FILE") -> None:
+    """MicrophoneUnavailableError unless PortAudio is installed and sees an input device (checked before a
+    recognizer is loaded, so that a missing microphone is said at once)."""
+    if not input_devices(instead):
+        raise MicrophoneUnavailableError(
+            f"no audio input device found (PortAudio sees none); plug in a microphone{instead}")
+
+
 def record_utterance(
     timeout_seconds: float = 8.0,
     max_seconds: float = 12.0,
@@ -40,11 +48,7 @@ def record_utterance(
 ) -> Audio:
     """Listen until speech starts and stops again; NoSpeechError when nobody spoke in time."""
     sd = _sounddevice()
-    devices = input_devices()
-    if not devices:
-        raise MicrophoneUnavailableError(
-            "no audio input device found (PortAudio sees none); plug in a microphone or use --wav FILE"
-        )
+    check_microphone()
     endpointer = Endpointer(vad, SAMPLE_RATE)
     blocks: list[np.ndarray] = []
     block = int(0.1 * SAMPLE_RATE)

@@ -43,7 +43,7 @@ import numpy as np
 
 from assistant.language.context import SceneContext
 from assistant.language.errors import GrammarError, NotUnderstoodError
-from assistant.language.grammar import PhraseKind, Vocabulary, compile_jsgf
+from assistant.language.grammar import PhraseKind, Vocabulary, compile_jsgf, require_wake
 from assistant.language.parser import Parser
 from assistant.speech.audio import SAMPLE_RATE, Audio
 from assistant.speech.recognizer import Ambiguity, Recognition, WordCheck
@@ -313,15 +313,7 @@ class PocketSphinxRecognizer:
 
     def _jsgf(self, context: SceneContext | None) -> str:
         """The grammar for `context`; with a wake phrase, its optional first address slot made obligatory."""
-        jsgf = compile_jsgf(self._vocabulary, context)
-        if self.config.wake is None:
-            return jsgf
-        slot = f"public <instruction> = [{self.config.wake}]"
-        if slot not in jsgf:
-            raise GrammarError(
-                f"wake phrase {self.config.wake!r} is not the first optional address slot of "
-                f"grammar/vocabulary.toml ([fillers] before = [[{self.config.wake!r}], ...]); use one that is")
-        return jsgf.replace(slot, f"public <instruction> = {self.config.wake}", 1)
+        return require_wake(compile_jsgf(self._vocabulary, context), self.config.wake)
 
     def _activate(self, context: SceneContext | None) -> None:
         """Switch the grammar decoder to the search for `context` (compiled once, the last few kept)."""

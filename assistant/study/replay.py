@@ -103,6 +103,8 @@ class ReplaySettings:
     """The sensor model every trial is perceived through; None: the study file's `sensor`."""
     scene_knowledge: str | None = None
     """What the decisions know of the scene (`--scene-knowledge`); None: the study file's `scene_knowledge`."""
+    engine: str = "pocketsphinx"
+    """--speech audio: the recognizer that hears the phrasings (`assistant.speech.engines`, resolved: not "auto")."""
     voice: str = "espeak"
     """--speech audio: the synthesizer family that says the phrasings (`assistant.speech.synthesis.FAMILIES`);
     a festival family says them with each participant's speed and pitch as a variant of its one voice."""
@@ -117,6 +119,8 @@ class ReplaySettings:
             settings["scene_knowledge"] = self.scene_knowledge
         if self.voice != "espeak":  # likewise
             settings["voice"] = self.voice
+        if self.speech == "audio" and self.engine != "pocketsphinx":  # likewise
+            settings["engine"] = self.engine
         return settings
 
 

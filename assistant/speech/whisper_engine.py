@@ -1,0 +1,289 @@
+"""Whisper tiny.en decoding constrained to the grammar, with a confidence from what it would have written freely.
+
+The same JSGF grammar PocketSphinx listens for (scene objects, referring words) becomes a word graph
+(`word_graph`); a beam search over Whisper's tokens only extends a hypothesis by tokens that spell a word the
+graph allows next (any capitalisation, with punctuation between words). Whisper was trained on
+680 000 hours of real speech, none of it the synthesizers or voices this project tests with.
+
+Confidence: at every step the constrained token's log-probability is compared with the best token Whisper
+would have chosen without the grammar; a word's deviation is the sum over its tokens (the end of the
+utterance counts as a word), and the confidence is exp of the mean deviation per word: a per-word
+likelihood ratio of the grammar against Whisper's own free choice, the classic filler-model confidence. Speech the grammar explains scores near 1; a misheard object ("the
+mud" forced to "the mug") or speech that is no instruction ("what time is it" forced into one) scores low.
+The garbage model is Whisper itself: there is no separate out-of-grammar path to tune.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from assistant.language.context import SceneContext
+from assistant.language.grammar import Vocabulary, compile_jsgf, require_wake
+from assistant.speech.audio import Audio
+from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
+from assistant.speech.recognizer import Recognition, WordCheck
+from assistant.speech.whisper_model import HOP, WINDOW_FRAMES, Vocabulary as TokenVocabulary, Whisper, \
+    find_model_dir, log_mel, read_ctranslate2
+from assistant.speech.word_graph import WordGraph, compile_word_graph
+
+PUNCTUATION = (",", ".", "?", "!")
+OBJECT_RULES = frozenset({"subject", "reference", "landmark"})
+"""The grammar's rules whose words (articles aside) name the objects: checked word by word."""
+
+WHISPER_THRESHOLDS = Thresholds(min_confidence=0.3, max_inner_pause_seconds=math.inf, min_runner_up_margin=0.0,
+                                min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.08)
+"""When a Whisper decode is acted on (confidence >= 0.3), asked back (0.08 <= confidence < 0.3) or refused. Chosen
+as the PocketSphinx thresholds are, on all three families of recordings/voices/ in a 4-object scene
+(`bench asr --engine whisper --hold-out each --scene-objects 4`, "calibrated_on_all"); the object-word check was
+in the calibration grid and is off because it helped no family. The phone-loop checks are PocketSphinx's."""
+
+
+@dataclass(frozen=True)
+class WhisperConfig:
+    """model_dir: None takes the installed weights package; beam: hypotheses kept per step;
+    trim_window: encode only the audio (plus `trim_padding_seconds`) instead of the full 30-s window
+    (faster; Whisper was trained on full windows); thresholds: when a decode is refused or asked back."""
+
+    model_dir: Path | None = None
+    beam: int = 4
+    trim_window: bool = True
+    trim_padding_seconds: float = 1.0
+    max_tokens: int = 48
+    shortlist: int = 8192
+    """Score Whisper's `shortlist` most frequent tokens (BPE ids are in merge order) and every token that
+    spells part of a grammar word; the free choice and the normalisation are over these."""
+    thresholds: Thresholds = WHISPER_THRESHOLDS
+    threads: int | None = None
+    wake: str | None = None
+    """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
+
+
+@dataclass
+class _Hypothesis:
+    tokens: list[int]
+    score: float
+    walk: frozenset[int]
+    partial: str = ""
+    words: list[tuple[str, str]] = field(default_factory=list)  # (word, the rule it was heard in)
+    deviations: list[float] = field(default_factory=list)
+    current: float = 0.0
+    after_punctuation: bool = False
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One way a token extends a hypothesis: the new partial word, and the word it completes with the rule
+    it completes in (None: not yet); punctuation between words leaves both empty."""
+
+    token: int
+    partial: str
+    completes: tuple[str, str] | None
+
+
+@dataclass(frozen=True)
+class Decode:
+    """The grammar's best reading: words with the rule each was heard in, each word's deviation from the free
+    choice (natural log; the last entry is the end of the utterance), and the mean token log-probability."""
+
+    words: tuple[tuple[str, str], ...]
+    deviations: tuple[float, ...]
+    mean_log_prob: float
+
+    @property
+    def transcript(self) -> str:
+        return " ".join(word for word, _ in self.words)
+
+    @property
+    def confidence(self) -> float:
+        """exp of the mean deviation per word (the end included): 1 when every word is the free choice."""
+        return math.exp(sum(self.deviations) / len(self.deviations)) if self.words else 0.0
+
+    def object_checks(self, articles: frozenset[str]) -> tuple[WordCheck, ...]:
+        """Each object phrase of the subject and the reference ("rubber duck" as one), with its deviation."""
+        checks: list[WordCheck] = []
+        phrase: list[str] = []
+        deviation = 0.0
+        for (word, rule), value in zip(self.words, self.deviations):
+            if rule in OBJECT_RULES and word not in articles:
+                phrase.append(word)
+                deviation += value
+                continue
+            if phrase:
+                checks.append(WordCheck(" ".join(phrase), round(deviation, 4)))
+            phrase, deviation = [], 0.0
+        if phrase:
+            checks.append(WordCheck(" ".join(phrase), round(deviation, 4)))
+        return tuple(checks)
+
+
+@lru_cache(maxsize=2)
+def _load(model_dir: Path) -> tuple[Whisper, TokenVocabulary, dict[str, int]]:
+    """The network, its tokens, and the text tokens by what they spell (loaded once per process)."""
+    model = Whisper.from_ctranslate2(read_ctranslate2(model_dir / "model.bin"))
+    tokens = TokenVocabulary.load(model_dir / "vocabulary.txt")
+    return model, tokens, tokens.by_text(tokens.id("<|endoftext|>"))  # ids below the end token spell text
+
+
+def _spellings(word: str) -> set[str]:
+    """How Whisper may write a grammar word inside a sentence: with its leading space, in lower or title case."""
+    return {" " + word, " " + word[0].upper() + word[1:]}
+
+
+class WhisperRecognizer:
+    """Grammar-constrained Whisper; the same `recognize(audio, context)` as the PocketSphinx engine."""
+
+    name = "whisper"
+
+    def __init__(self, vocabulary: Vocabulary, config: WhisperConfig = WhisperConfig()):
+        self.config = config
+        self._vocabulary = vocabulary
+        self._articles = frozenset(vocabulary.articles)
+        directory = find_model_dir(config.model_dir)
+        self._model, self._tokens, by_text = _load(directory)
+        self._eot = self._tokens.id("<|endoftext|>")
+        self._prompt = [self._tokens.id("<|startoftranscript|>"), self._tokens.id("<|notimestamps|>")]
+        self._by_text = by_text
+        self._punctuation = [by_text[p] for p in PUNCTUATION if p in by_text]
+        pieces = {by_text[spelling[i:j]] for word in vocabulary.words() for spelling in _spellings(word)
+                  for i in range(len(spelling)) for j in range(i + 1, len(spelling) + 1) if spelling[i:j] in by_text}
+        shortlist = sorted(set(range(min(config.shortlist, self._eot))) | pieces | set(self._punctuation) | {self._eot})
+        self._column = {token: column for column, token in enumerate(shortlist)}
+        self._projection = self._model.embedding.weight.detach()[shortlist].contiguous()
+        self._graphs: dict[str, WordGraph] = {}
+        self._step_cache: dict[tuple, tuple[list[_Step], np.ndarray]] = {}
+
+    def _graph(self, context: SceneContext | None) -> WordGraph:
+        jsgf = require_wake(compile_jsgf(self._vocabulary, context), self.config.wake)
+        if jsgf not in self._graphs:
+            if len(self._graphs) >= 64:  # a study or a corpus run meets many scenes: keep the memory bounded
+                self._graphs.clear()
+                self._step_cache.clear()
+            self._graphs[jsgf] = compile_word_graph(jsgf)
+        return self._graphs[jsgf]
+
+    def _steps(self, graph: WordGraph, hypothesis: _Hypothesis) -> tuple[list[_Step], np.ndarray]:
+        """Every token that keeps `hypothesis` inside the grammar, and the tokens' columns in the shortlist."""
+        key = (id(graph), hypothesis.walk, hypothesis.partial, bool(hypothesis.words), hypothesis.after_punctuation)
+        if key not in self._step_cache:
+            steps = self._enumerate_steps(graph, hypothesis)
+            self._step_cache[key] = steps, np.array([self._column[s.token] for s in steps], dtype=np.int64)
+        return self._step_cache[key]
+
+    def _enumerate_steps(self, graph: WordGraph, hypothesis: _Hypothesis) -> list[_Step]:
+        steps = []
+        partial = hypothesis.partial
+        entries = graph.next_entries(hypothesis.walk)
+        for word in {word for word, _ in entries}:
+            rules = [rule for w, rule in entries if w == word]
+            for spelling in _spellings(word):
+                if not spelling.startswith(partial) or len(spelling) == len(partial):
+                    continue
+                for end in range(len(partial) + 1, len(spelling) + 1):
+                    token = self._by_text.get(spelling[len(partial):end])
+                    if token is None:
+                        continue
+                    if end < len(spelling):
+                        steps.append(_Step(token, spelling[:end], None))
+                    else:
+                        steps.extend(_Step(token, "", (word, rule)) for rule in rules)
+        if not partial and hypothesis.words and not hypothesis.after_punctuation:
+            steps.extend(_Step(token, "", None) for token in self._punctuation)
+        return steps
+
+    def _encode(self, audio: Audio) -> torch.Tensor:
+        samples = audio.samples.astype(np.float32) / 32768.0
+        frames = WINDOW_FRAMES
+        if self.config.trim_window:
+            frames = int(math.ceil((audio.seconds + self.config.trim_padding_seconds) * audio.sample_rate / HOP))
+            frames = min(WINDOW_FRAMES, frames + frames % 2)  # the encoder's second conv halves the frames
+        return self._model.encode(log_mel(samples, frames)[None])
+
+    def decode(self, audio: Audio, context: SceneContext | None = None) -> Decode:
+        """The grammar's best reading of `audio` (no words: no sentence of the grammar could be finished)."""
+        graph = self._graph(context)
+        features = self._encode(audio)
+        cross = self._model.cross_keys_values(features)
+        cache: list[list[torch.Tensor]] = [[] for _ in self._model.decoder]
+        column = self._column
+        logits = self._model.decoder_step(torch.tensor([self._prompt]), 0, cache, cross, self._projection)[:, -1]
+        position = len(self._prompt)
+        live = [_Hypothesis([], 0.0, graph.start)]
+        finished: list[tuple[float, _Hypothesis]] = []
+        beam = self.config.beam
+        end = column[self._eot]
+        for _ in range(self.config.max_tokens):
+            log_probs = torch.log_softmax(logits, dim=-1)
+            free_best = log_probs.max(dim=-1).values.tolist()
+            rows_log_probs = log_probs.numpy()
+            candidates: list[tuple[float, int, _Step | None]] = []
+            for row, hypothesis in enumerate(live):
+                lp = rows_log_probs[row]
+                steps, columns = self._steps(graph, hypothesis)
+                for step, value in zip(steps, lp[columns].tolist()):
+                    candidates.append((hypothesis.score + value, row, step))
+                if not hypothesis.partial and hypothesis.words and graph.accepts(hypothesis.walk):
+                    candidates.append((hypothesis.score + float(lp[end]), row, None))
+            candidates.sort(key=lambda c: c[0], reverse=True)
+            chosen: list[_Hypothesis] = []
+            rows: list[int] = []
+            for score, row, step in candidates[:beam]:  # an end competes for the beam like any token
+                parent = live[row]
+                deviation = score - parent.score - free_best[row]
+                if step is None:
+                    done = _Hypothesis(parent.tokens + [self._eot], score, parent.walk, "", parent.words,
+                                       parent.deviations + [deviation])
+                    finished.append((score / len(done.tokens), done))
+                    continue
+                tokens = parent.tokens + [step.token]
+                if step.completes is not None:
+                    word, rule = step.completes
+                    child = _Hypothesis(tokens, score, graph.advance(parent.walk, word, rule), "",
+                                        parent.words + [step.completes],
+                                        parent.deviations + [parent.current + deviation])
+                elif step.partial:
+                    child = _Hypothesis(tokens, score, parent.walk, step.partial, parent.words, parent.deviations,
+                                        parent.current + deviation)
+                else:  # punctuation between words: its cost goes to the next word
+                    child = _Hypothesis(tokens, score, parent.walk, "", parent.words, parent.deviations,
+                                        parent.current + deviation, after_punctuation=True)
+                chosen.append(child)
+                rows.append(row)
+            if len(finished) >= beam or not chosen or position + 1 >= self._model.max_tokens:
+                break
+            index = torch.tensor(rows)
+            cache = [[k.index_select(0, index), v.index_select(0, index)] for k, v in cache]
+            batch_cross = [(k.expand(len(rows), -1, -1, -1), v.expand(len(rows), -1, -1, -1)) for k, v in cross]
+            last = torch.tensor([[h.tokens[-1]] for h in chosen])
+            logits = self._model.decoder_step(last, position, cache, batch_cross, self._projection)[:, -1]
+            position += 1
+            live = chosen
+        if not finished:
+            return Decode((), (), -math.inf)
+        mean, best = max(finished, key=lambda f: f[0])
+        return Decode(tuple(best.words), tuple(best.deviations), mean)
+
+    def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
+        start = time.perf_counter()
+        if self.config.threads:
+            torch.set_num_threads(self.config.threads)
+        with torch.inference_mode():
+            decoded = self.decode(audio, context)
+        transcript = decoded.transcript
+        confidence = round(decoded.confidence, 4)
+        checks = decoded.object_checks(self._articles)
+        thresholds = self.config.thresholds
+        if not decoded.words:
+            rejection, unsure = "no instruction recognised (silence or noise?)", False
+        else:
+            rejection = rejection_reason(confidence, None, None, transcript, thresholds, None, checks)
+            unsure = in_confirm_band(confidence, None, None, transcript, thresholds, None, checks)
+        return Recognition(transcript=transcript, confidence=confidence, engine=self.name,
+                           seconds=time.perf_counter() - start, audio_seconds=audio.seconds,
+                           rejection=rejection, unsure=unsure, object_checks=checks)
