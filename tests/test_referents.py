@@ -177,7 +177,7 @@ def test_eval_referring_resolves_every_unique_description_and_asks_about_the_res
 
 @pytest.mark.slow
 def test_eval_referring_by_speech_hears_each_description_through_the_scenes_grammar(cli):
-    """One scene said by espeak-ng and heard by PocketSphinx: every instruction is accounted for (resolved, asked
+    """One scene said by espeak-ng and heard by the default engine: every instruction is accounted for (resolved, asked
     about or not understood), and no object is moved on a guess about an ambiguous one."""
     result = cli("eval", "referring", "--scenes", "1", "--speech", "audio", "--json")
     assert result.returncode == 0, result.stderr

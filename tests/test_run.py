@@ -134,11 +134,11 @@ def test_a_person_can_rate_the_placement(tmp_path: Path, cli):
 
 @pytest.mark.slow
 def test_a_spoken_instruction_from_the_readme_is_carried_out(cli):
-    """`assistant run --wav recordings/pos_033.wav` hears "bunny on top of the plate" and places it."""
-    result = cli("run", "--wav", "recordings/pos_033.wav", "--json")
+    """`assistant run --wav recordings/pos_069.wav` hears "sponge on top of box" and places it."""
+    result = cli("run", "--wav", "recordings/pos_069.wav", "--json")
     assert result.returncode == 0, result.stderr
     record = json.loads(result.stdout)
-    assert (record["subject"], record["relation"], record["reference"]) == ("bunny", "on_top", "plate")
+    assert (record["subject"], record["relation"], record["reference"]) == ("sponge", "on_top", "box")
     assert record["transcript"] and record["success"] is True
     assert "listening for subject:" in result.stderr
 

@@ -67,6 +67,7 @@ def test_bench_group_accepts_more_subcommands():
 @pytest.mark.slow
 def test_listen_recording_json(capsys):
     code, rows, _, err = run(capsys, "listen", "--wav", "recordings/pos_001.wav", "recordings/neg_176.wav", "--json")
-    assert "engine: pocketsphinx" in err
+    assert "engine: whisper" in err  # the default engine
     assert [r["ok"] for r in rows] == [True, False] and code == 5
-    assert rows[0]["engine"] == "pocketsphinx" and 0 <= rows[0]["confidence"] <= 1
+    assert rows[0]["engine"] == "whisper" and 0 <= rows[0]["confidence"] <= 1
+    assert rows[0]["transcript"] == "put the plate inside the brick"

@@ -125,7 +125,7 @@ def test_bench_hold_out_calibrates_the_verification_margins(regression_sample, c
     import json
 
     code = main(["bench", "asr", "--recordings", str(regression_sample), "--hold-out", "festival-slt", "--scene-objects", "4",
-                 "--verify", "speech", "objects", "--json"])
+                 "--engine", "pocketsphinx", "--verify", "speech", "objects", "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert code == 0 and summary["verify"] == ["objects", "speech"] and summary["runner_up_margins"] == [0.0]
     thresholds = summary["results"][0]["thresholds"]

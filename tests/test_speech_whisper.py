@@ -109,3 +109,46 @@ def test_a_wake_phrase_is_required_before_the_instruction(whisper):
     woken = WhisperRecognizer(load_vocabulary(), WhisperConfig(wake="robot"))
     recognition = woken.recognize(read_wav(REGRESSION / row["file"]))
     assert recognition.transcript.startswith("robot ") and not recognition.accepted
+
+
+def test_the_shipped_thresholds_act_ask_back_and_refuse():
+    from assistant.speech.pocketsphinx_engine import in_confirm_band, rejection_reason
+    from assistant.speech.whisper_engine import WHISPER_THRESHOLDS as shipped
+
+    assert rejection_reason(shipped.min_confidence, None, None, "put the mug in the box", shipped) is None
+    between = (shipped.min_confidence + shipped.confirm_confidence) / 2
+    assert in_confirm_band(between, None, None, "put the mug in the box", shipped)
+    below = shipped.confirm_confidence / 2
+    assert rejection_reason(below, None, None, "x", shipped) and not in_confirm_band(below, None, None, "x", shipped)
+
+
+def test_a_reading_from_a_book_is_not_acted_on(whisper):
+    """The LibriVox sentence PocketSphinx's confidence alone would have carried out ("can you move a block in
+    the ball for me please")."""
+    from assistant.language.parser import Parser
+    from assistant.speech.manifest import load_manifest
+    from assistant.speech.understanding import understand
+
+    recording = load_manifest(REGRESSION.parent / "human_regression")[0]
+    context = SceneContext.restricted(["block"], ["ball", "book", "domino", "tray"])
+    heard = understand(read_wav(recording.path), whisper, Parser(load_vocabulary()), context)
+    assert not heard.ok and heard.unsure is None, heard.recognition
+
+
+@pytest.mark.slow
+def test_a_decode_does_not_depend_on_the_order_python_walks_a_set():
+    """Readings of one token sequence tie (" in" ends "in" or begins "inside"); the beam must not depend on
+    which of them a set yields first, so two processes with different hash seeds hear the same."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from assistant.language.grammar import load_vocabulary; from assistant.speech.audio import read_wav; "
+            "from assistant.speech.whisper_engine import WhisperRecognizer; import sys; "
+            "w = WhisperRecognizer(load_vocabulary()); rs = [w.recognize(read_wav(f)) for f in sys.argv[1:]]; "
+            "print([(r.transcript, r.confidence, [c.margin for c in r.object_checks]) for r in rs])")
+    files = [str(REGRESSION / r["file"]) for family in ("espeak", "festival-ked", "festival-slt")
+             for r in _regression(family, positive=True) if r["relation"] in ("inside", "in_front", "behind")]
+    heard = [subprocess.run([sys.executable, "-c", code, *files], capture_output=True, text=True, check=True,
+                            env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in ("0", "1", "2")]
+    assert len(files) >= 6 and heard[0].strip() and heard[0] == heard[1] == heard[2]

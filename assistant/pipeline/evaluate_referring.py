@@ -121,6 +121,8 @@ class ReferringReport:
     scenes: int
     speech: str = "text"
     voice: str = "espeak"
+    engine: str | None = None
+    """The recognizer that heard the spoken instructions (None: typed)."""
     seconds: float = 0.0
     skipped: int = 0
     by_category: dict[str, Tally] = field(default_factory=lambda: defaultdict(Tally))
@@ -138,7 +140,8 @@ class ReferringReport:
         def meant(key: str) -> bool:
             return key.startswith("unique")
 
-        data = {"input": "typed text" if self.speech == "text" else f"synthesized speech ({self.voice}, {self.engine})",
+        spoken = f"synthesized speech ({self.voice}, {self.engine})"
+        data = {"input": "typed text" if self.speech == "text" else spoken,
                 "scenes": self.scenes, "skipped_scenes": self.skipped,
                 "seconds": round(self.seconds, 1), "all": total.to_json(meant=False),
                 "by_category": {k: v.to_json(meant(k)) for k, v in sorted(self.by_category.items())},
@@ -325,6 +328,7 @@ def evaluate_referring(scenes: int, first_scene: int = 0, sensor: SensorSettings
     report = ReferringReport(scenes, speech=speech, voice=voice)
     folder = tempfile.TemporaryDirectory(prefix="assistant-referring-")
     listener = Listener(Path(folder.name), engine=engine, family=voice) if speech == "audio" else None
+    report.engine = listener.recognizer.name if listener is not None else None
     start = time.perf_counter()
     for seed in tqdm(range(first_scene, first_scene + scenes), disable=not progress, desc="scenes"):
         case = make_case(seed)

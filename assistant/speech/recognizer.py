@@ -30,12 +30,13 @@ class Ambiguity:
 
 @dataclass(frozen=True)
 class WordCheck:
-    """One object word (or phrase: "rubber duck") of a decode, verified against the flat phone loop.
+    """One object word (or phrase: "rubber duck") of a decode, checked against what else the audio could be.
 
-    margin: the grammar path's acoustic log-likelihood on the word's frames minus the phone loop's on
-    the same frames, per 10 ms frame (natural log). Near 0 the word explains its audio about as well
-    as any phone sequence; far below 0 it explains it worse (a misheard word may score so, but on the
-    voice corpus many do not: docs/speech.md, "Verification against a flat phone loop").
+    margin (natural log; near 0: the word explains its audio as well as anything else would):
+    - PocketSphinx: the grammar path's acoustic log-likelihood on the word's frames minus the flat phone
+      loop's on the same frames, per 10 ms frame (a misheard word may score far below 0, but on the voice
+      corpus many do not: docs/speech.md, "Verification against a flat phone loop");
+    - Whisper: the word's log-probability minus that of the tokens Whisper would have written freely, in nats.
     """
 
     words: str

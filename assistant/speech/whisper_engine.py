@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -37,9 +37,9 @@ PUNCTUATION = (",", ".", "?", "!")
 OBJECT_RULES = frozenset({"subject", "reference", "landmark"})
 """The grammar's rules whose words (articles aside) name the objects: checked word by word."""
 
-WHISPER_THRESHOLDS = Thresholds(min_confidence=0.3, max_inner_pause_seconds=math.inf, min_runner_up_margin=0.0,
-                                min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.08)
-"""When a Whisper decode is acted on (confidence >= 0.3), asked back (0.08 <= confidence < 0.3) or refused. Chosen
+WHISPER_THRESHOLDS = Thresholds(min_confidence=0.32, max_inner_pause_seconds=math.inf, min_runner_up_margin=0.0,
+                                min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.12)
+"""When a Whisper decode is acted on (confidence >= 0.32), asked back (0.12 <= confidence < 0.32) or refused. Chosen
 as the PocketSphinx thresholds are, on all three families of recordings/voices/ in a 4-object scene
 (`bench asr --engine whisper --hold-out each --scene-objects 4`, "calibrated_on_all"); the object-word check was
 in the calibration grid and is off because it helped no family. The phone-loop checks are PocketSphinx's."""
@@ -65,22 +65,34 @@ class WhisperConfig:
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
 
 
-@dataclass
-class _Hypothesis:
-    tokens: list[int]
-    score: float
+@dataclass(frozen=True)
+class _Reading:
+    """One way the grammar explains a token sequence: where in the word graph it is, the word being spelled,
+    the words completed (with the rule each was heard in) and each word's deviation from the free choice."""
+
     walk: frozenset[int]
     partial: str = ""
-    words: list[tuple[str, str]] = field(default_factory=list)  # (word, the rule it was heard in)
-    deviations: list[float] = field(default_factory=list)
-    current: float = 0.0
+    words: tuple[tuple[str, str], ...] = ()
+    deviations: tuple[float, ...] = ()
+    current: float = 0.0  # the deviation of the word being spelled so far
     after_punctuation: bool = False
 
 
 @dataclass(frozen=True)
+class _Hypothesis:
+    """A token sequence and every reading of it the grammar allows (" in" may end "in" or begin "inside"): a
+    beam of token sequences, not of readings, so that ties between readings of one sequence cannot crowd out
+    other sequences, and nothing depends on the order in which a set is walked."""
+
+    tokens: tuple[int, ...]
+    score: float
+    readings: tuple[_Reading, ...]
+
+
+@dataclass(frozen=True)
 class _Step:
-    """One way a token extends a hypothesis: the new partial word, and the word it completes with the rule
-    it completes in (None: not yet); punctuation between words leaves both empty."""
+    """One way a token extends a reading: the new partial word, and the word it completes with the rule it
+    completes in (None: not yet); punctuation between words leaves both empty."""
 
     token: int
     partial: str
@@ -157,7 +169,7 @@ class WhisperRecognizer:
         self._column = {token: column for column, token in enumerate(shortlist)}
         self._projection = self._model.embedding.weight.detach()[shortlist].contiguous()
         self._graphs: dict[str, WordGraph] = {}
-        self._step_cache: dict[tuple, tuple[list[_Step], np.ndarray]] = {}
+        self._step_cache: dict[tuple, list[_Step]] = {}
 
     def _graph(self, context: SceneContext | None) -> WordGraph:
         jsgf = require_wake(compile_jsgf(self._vocabulary, context), self.config.wake)
@@ -168,21 +180,20 @@ class WhisperRecognizer:
             self._graphs[jsgf] = compile_word_graph(jsgf)
         return self._graphs[jsgf]
 
-    def _steps(self, graph: WordGraph, hypothesis: _Hypothesis) -> tuple[list[_Step], np.ndarray]:
-        """Every token that keeps `hypothesis` inside the grammar, and the tokens' columns in the shortlist."""
-        key = (id(graph), hypothesis.walk, hypothesis.partial, bool(hypothesis.words), hypothesis.after_punctuation)
+    def _steps(self, graph: WordGraph, reading: _Reading) -> list[_Step]:
+        """Every token that keeps `reading` inside the grammar (computed once per graph position)."""
+        key = (id(graph), reading.walk, reading.partial, bool(reading.words), reading.after_punctuation)
         if key not in self._step_cache:
-            steps = self._enumerate_steps(graph, hypothesis)
-            self._step_cache[key] = steps, np.array([self._column[s.token] for s in steps], dtype=np.int64)
+            self._step_cache[key] = self._enumerate_steps(graph, reading)
         return self._step_cache[key]
 
-    def _enumerate_steps(self, graph: WordGraph, hypothesis: _Hypothesis) -> list[_Step]:
+    def _enumerate_steps(self, graph: WordGraph, reading: _Reading) -> list[_Step]:
         steps = []
-        partial = hypothesis.partial
-        entries = graph.next_entries(hypothesis.walk)
-        for word in {word for word, _ in entries}:
+        partial = reading.partial
+        entries = sorted(graph.next_entries(reading.walk))
+        for word in sorted({word for word, _ in entries}):
             rules = [rule for w, rule in entries if w == word]
-            for spelling in _spellings(word):
+            for spelling in sorted(_spellings(word)):
                 if not spelling.startswith(partial) or len(spelling) == len(partial):
                     continue
                 for end in range(len(partial) + 1, len(spelling) + 1):
@@ -193,9 +204,24 @@ class WhisperRecognizer:
                         steps.append(_Step(token, spelling[:end], None))
                     else:
                         steps.extend(_Step(token, "", (word, rule)) for rule in rules)
-        if not partial and hypothesis.words and not hypothesis.after_punctuation:
+        if not partial and reading.words and not reading.after_punctuation:
             steps.extend(_Step(token, "", None) for token in self._punctuation)
         return steps
+
+    @staticmethod
+    def _extend(graph: WordGraph, reading: _Reading, step: _Step, deviation: float) -> _Reading:
+        if step.completes is not None:
+            word, rule = step.completes
+            return _Reading(graph.advance(reading.walk, word, rule), "", reading.words + (step.completes,),
+                            reading.deviations + (reading.current + deviation,))
+        if step.partial:
+            return _Reading(reading.walk, step.partial, reading.words, reading.deviations, reading.current + deviation)
+        # punctuation between words: its cost goes to the next word
+        return _Reading(reading.walk, "", reading.words, reading.deviations, reading.current + deviation, True)
+
+    @staticmethod
+    def _ends(graph: WordGraph, reading: _Reading) -> bool:
+        return not reading.partial and bool(reading.words) and graph.accepts(reading.walk)
 
     def _encode(self, audio: Audio) -> torch.Tensor:
         samples = audio.samples.astype(np.float32) / 32768.0
@@ -214,46 +240,41 @@ class WhisperRecognizer:
         column = self._column
         logits = self._model.decoder_step(torch.tensor([self._prompt]), 0, cache, cross, self._projection)[:, -1]
         position = len(self._prompt)
-        live = [_Hypothesis([], 0.0, graph.start)]
-        finished: list[tuple[float, _Hypothesis]] = []
+        live = [_Hypothesis((), 0.0, (_Reading(graph.start),))]
+        finished: list[tuple[float, _Reading]] = []
         beam = self.config.beam
         end = column[self._eot]
         for _ in range(self.config.max_tokens):
             log_probs = torch.log_softmax(logits, dim=-1)
             free_best = log_probs.max(dim=-1).values.tolist()
             rows_log_probs = log_probs.numpy()
-            candidates: list[tuple[float, int, _Step | None]] = []
+            candidates: list[tuple[float, int, int]] = []  # (score, row, token; the end token ends)
+            extensions: list[dict[int, list[_Reading]]] = []
             for row, hypothesis in enumerate(live):
+                by_token: dict[int, list[_Reading]] = {}
+                for reading in hypothesis.readings:
+                    for step in self._steps(graph, reading):
+                        by_token.setdefault(step.token, []).append((reading, step))
+                extensions.append(by_token)
                 lp = rows_log_probs[row]
-                steps, columns = self._steps(graph, hypothesis)
-                for step, value in zip(steps, lp[columns].tolist()):
-                    candidates.append((hypothesis.score + value, row, step))
-                if not hypothesis.partial and hypothesis.words and graph.accepts(hypothesis.walk):
-                    candidates.append((hypothesis.score + float(lp[end]), row, None))
-            candidates.sort(key=lambda c: c[0], reverse=True)
+                for token in by_token:
+                    candidates.append((hypothesis.score + float(lp[column[token]]), row, token))
+                if any(self._ends(graph, r) for r in hypothesis.readings):
+                    candidates.append((hypothesis.score + float(lp[end]), row, self._eot))
+            candidates.sort(key=lambda c: (-c[0], c[1], c[2]))
             chosen: list[_Hypothesis] = []
             rows: list[int] = []
-            for score, row, step in candidates[:beam]:  # an end competes for the beam like any token
+            for score, row, token in candidates[:beam]:  # an end competes for the beam like any token
                 parent = live[row]
                 deviation = score - parent.score - free_best[row]
-                if step is None:
-                    done = _Hypothesis(parent.tokens + [self._eot], score, parent.walk, "", parent.words,
-                                       parent.deviations + [deviation])
-                    finished.append((score / len(done.tokens), done))
+                if token == self._eot:
+                    ending = min((r for r in parent.readings if self._ends(graph, r)), key=lambda r: r.words)
+                    done = replace(ending, deviations=ending.deviations + (deviation,))
+                    finished.append((score / (len(parent.tokens) + 1), done))
                     continue
-                tokens = parent.tokens + [step.token]
-                if step.completes is not None:
-                    word, rule = step.completes
-                    child = _Hypothesis(tokens, score, graph.advance(parent.walk, word, rule), "",
-                                        parent.words + [step.completes],
-                                        parent.deviations + [parent.current + deviation])
-                elif step.partial:
-                    child = _Hypothesis(tokens, score, parent.walk, step.partial, parent.words, parent.deviations,
-                                        parent.current + deviation)
-                else:  # punctuation between words: its cost goes to the next word
-                    child = _Hypothesis(tokens, score, parent.walk, "", parent.words, parent.deviations,
-                                        parent.current + deviation, after_punctuation=True)
-                chosen.append(child)
+                readings = {self._extend(graph, reading, step, deviation) for reading, step in extensions[row][token]}
+                readings = tuple(sorted(readings, key=lambda r: (r.words, r.partial, sorted(r.walk))))
+                chosen.append(_Hypothesis(parent.tokens + (token,), score, readings))
                 rows.append(row)
             if len(finished) >= beam or not chosen or position + 1 >= self._model.max_tokens:
                 break
@@ -267,7 +288,7 @@ class WhisperRecognizer:
         if not finished:
             return Decode((), (), -math.inf)
         mean, best = max(finished, key=lambda f: f[0])
-        return Decode(tuple(best.words), tuple(best.deviations), mean)
+        return Decode(best.words, best.deviations, mean)
 
     def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
