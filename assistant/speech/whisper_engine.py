@@ -8,8 +8,9 @@ graph allows next (any capitalisation, with punctuation between words). Whisper 
 Confidence: at every step the constrained token's log-probability is compared with the best token Whisper
 would have chosen without the grammar; a word's deviation is the sum over its tokens (the end of the
 utterance counts as a word), and the confidence is exp of the mean deviation per word: a per-word
-likelihood ratio of the grammar against Whisper's own free choice, the classic filler-model confidence. Speech the grammar explains scores near 1; a misheard object ("the
-mud" forced to "the mug") or speech that is no instruction ("what time is it" forced into one) scores low.
+likelihood ratio of the grammar against Whisper's own free choice, the classic filler-model confidence.
+Speech the grammar explains scores near 1; a misheard object ("the mud" forced to "the mug") or speech that
+is no instruction ("what time is it" forced into one) scores low.
 The garbage model is Whisper itself: there is no separate out-of-grammar path to tune.
 """
 
@@ -29,8 +30,8 @@ from assistant.language.grammar import Vocabulary, compile_jsgf, require_wake
 from assistant.speech.audio import Audio
 from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
 from assistant.speech.recognizer import Recognition, WordCheck
-from assistant.speech.whisper_model import HOP, WINDOW_FRAMES, Vocabulary as TokenVocabulary, Whisper, \
-    find_model_dir, log_mel, read_ctranslate2
+from assistant.speech.whisper_model import HOP, WINDOW_FRAMES, Whisper, find_model_dir, log_mel, read_ctranslate2
+from assistant.speech.whisper_model import Vocabulary as TokenVocabulary
 from assistant.speech.word_graph import WordGraph, compile_word_graph
 
 PUNCTUATION = (",", ".", "?", "!")
@@ -60,7 +61,6 @@ class WhisperConfig:
     """Score Whisper's `shortlist` most frequent tokens (BPE ids are in merge order) and every token that
     spells part of a grammar word; the free choice and the normalisation are over these."""
     thresholds: Thresholds = WHISPER_THRESHOLDS
-    threads: int | None = None
     wake: str | None = None
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
 
@@ -249,9 +249,9 @@ class WhisperRecognizer:
             free_best = log_probs.max(dim=-1).values.tolist()
             rows_log_probs = log_probs.numpy()
             candidates: list[tuple[float, int, int]] = []  # (score, row, token; the end token ends)
-            extensions: list[dict[int, list[_Reading]]] = []
+            extensions: list[dict[int, list[tuple[_Reading, _Step]]]] = []
             for row, hypothesis in enumerate(live):
-                by_token: dict[int, list[_Reading]] = {}
+                by_token: dict[int, list[tuple[_Reading, _Step]]] = {}
                 for reading in hypothesis.readings:
                     for step in self._steps(graph, reading):
                         by_token.setdefault(step.token, []).append((reading, step))
@@ -292,8 +292,6 @@ class WhisperRecognizer:
 
     def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
-        if self.config.threads:
-            torch.set_num_threads(self.config.threads)
         with torch.inference_mode():
             decoded = self.decode(audio, context)
         transcript = decoded.transcript

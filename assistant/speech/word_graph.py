@@ -18,8 +18,9 @@ _TOKEN = re.compile(r"<[^>]+>|[()\[\]|]|[^\s()\[\]|<>;]+")
 @dataclass
 class WordGraph:
     """A nondeterministic word automaton: `edges[state]` lists (word, next state, rule: the innermost rule the
-    word is written in, e.g. "subject" or "verb"); `empty[state]` the states reached without a word. State 0 starts; `final` accepts. A walk is a frozenset of states (closed over
-    the empty moves), so a decoder needs no determinised copy of a large grammar."""
+    word is written in, e.g. "subject" or "verb"); `empty[state]` the states reached without a word. State 0
+    starts; `final` accepts. A walk is a frozenset of states (closed over the empty moves), so a decoder needs
+    no determinised copy of a large grammar."""
 
     edges: list[list[tuple[str, int, str]]] = field(default_factory=list)
     empty: list[list[int]] = field(default_factory=list)
