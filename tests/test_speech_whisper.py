@@ -152,3 +152,11 @@ def test_a_decode_does_not_depend_on_the_order_python_walks_a_set():
     heard = [subprocess.run([sys.executable, "-c", code, *files], capture_output=True, text=True, check=True,
                             env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in ("0", "1", "2")]
     assert len(files) >= 6 and heard[0].strip() and heard[0] == heard[1] == heard[2]
+
+
+def test_pocketsphinx_checks_are_refused_for_whisper_before_anything_is_decoded(capsys):
+    from assistant.cli import main
+
+    code = main(["bench", "asr", "--recordings", str(REGRESSION), "--hold-out", "each", "--verify", "speech"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--engine pocketsphinx" in err and "Traceback" not in err

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 
 from assistant.cli.groups import command_group
-from assistant.cli.options import (ENGINE_HELP_NO_ADAPTED, add_engine_option, add_first_scene_option, add_output_options, add_voice_option,
-                                   check_voice_option)
+from assistant.cli.options import (ENGINE_HELP_NO_ADAPTED, add_engine_option, add_first_scene_option,
+                                   add_output_options, add_voice_option, check_voice_option)
 from assistant.cli.output import print_json
 from assistant.cli.sensor_options import add_sensor_arguments, sensor_from_args
 from assistant.errors import UsageError

@@ -332,10 +332,10 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     if resolve_engine(args.engine, args.vosk_model, acoustic_model=args.acoustic_model) == "whisper":
         from assistant.speech.whisper_engine import WHISPER_THRESHOLDS
 
-        recognizer = _recognizer(args, vocabulary)
         if args.verify or args.no_runner_up:
             raise UsageError("--verify and --no-runner-up are PocketSphinx checks; the whisper engine has its own "
                              "(drop them, or use --engine pocketsphinx)")
+        recognizer = _recognizer(args, vocabulary)
         margins, speech_margins, object_margins = (0.0,), (-math.inf,), WHISPER_OBJECT_MARGINS
         confidences, shipped_thresholds = WHISPER_CONFIDENCES, WHISPER_THRESHOLDS
     else:  # pocketsphinx (vosk has no hold-out calibration: the settings below refuse it)
@@ -352,7 +352,8 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     evaluation = evaluate(recordings, recognizer, parser, table_size=args.scene_objects, referring=args.referring)
     outcomes = list(evaluation.outcomes)
     model = acoustic_model_of(recognizer)
-    summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model), "scene_objects": args.scene_objects, "referring": args.referring,
+    summary = {"engine": recognizer.name, "acoustic_model": None if model is None else str(model),
+               "scene_objects": args.scene_objects, "referring": args.referring,
                "wake": args.wake, "families": families,
                "runner_up_margins": list(margins), "verify": sorted(args.verify),
                "results": [hold_out(outcomes, family, parser, margins, speech_margins, object_margins, confidences)
