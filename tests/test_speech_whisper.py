@@ -78,12 +78,12 @@ def _regression(family: str, positive: bool) -> list[dict]:
 @pytest.mark.parametrize("family", ["festival-slt", "espeak"])
 def test_instructions_of_a_voice_never_tuned_on_decode_within_the_grammar(whisper, family):
     rows = _regression(family, positive=True)[:3]
-    for row in rows:
-        recognition = whisper.recognize(read_wav(REGRESSION / row["file"]))
-        assert compile_word_graph(compile_jsgf(load_vocabulary())).allows(recognition.transcript.split())
+    graph = compile_word_graph(compile_jsgf(load_vocabulary()))
+    heard = [whisper.recognize(read_wav(REGRESSION / row["file"])) for row in rows]
+    for recognition in heard:
+        assert graph.allows(recognition.transcript.split())
         assert recognition.engine == "whisper" and 0.0 <= recognition.confidence <= 1.0
-    heard = [whisper.recognize(read_wav(REGRESSION / r["file"])).transcript for r in rows]
-    assert sum(h == r["text"] for h, r in zip(heard, rows)) >= 2
+    assert sum(h.transcript == r["text"] for h, r in zip(heard, rows)) >= 2
 
 
 def test_speech_that_is_no_instruction_is_refused(whisper):
