@@ -51,10 +51,6 @@ class WordGraph:
         """The (word, rule) pairs that may come next."""
         return {(word, rule) for state in walk for word, _, rule in self.edges[state]}
 
-    def rules_of(self, walk: frozenset[int], word: str) -> set[str]:
-        """The rules `word` may belong to as the next word of `walk`."""
-        return {rule for state in walk for w, _, rule in self.edges[state] if w == word}
-
     def advance(self, walk: frozenset[int], word: str, rule: str | None = None) -> frozenset[int]:
         """The walk after `word` (None rule: in any rule that allows it)."""
         return self.closure({nxt for state in walk for w, nxt, r in self.edges[state]
