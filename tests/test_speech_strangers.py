@@ -166,13 +166,31 @@ def test_calibration_with_the_runner_up_check_off_never_uses_it():
     parser = Parser(load_vocabulary())
     close = Ambiguity("subject", "bowl", "ball", 0.02)
     outcomes = [
-        _outcome("a", ("ball", "box", "inside"), "put the bowl in the box", 0.95, runner_up=close),  # wrong, close
-        _outcome("a", ("mug", "box", "inside"), "put the mug in the box", 0.9),
+        _outcome("a", ("ball", "box", "inside"), "put the bowl in the box", 0.99, runner_up=close),  # wrong, close
+        _outcome("a", ("mug", "box", "inside"), "put the mug in the box", 0.99),
         _outcome("a", None, "put the can on the plate", 0.85),
     ]
-    assert calibrate(outcomes, parser).min_runner_up_margin > 0  # the check refuses the close wrong reading
+    t = calibrate(outcomes, parser)
+    assert 0.02 < t.min_runner_up_margin  # no confidence of the grid refuses the close wrong reading; the check does
+    assert decide(outcomes[0], t, parser).ambiguous and decide(outcomes[1], t, parser).right
     off = calibrate(outcomes, parser, margins=(0.0,))
-    assert off.min_runner_up_margin == 0.0 and off.min_confidence > 0.95  # only confidence is left to refuse it
+    assert off.min_runner_up_margin == 0.0 and decide(outcomes[0], off, parser).accepted  # the wrong move is made
+
+
+def test_the_runner_up_question_does_not_buy_a_lower_confidence():
+    """The question catches one object misheard as another; what it cannot see (a near miss forced onto the held
+    object, a remark) only the confidence refuses, so the confidence is calibrated as if there were no question."""
+    parser = Parser(load_vocabulary())
+    outcomes = [
+        _outcome("a", ("ball", "box", "inside"), "put the bowl in the box", 0.9,
+                 runner_up=Ambiguity("subject", "bowl", "ball", 0.02)),  # wrong, and only the question sees it
+        *[_outcome("a", ("mug", "box", "inside"), "put the mug in the box", 0.85) for _ in range(3)],
+        _outcome("a", ("mug", "box", "inside"), "put the mug in the box", 0.95),
+        _outcome("a", None, "put the can on the plate", 0.8),
+    ]
+    t = calibrate(outcomes, parser)
+    assert t.min_confidence > 0.9 and t.min_runner_up_margin > 0.02
+    assert not decide(outcomes[1], t, parser).accepted and decide(outcomes[4], t, parser).right
 
 
 def test_no_runner_up_without_hold_out_is_refused(capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,7 @@ def test_a_wake_phrase_is_required_before_the_instruction(whisper):
 
 def test_the_shipped_thresholds_act_ask_back_and_refuse():
     from assistant.speech.pocketsphinx_engine import in_confirm_band, rejection_reason
+    from assistant.speech.recognizer import Ambiguity
     from assistant.speech.whisper_engine import WHISPER_THRESHOLDS as shipped
 
     assert rejection_reason(shipped.min_confidence, None, None, "put the mug in the box", shipped) is None
@@ -120,6 +122,42 @@ def test_the_shipped_thresholds_act_ask_back_and_refuse():
     assert in_confirm_band(between, None, None, "put the mug in the box", shipped)
     below = shipped.confirm_confidence / 2
     assert rejection_reason(below, None, None, "x", shipped) and not in_confirm_band(below, None, None, "x", shipped)
+    close = Ambiguity("reference", "box", "bowl", shipped.min_runner_up_margin / 2)
+    assert "ambiguous between box and bowl" in rejection_reason(1.0, None, close, "put the mug in the box", shipped)
+    far = replace(close, margin=shipped.min_runner_up_margin + 1)
+    assert rejection_reason(1.0, None, far, "put the mug in the box", shipped) is None
+
+
+def test_another_scene_object_almost_as_likely_is_asked_about_not_acted_on(whisper):
+    """festival-ked says "... on the left side of the mug"; with a book on the table too Whisper hears "book"
+    at a confidence it would act on, but the mug comes within the runner-up margin: ask, naming both."""
+    from assistant.language.parser import Parser
+    from assistant.speech.understanding import understand
+
+    row = next(r for r in _regression("festival-ked", positive=True) if r["file"] == "festival-ked_pos_007.wav")
+    audio, parser = read_wav(REGRESSION / row["file"]), Parser(load_vocabulary())
+    everything = SceneContext.restricted([row["subject"]], [o for o in sorted(parser.vocabulary.objects)
+                                                            if o != row["subject"]])
+    heard = understand(audio, whisper, parser, everything)
+    assert not heard.ok and heard.recognition.confidence >= whisper.config.thresholds.min_confidence
+    assert heard.ambiguity is not None and heard.ambiguity.slot == "reference"
+    assert {heard.ambiguity.heard, heard.ambiguity.alternative} == {"book", row["reference"]}
+    without_a_book = SceneContext.restricted([row["subject"]], [row["reference"], "box", "tray", "bowl"])
+    heard = understand(audio, whisper, parser, without_a_book)
+    assert heard.ok and (heard.instruction.subject, heard.instruction.reference) == (row["subject"], row["reference"])
+    assert heard.recognition.runner_up.margin >= whisper.config.thresholds.min_runner_up_margin
+
+
+def test_the_decoder_kept_in_half_precision_hears_what_float32_hears():
+    from assistant.speech.whisper_engine import WhisperConfig, WhisperRecognizer
+
+    rows = _regression("espeak", positive=True)[:3] + _regression("festival-slt", positive=True)[:2]
+    half, full = (WhisperRecognizer(load_vocabulary(), WhisperConfig(half_precision_decoder=h)) for h in (True, False))
+    assert half._model is not full._model and half._projection.dtype == torch.float16
+    for row in rows:
+        audio = read_wav(REGRESSION / row["file"])
+        a, b = half.recognize(audio), full.recognize(audio)
+        assert a.transcript == b.transcript and abs(a.confidence - b.confidence) < 0.05, (a, b)
 
 
 def test_a_reading_from_a_book_is_not_acted_on(whisper):

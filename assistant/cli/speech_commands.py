@@ -319,7 +319,7 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS, Thresholds
     from assistant.speech.holdout import (
         CONFIDENCES, MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, WHISPER_CONFIDENCES,
-        WHISPER_OBJECT_MARGINS, decode_rows, hold_out, shipped)
+        WHISPER_OBJECT_MARGINS, WHISPER_RUNNER_UP_MARGINS, decode_rows, hold_out, shipped)
 
     families = sorted({r.family for r in recordings if r.family})
     wanted = families if args.hold_out == ["each"] else args.hold_out
@@ -336,7 +336,7 @@ def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
             raise UsageError("--verify and --no-runner-up are PocketSphinx checks; the whisper engine has its own "
                              "(drop them, or use --engine pocketsphinx)")
         recognizer = _recognizer(args, vocabulary)
-        margins, speech_margins, object_margins = (0.0,), (-math.inf,), WHISPER_OBJECT_MARGINS
+        margins, speech_margins, object_margins = WHISPER_RUNNER_UP_MARGINS, (-math.inf,), WHISPER_OBJECT_MARGINS
         confidences, shipped_thresholds = WHISPER_CONFIDENCES, WHISPER_THRESHOLDS
     else:  # pocketsphinx (vosk has no hold-out calibration: the settings below refuse it)
         runner_up = not (args.no_runner_up or args.verify)

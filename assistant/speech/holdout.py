@@ -26,6 +26,10 @@ WHISPER_CONFIDENCES = tuple(round(0.02 * i, 2) for i in range(1, 50))
 """Whisper's confidence (the grammar path against its free choice, per word) spreads over all of (0, 1)."""
 INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
 RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
+"""PocketSphinx's runner-up margin: the heard reading's score over the runner-up decode's, per 10 ms frame (0: off)."""
+WHISPER_RUNNER_UP_MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
+"""Whisper's runner-up margin: the heard object phrase's log-probability over the bound on the closest other
+scene object's, in nats (0: off)."""
 SPEECH_MARGINS = (-math.inf, *(round(-2.0 + 0.1 * i, 1) for i in range(21)))
 """Utterance verification against the flat phone loop, per frame (-inf: off)."""
 OBJECT_MARGINS = (-math.inf, *(round(-4.0 + 0.5 * i, 1) for i in range(9)))
@@ -38,6 +42,13 @@ MEASURING = Thresholds(min_confidence=CONFIDENCES[0], max_inner_pause_seconds=ma
 """Decode with every check measured and none refusing that any threshold of the grid would accept (the
 runner-up decodes are skipped below the lowest confidence of the grid; a margin of 0 would skip them all)."""
 MAX_WRONG = 0.01  # accepted-and-wrong share of the calibration positives allowed
+WRONG_COST = 5
+"""How many instructions acted on rightly one wrong move costs, when thresholds are compared: a wrong move is
+undone by hand, a refusal or a question costs the user a repeat or a word."""
+QUESTION_BUDGET = 0.025
+"""The share of the calibration instructions the runner-up question may turn from acted on into "which one?"
+(the widest margin within it is chosen): the question names the two objects, so the answer is one word, and the
+margin a mishearing needs is not one a few clean calibration families can show."""
 MIN_NEGATIVES_REFUSED = 1.0  # share of the calibration negatives that must be refused
 MIN_NEGATIVES_REFUSED_OUTRIGHT = 0.95
 """Share of the calibration negatives the confirm band must still refuse without asking back (a question
@@ -138,23 +149,44 @@ def calibrate(outcomes: list[Outcome], parser: Parser, margins: tuple[float, ...
               speech_margins: tuple[float, ...] = (-math.inf,),
               object_margins: tuple[float, ...] = (-math.inf,),
               confidences: tuple[float, ...] = CONFIDENCES) -> Thresholds:
-    """The thresholds that accept the most calibration instructions rightly while refusing every
-    calibration negative and accepting at most MAX_WRONG of the instructions wrongly (ties: the
-    stricter thresholds). With no such thresholds: the strictest of the grid. `margins`: the
-    runner-up margins tried ((0.0,): the check off, as shipped); `speech_margins`, `object_margins`:
-    the phone-loop verification thresholds tried ((-inf,): off); `confidences`: the engine's grid."""
-    best_key = None
-    best = Thresholds(confidences[-1], INNER_PAUSES[0], margins[-1], speech_margins[-1], object_margins[-1])
-    for c, pause, margin, speech, word in itertools.product(confidences, INNER_PAUSES, margins,
-                                                            speech_margins, object_margins):
-        t = Thresholds(c, pause, margin, speech, word, confirm_confidence=c)  # no band: acting decides
+    """The thresholds that accept the most calibration instructions rightly, less WRONG_COST for each one
+    accepted wrongly, while refusing every calibration negative and accepting at most MAX_WRONG of the
+    instructions wrongly (ties: the stricter thresholds); with no such thresholds, the strictest of the grid.
+
+    In two stages: the confidence and the verifications first, with the runner-up question off; then the
+    runner-up margin on top of them, the widest that costs at most QUESTION_BUDGET of the instructions. The
+    question guards against a confident mishearing of one object as another; it must not buy a lower
+    confidence threshold, which would let through what it cannot see (a word outside the grammar forced onto
+    the one object the robot holds, a remark that is no instruction).
+    `margins`: the runner-up margins tried ((0.0,): the check off); `speech_margins`, `object_margins`: the
+    phone-loop verification thresholds tried ((-inf,): off); `confidences`: the engine's grid."""
+    first = _best(outcomes, parser, [Thresholds(c, pause, 0.0, speech, word, confirm_confidence=c)
+                                     for c, pause, speech, word in itertools.product(
+                                         confidences, INNER_PAUSES, speech_margins, object_margins)],
+                  Thresholds(confidences[-1], INNER_PAUSES[0], 0.0, speech_margins[-1], object_margins[-1]))
+    positives = sum(o.recording.expected is not None for o in outcomes)
+    return _best(outcomes, parser, [replace(first, min_runner_up_margin=margin) for margin in margins], first,
+                 slack=QUESTION_BUDGET * positives)
+
+
+def _best(outcomes: list[Outcome], parser: Parser, grid: list[Thresholds], fallback: Thresholds,
+          slack: float = 0.0) -> Thresholds:
+    """The strictest thresholds of `grid` whose value (instructions acted on rightly, less WRONG_COST for each
+    wrong one) lies within `slack` of the best value (no confirm band: acting decides). Only thresholds that
+    refuse every negative and act wrongly on at most MAX_WRONG count; none: `fallback`."""
+    scored = []
+    for t in grid:
         f = figures(outcomes, t, parser)
         if f["accepted_wrong_rate"] > MAX_WRONG or f["negatives_refused_rate"] < MIN_NEGATIVES_REFUSED:
             continue
-        key = (f["accepted_right"], -f["accepted_wrong"], c, -pause, margin, speech, word)
-        if best_key is None or key > best_key:
-            best_key, best = key, t
-    return best
+        value = f["accepted_right"] - WRONG_COST * f["accepted_wrong"]
+        strictness = (-f["accepted_wrong"], t.min_confidence, -t.max_inner_pause_seconds, t.min_runner_up_margin,
+                      t.min_speech_margin, t.min_object_margin)
+        scored.append((value, strictness, t))
+    if not scored:
+        return fallback
+    floor = max(value for value, _, _ in scored) - slack
+    return max((s for s in scored if s[0] >= floor), key=lambda s: (s[1], s[0]))[2]
 
 
 def shipped(outcomes: list[Outcome], parser: Parser, thresholds: Thresholds = Thresholds(),

@@ -14,9 +14,12 @@ class Ambiguity:
     """The two best readings of an utterance differ in one object word: ask, do not act.
 
     slot: "subject" or "reference"; heard: the canonical object of the best reading; alternative:
-    that of the best reading with `heard` left out of the slot; margin: how much better the best
-    reading scores, per 10 ms frame (natural log; 0: a tie). Only objects the recognizer listened
-    for compete, so in a scene both are objects of that scene.
+    the closest other object in the slot; margin: how much better the heard one scores (natural log; 0: a
+    tie), by engine:
+    - PocketSphinx: the best reading against the best with `heard` left out of the slot, per 10 ms frame;
+    - Whisper: the heard word against the other object's first differing token, where the two part ways
+      (`WhisperRecognizer.runner_up`).
+    Only objects the recognizer listened for compete, so in a scene both are objects of that scene.
     """
 
     slot: str

@@ -29,7 +29,7 @@ from assistant.language.context import SceneContext
 from assistant.language.grammar import Vocabulary, compile_jsgf, require_wake
 from assistant.speech.audio import Audio
 from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
-from assistant.speech.recognizer import Recognition, WordCheck
+from assistant.speech.recognizer import Ambiguity, Recognition, WordCheck
 from assistant.speech.whisper_model import HOP, WINDOW_FRAMES, Whisper, find_model_dir, log_mel, read_ctranslate2
 from assistant.speech.whisper_model import Vocabulary as TokenVocabulary
 from assistant.speech.word_graph import WordGraph, compile_word_graph
@@ -37,11 +37,14 @@ from assistant.speech.word_graph import WordGraph, compile_word_graph
 PUNCTUATION = (",", ".", "?", "!")
 OBJECT_RULES = frozenset({"subject", "reference", "landmark"})
 """The grammar's rules whose words (articles aside) name the objects: checked word by word."""
+SLOTS = ("subject", "reference")
+"""The rules whose object may be misheard as another object of the scene (the runner-up)."""
 
-WHISPER_THRESHOLDS = Thresholds(min_confidence=0.32, max_inner_pause_seconds=math.inf, min_runner_up_margin=0.0,
-                                min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.12)
-"""When a Whisper decode is acted on (confidence >= 0.32), asked back (0.12 <= confidence < 0.32) or refused. Chosen
-as the PocketSphinx thresholds are, on all three families of recordings/voices/ in a 4-object scene
+WHISPER_THRESHOLDS = Thresholds(min_confidence=0.32, max_inner_pause_seconds=math.inf, min_runner_up_margin=3.0,
+                                min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.04)
+"""When a Whisper decode is acted on (confidence >= 0.32 and no other scene object within 3 nats of the heard
+one), asked which object (`WhisperRecognizer.runner_up` within 3 nats), asked back (0.04 <= confidence < 0.32) or
+refused. Chosen as the PocketSphinx thresholds are, on all three families of recordings/voices/ in a 4-object scene
 (`bench asr --engine whisper --hold-out each --scene-objects 4`, "calibrated_on_all"); the object-word check was
 in the calibration grid and is off because it helped no family. The phone-loop checks are PocketSphinx's."""
 
@@ -60,6 +63,9 @@ class WhisperConfig:
     shortlist: int = 8192
     """Score Whisper's `shortlist` most frequent tokens (BPE ids are in merge order) and every token that
     spells part of a grammar word; the free choice and the normalisation are over these."""
+    half_precision_decoder: bool = True
+    """Keep the decoder's weights and the output projection in float16 (`whisper_model.HalfLinear`): the
+    precision the weights ship in, and a faster decoder step on a CPU, which the beam's steps are bound by."""
     thresholds: Thresholds = WHISPER_THRESHOLDS
     wake: str | None = None
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
@@ -68,7 +74,8 @@ class WhisperConfig:
 @dataclass(frozen=True)
 class _Reading:
     """One way the grammar explains a token sequence: where in the word graph it is, the word being spelled,
-    the words completed (with the rule each was heard in) and each word's deviation from the free choice."""
+    the words completed (with the rule each was heard in), each word's deviation from the free choice and the
+    tokens it spans ([start, end) into the sequence)."""
 
     walk: frozenset[int]
     partial: str = ""
@@ -76,6 +83,8 @@ class _Reading:
     deviations: tuple[float, ...] = ()
     current: float = 0.0  # the deviation of the word being spelled so far
     after_punctuation: bool = False
+    spans: tuple[tuple[int, int], ...] = ()
+    word_start: int = 0  # the first token of the word being spelled
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,8 @@ class _Hypothesis:
     tokens: tuple[int, ...]
     score: float
     readings: tuple[_Reading, ...]
+    rows: tuple[np.ndarray, ...] = ()
+    """The log-probabilities (over the shortlist) each token was chosen from: what else could have been said."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,8 @@ class Decode:
     words: tuple[tuple[str, str], ...]
     deviations: tuple[float, ...]
     mean_log_prob: float
+    runner_up: Ambiguity | None = None
+    """The other scene object that comes closest to one the decode names (`WhisperRecognizer.runner_up`)."""
 
     @property
     def transcript(self) -> str:
@@ -136,9 +149,11 @@ class Decode:
 
 
 @lru_cache(maxsize=2)
-def _load(model_dir: Path) -> tuple[Whisper, TokenVocabulary, dict[str, int]]:
+def _load(model_dir: Path, half_precision_decoder: bool) -> tuple[Whisper, TokenVocabulary, dict[str, int]]:
     """The network, its tokens, and the text tokens by what they spell (loaded once per process)."""
     model = Whisper.from_ctranslate2(read_ctranslate2(model_dir / "model.bin"))
+    if half_precision_decoder:
+        model.halve_decoder()
     tokens = TokenVocabulary.load(model_dir / "vocabulary.txt")
     return model, tokens, tokens.by_text(tokens.id("<|endoftext|>"))  # ids below the end token spell text
 
@@ -158,7 +173,7 @@ class WhisperRecognizer:
         self._vocabulary = vocabulary
         self._articles = frozenset(vocabulary.articles)
         directory = find_model_dir(config.model_dir)
-        self._model, self._tokens, by_text = _load(directory)
+        self._model, self._tokens, by_text = _load(directory, config.half_precision_decoder)
         self._eot = self._tokens.id("<|endoftext|>")
         self._prompt = [self._tokens.id("<|startoftranscript|>"), self._tokens.id("<|notimestamps|>")]
         self._by_text = by_text
@@ -168,8 +183,16 @@ class WhisperRecognizer:
         shortlist = sorted(set(range(min(config.shortlist, self._eot))) | pieces | set(self._punctuation) | {self._eot})
         self._column = {token: column for column, token in enumerate(shortlist)}
         self._projection = self._model.embedding.weight.detach()[shortlist].contiguous()
+        if config.half_precision_decoder:
+            self._projection = self._projection.half()
         self._graphs: dict[str, WordGraph] = {}
         self._step_cache: dict[tuple, list[_Step]] = {}
+        self._object_of_phrase = {phrase: name for name, phrases in vocabulary.objects.items() for phrase in phrases}
+        self._objects_of_first_word: dict[str, frozenset[str]] = {}
+        for phrase, name in self._object_of_phrase.items():
+            first = phrase.split()[0]
+            self._objects_of_first_word[first] = self._objects_of_first_word.get(first, frozenset()) | {name}
+        self._spelled: dict[str, list[tuple[int, ...]]] = {}
 
     def _graph(self, context: SceneContext | None) -> WordGraph:
         jsgf = require_wake(compile_jsgf(self._vocabulary, context), self.config.wake)
@@ -209,15 +232,20 @@ class WhisperRecognizer:
         return steps
 
     @staticmethod
-    def _extend(graph: WordGraph, reading: _Reading, step: _Step, deviation: float) -> _Reading:
+    def _extend(graph: WordGraph, reading: _Reading, step: _Step, deviation: float, position: int) -> _Reading:
+        """`reading` after `step`, the token at `position` of the sequence."""
+        start = reading.word_start if reading.partial else position
         if step.completes is not None:
             word, rule = step.completes
             return _Reading(graph.advance(reading.walk, word, rule), "", reading.words + (step.completes,),
-                            reading.deviations + (reading.current + deviation,))
+                            reading.deviations + (reading.current + deviation,),
+                            spans=reading.spans + ((start, position + 1),))
         if step.partial:
-            return _Reading(reading.walk, step.partial, reading.words, reading.deviations, reading.current + deviation)
+            return _Reading(reading.walk, step.partial, reading.words, reading.deviations, reading.current + deviation,
+                            spans=reading.spans, word_start=start)
         # punctuation between words: its cost goes to the next word
-        return _Reading(reading.walk, "", reading.words, reading.deviations, reading.current + deviation, True)
+        return _Reading(reading.walk, "", reading.words, reading.deviations, reading.current + deviation, True,
+                        spans=reading.spans)
 
     @staticmethod
     def _ends(graph: WordGraph, reading: _Reading) -> bool:
@@ -241,7 +269,7 @@ class WhisperRecognizer:
         logits = self._model.decoder_step(torch.tensor([self._prompt]), 0, cache, cross, self._projection)[:, -1]
         position = len(self._prompt)
         live = [_Hypothesis((), 0.0, (_Reading(graph.start),))]
-        finished: list[tuple[float, _Reading]] = []
+        finished: list[tuple[float, _Reading, _Hypothesis]] = []
         beam = self.config.beam
         end = column[self._eot]
         for _ in range(self.config.max_tokens):
@@ -270,11 +298,13 @@ class WhisperRecognizer:
                 if token == self._eot:
                     ending = min((r for r in parent.readings if self._ends(graph, r)), key=lambda r: r.words)
                     done = replace(ending, deviations=ending.deviations + (deviation,))
-                    finished.append((score / (len(parent.tokens) + 1), done))
+                    finished.append((score / (len(parent.tokens) + 1), done, parent))
                     continue
-                readings = {self._extend(graph, reading, step, deviation) for reading, step in extensions[row][token]}
+                readings = {self._extend(graph, reading, step, deviation, len(parent.tokens))
+                            for reading, step in extensions[row][token]}
                 readings = tuple(sorted(readings, key=lambda r: (r.words, r.partial, sorted(r.walk))))
-                chosen.append(_Hypothesis(parent.tokens + (token,), score, readings))
+                chosen.append(_Hypothesis(parent.tokens + (token,), score, readings,
+                                          parent.rows + (rows_log_probs[row],)))
                 rows.append(row)
             if len(finished) >= beam or not chosen or position + 1 >= self._model.max_tokens:
                 break
@@ -287,8 +317,65 @@ class WhisperRecognizer:
             live = chosen
         if not finished:
             return Decode((), (), -math.inf)
-        mean, best = max(finished, key=lambda f: f[0])
-        return Decode(best.words, best.deviations, mean)
+        mean, best, hypothesis = max(finished, key=lambda f: f[0])
+        return Decode(best.words, best.deviations, mean, self.runner_up(graph, best, hypothesis))
+
+    def runner_up(self, graph: WordGraph, reading: _Reading, hypothesis: _Hypothesis) -> Ambiguity | None:
+        """The other scene object closest to the subject or the reference of `reading`: from the first token where
+        a spelling of it parts from the tokens heard, how much less likely Whisper found its token there than the
+        rest of the heard word (natural log; every object the graph allows in that place, synonyms of the heard
+        one aside).
+
+        The heard side is exact; the other object's is its first differing token, an upper bound on what its
+        whole spelling would have scored (that path was not decoded), so the margin errs towards asking."""
+        walks = [graph.start]
+        for word, rule in reading.words:
+            walks.append(graph.advance(walks[-1], word, rule))
+        closest: Ambiguity | None = None
+        i = 0
+        while i < len(reading.words):
+            word, rule = reading.words[i]
+            if rule not in SLOTS or word in self._articles:
+                i += 1
+                continue
+            j = i + 1
+            while j < len(reading.words) and reading.words[j][1] == rule and reading.words[j][0] not in self._articles:
+                j += 1
+            heard = self._object_of_phrase.get(" ".join(w for w, _ in reading.words[i:j]))
+            start, word_end = reading.spans[i]
+            taken = hypothesis.tokens[start:]
+            for other, other_rule in sorted(graph.next_entries(walks[i])):
+                names = self._objects_of_first_word.get(other, frozenset())
+                if other_rule != rule or heard is None or heard in names or not names:
+                    continue
+                for spelled in self._token_spellings(other):
+                    parted = next((k for k, token in enumerate(spelled) if k >= len(taken) or taken[k] != token), None)
+                    if parted is None or start + parted >= word_end:
+                        continue  # the tokens heard spell the other word too: nothing tells them apart
+                    heard_log_prob = sum(float(hypothesis.rows[k][self._column[hypothesis.tokens[k]]])
+                                         for k in range(start + parted, word_end))
+                    row = hypothesis.rows[start + parted]
+                    margin = round(heard_log_prob - float(row[self._column[spelled[parted]]]), 4)
+                    if closest is None or margin < closest.margin:
+                        closest = Ambiguity(rule, heard, min(names), margin)
+            i = j
+        return closest
+
+    def _token_spellings(self, word: str) -> list[tuple[int, ...]]:
+        """The tokens Whisper writes `word` with inside a sentence, lower and title case: the longest token the
+        rest of the spelling begins with, again and again (BPE's own choice for the object words)."""
+        if word not in self._spelled:
+            spelled = []
+            for spelling in sorted(_spellings(word)):
+                tokens: list[int] = []
+                rest = spelling
+                while rest:
+                    end = max(end for end in range(1, len(rest) + 1) if rest[:end] in self._by_text)
+                    tokens.append(self._by_text[rest[:end]])
+                    rest = rest[end:]
+                spelled.append(tuple(tokens))
+            self._spelled[word] = spelled
+        return self._spelled[word]
 
     def recognize(self, audio: Audio, context: SceneContext | None = None) -> Recognition:
         start = time.perf_counter()
@@ -298,11 +385,16 @@ class WhisperRecognizer:
         confidence = round(decoded.confidence, 4)
         checks = decoded.object_checks(self._articles)
         thresholds = self.config.thresholds
+        runner_up = decoded.runner_up
+        ambiguity = None
         if not decoded.words:
             rejection, unsure = "no instruction recognised (silence or noise?)", False
         else:
-            rejection = rejection_reason(confidence, None, None, transcript, thresholds, None, checks)
-            unsure = in_confirm_band(confidence, None, None, transcript, thresholds, None, checks)
+            rejection = rejection_reason(confidence, None, runner_up, transcript, thresholds, None, checks)
+            unsure = in_confirm_band(confidence, None, runner_up, transcript, thresholds, None, checks)
+            if (runner_up is not None and runner_up.margin < thresholds.min_runner_up_margin
+                    and rejection_reason(confidence, None, None, transcript, thresholds, None, checks) is None):
+                ambiguity = runner_up  # acted on but for the other object: ask which one
         return Recognition(transcript=transcript, confidence=confidence, engine=self.name,
-                           seconds=time.perf_counter() - start, audio_seconds=audio.seconds,
-                           rejection=rejection, unsure=unsure, object_checks=checks)
+                           seconds=time.perf_counter() - start, audio_seconds=audio.seconds, rejection=rejection,
+                           ambiguity=ambiguity, runner_up=runner_up, unsure=unsure, object_checks=checks)

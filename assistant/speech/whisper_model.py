@@ -138,32 +138,68 @@ def log_mel(samples: np.ndarray, frames: int = WINDOW_FRAMES) -> torch.Tensor:
 
 
 class Attention(nn.Module):
-    def __init__(self, width: int, heads: int):
+    """Multi-head attention with its projections fused as CTranslate2 stores them: self-attention projects
+    query, key and value with one matrix; cross-attention projects the query from the text, and key and value
+    with one matrix from the audio (once per utterance). One matrix is one pass over its weights, which is
+    what a decoder step at a small batch costs."""
+
+    def __init__(self, width: int, heads: int, cross: bool):
         super().__init__()
         self.heads = heads
-        self.query = nn.Linear(width, width)
-        self.key = nn.Linear(width, width, bias=False)
-        self.value = nn.Linear(width, width)
+        self.width = width
+        if cross:
+            self.query = nn.Linear(width, width)
+            self.key_value = nn.Linear(width, 2 * width)
+        else:
+            self.query_key_value = nn.Linear(width, 3 * width)
         self.out = nn.Linear(width, width)
 
     def split(self, x: torch.Tensor) -> torch.Tensor:
+        """[batch, length, width] -> [batch, heads, length, head width]."""
         batch, length, width = x.shape
         return x.view(batch, length, self.heads, width // self.heads).transpose(1, 2)
 
-    def forward(self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, causal: bool = False) -> torch.Tensor:
-        """Attend from x to keys/values already split into heads ([batch, heads, length, head width])."""
-        attended = F.scaled_dot_product_attention(self.split(self.query(x)), keys, values, is_causal=causal)
+    def project(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Self-attention's query, keys and values of x, split into heads."""
+        query, keys, values = self.query_key_value(x).split(self.width, dim=-1)
+        return self.split(query), self.split(keys), self.split(values)
+
+    def keys_values(self, source: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cross-attention's keys and values over `source` (the audio features), split into heads."""
+        keys, values = self.key_value(source).split(self.width, dim=-1)
+        return self.split(keys), self.split(values)
+
+    def attend(self, query: torch.Tensor, keys: torch.Tensor, values: torch.Tensor,
+               causal: bool = False) -> torch.Tensor:
+        """The output projection of attending from `query` to `keys`/`values` (all split into heads)."""
+        attended = F.scaled_dot_product_attention(query, keys, values, is_causal=causal)
         batch, heads, length, head_width = attended.shape
         return self.out(attended.transpose(1, 2).reshape(batch, length, heads * head_width))
+
+
+class HalfLinear(nn.Module):
+    """A linear layer kept in float16, as CTranslate2 ships Whisper's weights; float32 in and out.
+
+    A decoder step at a beam's batch streams every weight once and is bound by memory, so half the bytes
+    is nearly half the time. At the encoder's hundreds of frames a step is bound by arithmetic instead, which
+    this CPU does far slower in float16: the encoder stays in float32."""
+
+    def __init__(self, linear: nn.Linear):
+        super().__init__()
+        self.register_buffer("weight", linear.weight.detach().half())
+        self.register_buffer("bias", linear.bias.detach().half())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.linear(x.half(), self.weight, self.bias).float()
 
 
 class Block(nn.Module):
     def __init__(self, width: int, heads: int, cross: bool):
         super().__init__()
         self.self_norm = nn.LayerNorm(width)
-        self.self_attention = Attention(width, heads)
+        self.self_attention = Attention(width, heads, cross=False)
         self.cross_norm = nn.LayerNorm(width) if cross else None
-        self.cross_attention = Attention(width, heads) if cross else None
+        self.cross_attention = Attention(width, heads, cross=True) if cross else None
         self.ffn_norm = nn.LayerNorm(width)
         self.ffn = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
 
@@ -184,6 +220,18 @@ class Whisper(nn.Module):
         self.decoder = nn.ModuleList(Block(width, heads, cross=True) for _ in range(decoder_layers))
         self.decoder_norm = nn.LayerNorm(width)
 
+    def halve_decoder(self) -> Whisper:
+        """Keep the decoder's linear layers in float16 (`HalfLinear`); returns self."""
+        for block in self.decoder:
+            for attention in (block.self_attention, block.cross_attention):
+                for name, module in list(attention.named_children()):
+                    if isinstance(module, nn.Linear):
+                        setattr(attention, name, HalfLinear(module))
+            for index, module in enumerate(block.ffn):
+                if isinstance(module, nn.Linear):
+                    block.ffn[index] = HalfLinear(module)
+        return self
+
     @property
     def max_tokens(self) -> int:
         return self.decoder_positions.shape[0]
@@ -193,37 +241,35 @@ class Whisper(nn.Module):
         x = F.gelu(self.conv2(F.gelu(self.conv1(mel)))).transpose(1, 2)
         x = x + self.encoder_positions[: x.shape[1]]
         for block in self.encoder:
-            h = block.self_norm(x)
-            attention = block.self_attention
-            x = x + attention(h, attention.split(attention.key(h)), attention.split(attention.value(h)))
+            x = x + block.self_attention.attend(*block.self_attention.project(block.self_norm(x)))
             x = x + block.ffn(block.ffn_norm(x))
         return self.encoder_norm(x)
 
     def cross_keys_values(self, features: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Each decoder layer's keys and values over the audio features (computed once per utterance)."""
-        return [(block.cross_attention.split(block.cross_attention.key(features)),
-                 block.cross_attention.split(block.cross_attention.value(features))) for block in self.decoder]
+        return [block.cross_attention.keys_values(features) for block in self.decoder]
 
     def decoder_step(self, tokens: torch.Tensor, start: int, cache: list[list[torch.Tensor]],
                      cross: list[tuple[torch.Tensor, torch.Tensor]],
                      projection: torch.Tensor | None = None) -> torch.Tensor:
         """Logits for the positions start.. of `tokens` ([batch, n]), extending each layer's self-attention cache.
 
-        projection: the rows of the token embedding to score (None: every token); the output projection is
-        most of a step's time, and a decoder held to a grammar needs few of its 51 864 tokens."""
+        projection: the rows of the token embedding to score, in the precision to score them in (None: every
+        token); the output projection is most of a step's time, and a decoder held to a grammar needs few of
+        its 51 864 tokens. Logits are float32."""
         x = self.embedding(tokens) + self.decoder_positions[start:start + tokens.shape[1]]
         for layer, block in enumerate(self.decoder):
-            h = block.self_norm(x)
-            attention = block.self_attention
-            keys, values = attention.split(attention.key(h)), attention.split(attention.value(h))
+            query, keys, values = block.self_attention.project(block.self_norm(x))
             if cache[layer]:
                 keys = torch.cat([cache[layer][0], keys], dim=2)
                 values = torch.cat([cache[layer][1], values], dim=2)
             cache[layer] = [keys, values]
-            x = x + attention(h, keys, values, causal=start == 0 and tokens.shape[1] > 1)
-            x = x + block.cross_attention(block.cross_norm(x), *cross[layer])
+            x = x + block.self_attention.attend(query, keys, values, causal=start == 0 and tokens.shape[1] > 1)
+            cross_attention = block.cross_attention
+            x = x + cross_attention.attend(cross_attention.split(cross_attention.query(block.cross_norm(x))), *cross[layer])
             x = x + block.ffn(block.ffn_norm(x))
-        return F.linear(self.decoder_norm(x), self.embedding.weight if projection is None else projection)
+        weight = self.embedding.weight if projection is None else projection
+        return F.linear(self.decoder_norm(x).to(weight.dtype), weight).float()
 
     @classmethod
     def from_ctranslate2(cls, tensors: dict[str, np.ndarray]) -> Whisper:
@@ -251,17 +297,12 @@ class Whisper(nn.Module):
             state[f"{prefix}.weight"] = t(f"{source}/gamma")
             state[f"{prefix}.bias"] = t(f"{source}/beta")
 
-        def linear(prefix: str, weight: torch.Tensor, bias: torch.Tensor | None) -> None:
+        def linear(prefix: str, weight: torch.Tensor, bias: torch.Tensor) -> None:
             state[f"{prefix}.weight"] = weight
-            if bias is not None:
-                state[f"{prefix}.bias"] = bias
+            state[f"{prefix}.bias"] = bias
 
-        def fused_self_attention(prefix: str, source: str) -> None:
-            query, key, value = t(f"{source}/linear_0/weight").chunk(3)
-            query_bias, _, value_bias = t(f"{source}/linear_0/bias").chunk(3)
-            linear(f"{prefix}.query", query, query_bias)
-            linear(f"{prefix}.key", key, None)
-            linear(f"{prefix}.value", value, value_bias)
+        def self_attention(prefix: str, source: str) -> None:
+            linear(f"{prefix}.query_key_value", t(f"{source}/linear_0/weight"), t(f"{source}/linear_0/bias"))
             linear(f"{prefix}.out", t(f"{source}/linear_1/weight"), t(f"{source}/linear_1/bias"))
 
         def ffn(prefix: str, source: str) -> None:
@@ -272,19 +313,16 @@ class Whisper(nn.Module):
         for i in range(encoder_layers):
             source = f"encoder/layer_{i}"
             norm(f"encoder.{i}.self_norm", f"{source}/self_attention/layer_norm")
-            fused_self_attention(f"encoder.{i}.self_attention", f"{source}/self_attention")
+            self_attention(f"encoder.{i}.self_attention", f"{source}/self_attention")
             ffn(f"encoder.{i}", f"{source}/ffn")
         for i in range(decoder_layers):
             source = f"decoder/layer_{i}"
             norm(f"decoder.{i}.self_norm", f"{source}/self_attention/layer_norm")
-            fused_self_attention(f"decoder.{i}.self_attention", f"{source}/self_attention")
+            self_attention(f"decoder.{i}.self_attention", f"{source}/self_attention")
             norm(f"decoder.{i}.cross_norm", f"{source}/attention/layer_norm")
-            key, value = t(f"{source}/attention/linear_1/weight").chunk(2)
-            _, value_bias = t(f"{source}/attention/linear_1/bias").chunk(2)
             prefix = f"decoder.{i}.cross_attention"
             linear(f"{prefix}.query", t(f"{source}/attention/linear_0/weight"), t(f"{source}/attention/linear_0/bias"))
-            linear(f"{prefix}.key", key, None)
-            linear(f"{prefix}.value", value, value_bias)
+            linear(f"{prefix}.key_value", t(f"{source}/attention/linear_1/weight"), t(f"{source}/attention/linear_1/bias"))
             linear(f"{prefix}.out", t(f"{source}/attention/linear_2/weight"), t(f"{source}/attention/linear_2/bias"))
             ffn(f"decoder.{i}", f"{source}/ffn")
         model.load_state_dict(state, strict=True)
