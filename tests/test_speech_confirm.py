@@ -21,7 +21,8 @@ from assistant.speech.holdout import decide, figures
 from assistant.speech.evaluation import Outcome
 from assistant.speech.audio import read_wav
 from assistant.speech.manifest import Recording, load_manifest
-from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer, Thresholds, in_confirm_band
+from assistant.speech.pocketsphinx_engine import PocketSphinxRecognizer
+from assistant.speech.thresholds import Thresholds, in_confirm_band
 from assistant.speech.recognizer import Recognition
 from assistant.speech.understanding import ANSWER_LIMITS, Heard, understand
 

@@ -18,7 +18,7 @@ from assistant.speech.errors import AmbiguousSpeechError
 from assistant.speech.evaluation import Outcome
 from assistant.speech.holdout import calibrate, decide, figures
 from assistant.speech.manifest import Recording, load_manifest
-from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
+from assistant.speech.thresholds import Thresholds, rejection_reason
 from assistant.speech.recognizer import Ambiguity, Recognition
 from assistant.speech.understanding import Heard
 from assistant.speech.vad import speech_seconds

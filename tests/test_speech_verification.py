@@ -16,7 +16,7 @@ from assistant.speech.audio import read_wav
 from assistant.speech.evaluation import Outcome, simulated_scene
 from assistant.speech.holdout import SPEECH_MARGINS, calibrate, decide, figures
 from assistant.speech.manifest import Recording, load_manifest
-from assistant.speech.pocketsphinx_engine import Thresholds, rejection_reason
+from assistant.speech.thresholds import Thresholds, rejection_reason
 from assistant.speech.recognizer import Recognition, WordCheck
 from assistant.speech.understanding import Heard
 

@@ -113,7 +113,7 @@ def test_a_wake_phrase_is_required_before_the_instruction(whisper):
 
 
 def test_the_shipped_thresholds_act_ask_back_and_refuse():
-    from assistant.speech.pocketsphinx_engine import in_confirm_band, rejection_reason
+    from assistant.speech.thresholds import in_confirm_band, rejection_reason
     from assistant.speech.recognizer import Ambiguity
     from assistant.speech.whisper_engine import WHISPER_THRESHOLDS as shipped
 

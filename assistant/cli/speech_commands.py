@@ -316,7 +316,8 @@ def run_bench_asr(args: argparse.Namespace) -> int:
 
 def _bench_hold_out(args: argparse.Namespace, vocabulary, recordings) -> int:
     from assistant.speech.evaluation import evaluate
-    from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS, Thresholds
+    from assistant.speech.pocketsphinx_engine import REFERRING_THRESHOLDS
+    from assistant.speech.thresholds import Thresholds
     from assistant.speech.holdout import (
         CONFIDENCES, MEASURING, OBJECT_MARGINS, RUNNER_UP_MARGINS, SPEECH_MARGINS, VERIFYING, WHISPER_CONFIDENCES,
         WHISPER_OBJECT_MARGINS, WHISPER_RUNNER_UP_MARGINS, decode_rows, hold_out, shipped)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from assistant.language.errors import NotUnderstoodError
 from assistant.language.parser import Parser
 from assistant.speech.evaluation import Evaluation, Outcome
-from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
+from assistant.speech.thresholds import Thresholds, in_confirm_band, rejection_reason
 
 CONFIDENCES = tuple(round(0.7 + 0.01 * i, 2) for i in range(30))
 """PocketSphinx's confidence (the grammar path against the phone loop) over the range where it separates."""

@@ -28,7 +28,7 @@ import torch
 from assistant.language.context import SceneContext
 from assistant.language.grammar import Vocabulary, compile_jsgf, require_wake
 from assistant.speech.audio import Audio
-from assistant.speech.pocketsphinx_engine import Thresholds, in_confirm_band, rejection_reason
+from assistant.speech.thresholds import Thresholds, in_confirm_band, rejection_reason
 from assistant.speech.recognizer import Ambiguity, Recognition, WordCheck
 from assistant.speech.whisper_model import HOP, WINDOW_FRAMES, Whisper, find_model_dir, log_mel, read_ctranslate2
 from assistant.speech.whisper_model import Vocabulary as TokenVocabulary
