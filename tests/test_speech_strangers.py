@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ from assistant.speech.errors import AmbiguousSpeechError
 from assistant.speech.evaluation import Outcome
 from assistant.speech.holdout import calibrate, decide, figures
 from assistant.speech.manifest import Recording, load_manifest
-from assistant.speech.thresholds import Thresholds, rejection_reason
+from assistant.speech.thresholds import Thresholds, rejection_reason, repeated_phrase
 from assistant.speech.recognizer import Ambiguity, Recognition
 from assistant.speech.understanding import Heard
 from assistant.speech.vad import speech_seconds
@@ -51,6 +52,17 @@ def test_rejection_reason_applies_each_threshold():
     assert "ambiguous between bowl and ball" in rejection_reason(0.95, 0.2, close, "put mug in bowl", t)
     assert rejection_reason(0.95, 0.2, Ambiguity("reference", "bowl", "ball", 0.5), "x", t) is None
     assert rejection_reason(0.95, None, close, "x", Thresholds(0.8, 1.0, 0.0, -math.inf)) is None  # margin 0: off
+
+
+def test_a_phrase_said_twice_in_a_row_is_refused_and_no_instruction_says_one():
+    """A looping decoder's "behind the bowl behind the bowl" names a bowl behind a bowl, which nobody said."""
+    t = Thresholds(min_confidence=0.5, min_speech_margin=-math.inf)
+    looped = "put the cube behind the bowl behind the bowl"
+    assert "'behind the bowl' twice in a row" in rejection_reason(0.99, 0.0, None, looped, t)
+    assert rejection_reason(0.99, 0.0, None, looped, replace(t, refuse_repeated_phrases=False)) is None
+    assert rejection_reason(0.99, 0.0, None, "put the red mug behind the bowl next to the plate", t) is None
+    said = [r.text for r in load_manifest(None) + load_manifest(REGRESSION) if r.expected is not None]
+    assert len(said) > 150 and not [text for text in said if repeated_phrase(text.split())]
 
 
 def _outcome(family: str, expected: tuple[str, str, str] | None, transcript: str, confidence: float,

@@ -25,6 +25,10 @@ class Thresholds:
     back (the confirm band), not acted on. Calibrated with the confidence on all three families; held out it
     accepts more instructions rightly and no more wrongly (docs/speech.md, "Verification")."""
     min_object_margin: float = -math.inf  # -inf: no object-word verification against the flat phone loop
+    refuse_repeated_phrases: bool = True
+    """Refuse a transcript that says a phrase twice in a row ("behind the bowl behind the bowl"): no instruction
+    does, and the grammar's locatives allow it, so a decoder that loops (Whisper's known failure on unclear
+    audio) would otherwise name a referent nobody described."""
     confirm_confidence: float = 0.83
     """The confirm band [confirm_confidence, min_confidence): a decode that passes every other check is not
     acted on but asked back ("Did you say ...?"); below it, refused. Chosen on recordings/voices/ in a
@@ -51,6 +55,15 @@ class Thresholds:
         return self.min_speech_margin > -math.inf or self.min_object_margin > -math.inf
 
 
+def repeated_phrase(words: list[str], shortest: int = 2) -> str | None:
+    """The longest phrase of at least `shortest` words said twice in a row in `words` (None: none is)."""
+    for length in range(len(words) // 2, shortest - 1, -1):
+        for start in range(len(words) - 2 * length + 1):
+            if words[start:start + length] == words[start + length:start + 2 * length]:
+                return " ".join(words[start:start + length])
+    return None
+
+
 def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Ambiguity | None,
                      transcript: str, thresholds: Thresholds, speech_margin: float | None = None,
                      object_checks: tuple[WordCheck, ...] = ()) -> str | None:
@@ -61,6 +74,8 @@ def rejection_reason(confidence: float, inner_pause: float | None, runner_up: Am
     if inner_pause is not None and inner_pause > thresholds.max_inner_pause_seconds:
         return (f"{inner_pause:.1f} s of the speech fit no instruction word (heard {transcript!r}): "
                 "not an instruction, or not for me")
+    if thresholds.refuse_repeated_phrases and (repeated := repeated_phrase(transcript.split())) is not None:
+        return f"{repeated!r} twice in a row is no instruction (heard {transcript!r})"
     if runner_up is not None and thresholds.min_runner_up_margin > 0 and runner_up.margin < thresholds.min_runner_up_margin:
         return runner_up.describe() + f" (heard {transcript!r})"
     if thresholds.min_speech_margin > -math.inf and (speech_margin is None or speech_margin < thresholds.min_speech_margin):
