@@ -18,7 +18,7 @@ class Ambiguity:
     tie), by engine:
     - PocketSphinx: the best reading against the best with `heard` left out of the slot, per 10 ms frame;
     - Whisper: the heard word against the other object's first differing token, where the two part ways
-      (`WhisperRecognizer.runner_up`).
+      (`whisper_engine`, "Runner-up").
     Only objects the recognizer listened for compete, so in a scene both are objects of that scene.
     """
 

@@ -12,6 +12,12 @@ likelihood ratio of the grammar against Whisper's own free choice, the classic f
 Speech the grammar explains scores near 1; a misheard object ("the mud" forced to "the mug") or speech that
 is no instruction ("what time is it" forced into one) scores low.
 The garbage model is Whisper itself: there is no separate out-of-grammar path to tune.
+
+Runner-up: a confident decode may still have heard one scene object for another (Whisper's own free choice
+was "brick" where a diphone voice said "book"). Where the decode names the subject or the reference, every
+other object the grammar allowed there is compared with it in the same decoder row, from the first token where
+their spellings part; when one comes within `Thresholds.min_runner_up_margin`, the recognizer asks which of
+the two was meant instead of acting (`Recognition.ambiguity`).
 """
 
 from __future__ import annotations
@@ -43,7 +49,7 @@ SLOTS = ("subject", "reference")
 WHISPER_THRESHOLDS = Thresholds(min_confidence=0.32, max_inner_pause_seconds=math.inf, min_runner_up_margin=3.0,
                                 min_speech_margin=-math.inf, min_object_margin=-math.inf, confirm_confidence=0.04)
 """When a Whisper decode is acted on (confidence >= 0.32 and no other scene object within 3 nats of the heard
-one), asked which object (`WhisperRecognizer.runner_up` within 3 nats), asked back (0.04 <= confidence < 0.32) or
+one), asked which object (the runner-up within 3 nats), asked back (0.04 <= confidence < 0.32) or
 refused. Chosen as the PocketSphinx thresholds are, on all three families of recordings/voices/ in a 4-object scene
 (`bench asr --engine whisper --hold-out each --scene-objects 4`, "calibrated_on_all"); the object-word check was
 in the calibration grid and is off because it helped no family. The phone-loop checks are PocketSphinx's."""
@@ -119,7 +125,7 @@ class Decode:
     deviations: tuple[float, ...]
     mean_log_prob: float
     runner_up: Ambiguity | None = None
-    """The other scene object that comes closest to one the decode names (`WhisperRecognizer.runner_up`)."""
+    """The other scene object that comes closest to one the decode names (the module's "Runner-up")."""
 
     @property
     def transcript(self) -> str:
@@ -318,9 +324,9 @@ class WhisperRecognizer:
         if not finished:
             return Decode((), (), -math.inf)
         mean, best, hypothesis = max(finished, key=lambda f: f[0])
-        return Decode(best.words, best.deviations, mean, self.runner_up(graph, best, hypothesis))
+        return Decode(best.words, best.deviations, mean, self._runner_up(graph, best, hypothesis))
 
-    def runner_up(self, graph: WordGraph, reading: _Reading, hypothesis: _Hypothesis) -> Ambiguity | None:
+    def _runner_up(self, graph: WordGraph, reading: _Reading, hypothesis: _Hypothesis) -> Ambiguity | None:
         """The other scene object closest to the subject or the reference of `reading`: from the first token where
         a spelling of it parts from the tokens heard, how much less likely Whisper found its token there than the
         rest of the heard word (natural log; every object the graph allows in that place, synonyms of the heard
