@@ -28,8 +28,8 @@ INNER_PAUSES = (0.5, 0.8, 1.0, 1.2, 1.5, 2.0, math.inf)
 RUNNER_UP_MARGINS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
 """PocketSphinx's runner-up margin: the heard reading's score over the runner-up decode's, per 10 ms frame (0: off)."""
 WHISPER_RUNNER_UP_MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
-"""Whisper's runner-up margin: the heard object phrase's log-probability over the bound on the closest other
-scene object's, in nats (0: off)."""
+"""Whisper's runner-up margin: the heard object word's log-probability, from where its spelling and the closest
+other scene object's part, over that object's token there, in nats (0: off)."""
 SPEECH_MARGINS = (-math.inf, *(round(-2.0 + 0.1 * i, 1) for i in range(21)))
 """Utterance verification against the flat phone loop, per frame (-inf: off)."""
 OBJECT_MARGINS = (-math.inf, *(round(-4.0 + 0.5 * i, 1) for i in range(9)))

@@ -138,10 +138,9 @@ def log_mel(samples: np.ndarray, frames: int = WINDOW_FRAMES) -> torch.Tensor:
 
 
 class Attention(nn.Module):
-    """Multi-head attention with its projections fused as CTranslate2 stores them: self-attention projects
-    query, key and value with one matrix; cross-attention projects the query from the text, and key and value
-    with one matrix from the audio (once per utterance). One matrix is one pass over its weights, which is
-    what a decoder step at a small batch costs."""
+    """Multi-head attention with its projections fused as CTranslate2 stores them, so they load as stored:
+    self-attention projects query, key and value with one matrix; cross-attention projects the query from the
+    text, and key and value with one matrix from the audio (once per utterance)."""
 
     def __init__(self, width: int, heads: int, cross: bool):
         super().__init__()
@@ -266,7 +265,8 @@ class Whisper(nn.Module):
             cache[layer] = [keys, values]
             x = x + block.self_attention.attend(query, keys, values, causal=start == 0 and tokens.shape[1] > 1)
             cross_attention = block.cross_attention
-            x = x + cross_attention.attend(cross_attention.split(cross_attention.query(block.cross_norm(x))), *cross[layer])
+            query = cross_attention.split(cross_attention.query(block.cross_norm(x)))
+            x = x + cross_attention.attend(query, *cross[layer])
             x = x + block.ffn(block.ffn_norm(x))
         weight = self.embedding.weight if projection is None else projection
         return F.linear(self.decoder_norm(x).to(weight.dtype), weight).float()
@@ -322,7 +322,8 @@ class Whisper(nn.Module):
             norm(f"decoder.{i}.cross_norm", f"{source}/attention/layer_norm")
             prefix = f"decoder.{i}.cross_attention"
             linear(f"{prefix}.query", t(f"{source}/attention/linear_0/weight"), t(f"{source}/attention/linear_0/bias"))
-            linear(f"{prefix}.key_value", t(f"{source}/attention/linear_1/weight"), t(f"{source}/attention/linear_1/bias"))
+            linear(f"{prefix}.key_value", t(f"{source}/attention/linear_1/weight"),
+                   t(f"{source}/attention/linear_1/bias"))
             linear(f"{prefix}.out", t(f"{source}/attention/linear_2/weight"), t(f"{source}/attention/linear_2/bias"))
             ffn(f"decoder.{i}", f"{source}/ffn")
         model.load_state_dict(state, strict=True)
