@@ -187,8 +187,9 @@ class PocketSphinxRecognizer:
     @property
     def thresholds(self) -> Thresholds:
         c = self.config
-        return Thresholds(c.min_confidence, c.max_inner_pause_seconds, c.min_runner_up_margin,
-                          c.min_speech_margin, c.min_object_margin, c.confirm_confidence)
+        return Thresholds(min_confidence=c.min_confidence, max_inner_pause_seconds=c.max_inner_pause_seconds,
+                          min_runner_up_margin=c.min_runner_up_margin, min_speech_margin=c.min_speech_margin,
+                          min_object_margin=c.min_object_margin, confirm_confidence=c.confirm_confidence)
 
     def thresholds_for(self, context: SceneContext | None) -> Thresholds:
         """The thresholds that decide a decode heard with `context`'s grammar."""

@@ -25,16 +25,16 @@ class Thresholds:
     back (the confirm band), not acted on. Calibrated with the confidence on all three families; held out it
     accepts more instructions rightly and no more wrongly (docs/speech.md, "Verification")."""
     min_object_margin: float = -math.inf  # -inf: no object-word verification against the flat phone loop
-    refuse_repeated_phrases: bool = True
-    """Refuse a transcript that says a phrase twice in a row ("behind the bowl behind the bowl"): no instruction
-    does, and the grammar's locatives allow it, so a decoder that loops (Whisper's known failure on unclear
-    audio) would otherwise name a referent nobody described."""
     confirm_confidence: float = 0.83
     """The confirm band [confirm_confidence, min_confidence): a decode that passes every other check is not
     acted on but asked back ("Did you say ...?"); below it, refused. Chosen on recordings/voices/ in a
     4-object scene, as min_confidence was: the lowest value at which every family still refuses >= 95 %
     of its negatives without asking (`holdout.calibrate_confirm`; docs/speech.md, "The confirm band").
     min_confidence or above: no band."""
+    refuse_repeated_phrases: bool = True
+    """Refuse a transcript that says a phrase twice in a row ("behind the bowl behind the bowl"): no instruction
+    does, and the grammar's locatives allow it, so a decoder that loops (Whisper's known failure on unclear
+    audio) would otherwise name a referent nobody described."""
 
     @property
     def band_open(self) -> bool:
