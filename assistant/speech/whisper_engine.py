@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from assistant.language.context import SceneContext
-from assistant.language.grammar import Vocabulary, compile_jsgf, require_wake
+from assistant.language.grammar import PhraseKind, Vocabulary, compile_jsgf, compile_phrase_table, require_wake
 from assistant.speech.audio import Audio
 from assistant.speech.thresholds import Thresholds, in_confirm_band, rejection_reason
 from assistant.speech.recognizer import Ambiguity, Recognition, WordCheck
@@ -75,6 +75,21 @@ class WhisperConfig:
     thresholds: Thresholds = WHISPER_THRESHOLDS
     wake: str | None = None
     """A wake phrase the instruction must start with (None: optional address, as in the grammar)."""
+
+
+def _object_phrases(words: tuple[tuple[str, str], ...], rules: frozenset[str] | tuple[str, ...],
+                   articles: frozenset[str]) -> list[tuple[int, int]]:
+    """The [start, end) word spans of each object phrase ("rubber duck" as one) heard in one of `rules`:
+    consecutive words of one rule, articles aside."""
+    spans: list[tuple[int, int]] = []
+    for i, (word, rule) in enumerate(words):
+        if rule not in rules or word in articles:
+            continue
+        if spans and spans[-1][1] == i and words[spans[-1][0]][1] == rule:
+            spans[-1] = (spans[-1][0], i + 1)
+        else:
+            spans.append((i, i + 1))
+    return spans
 
 
 @dataclass(frozen=True)
@@ -138,20 +153,8 @@ class Decode:
 
     def object_checks(self, articles: frozenset[str]) -> tuple[WordCheck, ...]:
         """Each object phrase of the subject and the reference ("rubber duck" as one), with its deviation."""
-        checks: list[WordCheck] = []
-        phrase: list[str] = []
-        deviation = 0.0
-        for (word, rule), value in zip(self.words, self.deviations):
-            if rule in OBJECT_RULES and word not in articles:
-                phrase.append(word)
-                deviation += value
-                continue
-            if phrase:
-                checks.append(WordCheck(" ".join(phrase), round(deviation, 4)))
-            phrase, deviation = [], 0.0
-        if phrase:
-            checks.append(WordCheck(" ".join(phrase), round(deviation, 4)))
-        return tuple(checks)
+        return tuple(WordCheck(" ".join(word for word, _ in self.words[i:j]), round(sum(self.deviations[i:j]), 4))
+                     for i, j in _object_phrases(self.words, OBJECT_RULES, articles))
 
 
 @lru_cache(maxsize=2)
@@ -193,11 +196,11 @@ class WhisperRecognizer:
             self._projection = self._projection.half()
         self._graphs: dict[str, WordGraph] = {}
         self._step_cache: dict[tuple, list[_Step]] = {}
-        self._object_of_phrase = {phrase: name for name, phrases in vocabulary.objects.items() for phrase in phrases}
+        self._phrases = compile_phrase_table(vocabulary).entries
         self._objects_of_first_word: dict[str, frozenset[str]] = {}
-        for phrase, name in self._object_of_phrase.items():
-            first = phrase.split()[0]
-            self._objects_of_first_word[first] = self._objects_of_first_word.get(first, frozenset()) | {name}
+        for name, phrases in vocabulary.objects.items():
+            for first in {phrase.split()[0] for phrase in phrases}:
+                self._objects_of_first_word[first] = self._objects_of_first_word.get(first, frozenset()) | {name}
         self._spelled: dict[str, list[tuple[int, ...]]] = {}
 
     def _graph(self, context: SceneContext | None) -> WordGraph:
@@ -338,16 +341,10 @@ class WhisperRecognizer:
         for word, rule in reading.words:
             walks.append(graph.advance(walks[-1], word, rule))
         closest: Ambiguity | None = None
-        i = 0
-        while i < len(reading.words):
-            word, rule = reading.words[i]
-            if rule not in SLOTS or word in self._articles:
-                i += 1
-                continue
-            j = i + 1
-            while j < len(reading.words) and reading.words[j][1] == rule and reading.words[j][0] not in self._articles:
-                j += 1
-            heard = self._object_of_phrase.get(" ".join(w for w, _ in reading.words[i:j]))
+        for i, j in _object_phrases(reading.words, SLOTS, self._articles):
+            rule = reading.words[i][1]
+            phrase = self._phrases.get(tuple(word for word, _ in reading.words[i:j]))
+            heard = phrase.value if phrase is not None and phrase.kind is PhraseKind.OBJECT else None
             start, word_end = reading.spans[i]
             taken = hypothesis.tokens[start:]
             for other, other_rule in sorted(graph.next_entries(walks[i])):
@@ -364,7 +361,6 @@ class WhisperRecognizer:
                     margin = round(heard_log_prob - float(row[self._column[spelled[parted]]]), 4)
                     if closest is None or margin < closest.margin:
                         closest = Ambiguity(rule, heard, min(names), margin)
-            i = j
         return closest
 
     def _token_spellings(self, word: str) -> list[tuple[int, ...]]:
