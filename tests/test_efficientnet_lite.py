@@ -97,3 +97,31 @@ def test_dual_relnet_carries_imagenet_features_into_the_implant_map():
     pretrained, new = model.parameter_groups()
     assert {id(p) for p in pretrained}.isdisjoint(id(p) for p in new)
     assert len(pretrained) + len(new) == len(list(model.parameters()))
+
+
+def test_init_from_a_dual_relnet_loads_all_but_its_classifier():
+    """`--init` with a two-stream RelNet's weights: both streams and layer3/4 load, the head's fc stays new."""
+    from assistant.models.relnet import load_torchvision_init
+
+    config = RelNetConfig(backbone="resnet18_lite0", base_width=8, width=64, height=48)
+    torch.manual_seed(0)
+    source = build_relnet(config)
+    torch.manual_seed(1)
+    target = build_relnet(config)
+    fc_before = target.resnet.fc.weight.clone()
+    skipped = load_torchvision_init(target, source.state_dict())
+    assert skipped == ["resnet.fc.weight", "resnet.fc.bias"]
+    assert torch.equal(target.resnet.fc.weight, fc_before)
+    for name, value in source.state_dict().items():
+        if ".fc." not in name:
+            assert torch.equal(target.state_dict()[name], value), name
+
+
+def test_init_from_another_backbone_is_refused():
+    """A plain ResNet RelNet's weights share no names with the two-stream network: refused, not ignored."""
+    from assistant.models.relnet import RelNet, load_torchvision_init
+
+    plain = RelNet(RelNetConfig(base_width=8, width=64, height=48))
+    dual = build_relnet(RelNetConfig(backbone="resnet18_lite0", base_width=8, width=64, height=48))
+    with pytest.raises(ValueError, match="another --backbone"):
+        load_torchvision_init(dual, plain.state_dict())

@@ -207,17 +207,21 @@ class RelNet(nn.Module):
         return torch.softmax(logits, dim=1)[:, :NUM_CLASSES]
 
 
-def load_torchvision_init(model: RelNet, state: dict[str, torch.Tensor]) -> list[str]:
-    """Copy a torchvision-format resnet18 state dict into `model` (the paper's ImageNet init).
+def load_torchvision_init(model: nn.Module, state: dict[str, torch.Tensor]) -> list[str]:
+    """Copy a torchvision-format resnet18 state dict, or a RelNet's, into `model` (`--init`).
 
     conv1 (64, 3, 7, 7) is extended to the two mask channels with the mean of its RGB filters
-    (so a mask starts out seen like a grey image); fc is skipped (its 1000 ImageNet classes do
-    not apply). Returns the names that were not loaded. Raises ValueError on a shape mismatch.
+    (so a mask starts out seen like a grey image). The classifier (`fc`, also `resnet.fc` of a
+    `DualRelNet`) is skipped: ImageNet's 1000 classes do not apply, and a RelNet's head may
+    have another number of outputs. Returns the names that were not loaded. Raises ValueError
+    on a shape mismatch, or when no tensor of the file belongs to `model` (another backbone's
+    checkpoint would otherwise leave every weight at its initialisation without a word).
     """
     own = model.state_dict()
     skipped = []
+    loaded = 0
     for name, value in state.items():
-        if name.startswith("fc.") or name not in own:
+        if name.split(".")[-2:-1] == ["fc"] or name not in own:
             skipped.append(name)
             continue
         if name == "conv1.weight" and value.shape[1] == 3 and own[name].shape[1] == len(CHANNELS):
@@ -226,6 +230,9 @@ def load_torchvision_init(model: RelNet, state: dict[str, torch.Tensor]) -> list
         if own[name].shape != value.shape:
             raise ValueError(f"{name}: expected shape {tuple(own[name].shape)}, the file has {tuple(value.shape)}")
         own[name] = value.to(own[name].dtype)
+        loaded += 1
+    if not loaded:
+        raise ValueError("none of its tensors belongs to this network (a checkpoint of another --backbone?)")
     model.load_state_dict(own)
     return skipped
 

@@ -71,7 +71,8 @@ def init_state(path: Path) -> dict[str, torch.Tensor]:
     """The state dict `--init` starts from: a torchvision resnet18 file, or one of our RelNet checkpoints.
 
     Either way fc is not loaded (`load_torchvision_init`): starting a none-class RelNet from a
-    six-way one re-learns only the head's last layer from scratch.
+    six-way one re-learns only the head's last layer from scratch, and so does a six-way RelNet
+    continued on a new schedule from its own exported weights.
     """
     try:
         data = safe_load(path)
@@ -120,16 +121,16 @@ def train_relnet(config: TrainConfig, resume: bool = False, progress: bool = Tru
 
         seed_everything(config.seed)
         model = build_relnet(model_config)
+        if isinstance(model, PRETRAINED_RELNETS):  # ImageNet first; an --init then loads over it
+            try:
+                model.load_imagenet()
+            except ImageNetWeightsMissing as error:
+                raise UsageError(str(error)) from None
         if config.init:
             try:
                 load_torchvision_init(model, init_state(Path(config.init)))
             except ValueError as error:
                 raise UsageError(f"--init {config.init}: {error}") from None
-        elif isinstance(model, PRETRAINED_RELNETS):
-            try:
-                model.load_imagenet()
-            except ImageNetWeightsMissing as error:
-                raise UsageError(str(error)) from None
         device = processes.device
         model.to(device)  # before the optimizer, whose state then lives on the device too
         optimizer = make_optimizer(model, config)
