@@ -110,6 +110,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--heatmaps model against --heatmaps oracle (whose rate is what the geometry alone gives).")
     add_heatmaps_option(distractors, default="model", help=HEATMAP_HELP)
     distractors.add_argument("--scenes", type=int, default=60, help="number of cases (default 60)")
+    distractors.add_argument("--distractor-colour", choices=("same", "different"), default="same",
+                             help="same: the distractor wears the reference's colour (default); different: the "
+                             "control, the same scenes with the distractor in another colour")
     add_first_scene_option(distractors, 0)
     add_output_options(distractors, "print the report as JSON")
     distractors.set_defaults(handler=_eval_distractors)
@@ -276,15 +279,23 @@ def _eval_distractors(args: argparse.Namespace) -> int:
 
     if args.scenes < 1:
         raise UsageError("--scenes must be at least 1")
-    report = evaluate_distractors(args.heatmaps, args.scenes, args.first_scene, progress=not args.json).to_json()
+    report = evaluate_distractors(args.heatmaps, args.scenes, args.first_scene, progress=not args.json,
+                                  same_colour=args.distractor_colour == "same").to_json()
     if args.json:
         print_json(report)
         return 0
+    colour = "same-coloured" if args.distractor_colour == "same" else "differently coloured"
     print(f"{report['heatmaps']} maps over {report['cases']} cases ({report['maps']} maps): mode nearer the "
-          f"same-coloured distractor than the reference in {100 * report['drawn_to_distractor']:.0f} %")
-    print("| relation | drawn to the distractor |\n|---|---|")
+          f"{colour} distractor than the reference in {100 * report['drawn_to_distractor']:.0f} %")
+    print("| relation | drawn to the distractor: mode | mode among the placeable pixels |\n|---|---|---|")
+
+    def percent(rate: float | None) -> str:
+        return "-" if rate is None else f"{100 * rate:.0f} %"
+
+    placeable = report["placeable"]
     for relation, rate in report["per_relation"].items():
-        print(f"| {relation} | {'-' if rate is None else f'{100 * rate:.0f} %'} |")
+        print(f"| {relation} | {percent(rate)} | {percent(placeable['per_relation'][relation])} |")
+    print(f"| all | {percent(report['drawn_to_distractor'])} | {percent(placeable['drawn_to_distractor'])} |")
     return 0
 
 
