@@ -73,6 +73,18 @@ def test_an_unknown_backbone_is_refused_by_name():
         RelNetConfig(backbone="vgg16")
 
 
+@pytest.mark.parametrize("backbone", ["resnet18_lite0", "efficientnet_lite0"])
+def test_imagenet_backbones_need_the_image(backbone, capsys, tmp_path):
+    """Masks only blanks the RGB: an ImageNet stream over it is refused, on the command line with exit 2."""
+    from assistant.cli import main
+
+    with pytest.raises(ValueError, match="use backbone resnet18"):
+        RelNetConfig(variant="masks_only", backbone=backbone)
+    assert main(["train", "relnet", "--variant", "masks_only", "--backbone", backbone, "--data", str(tmp_path),
+                 "--out", str(tmp_path / "run"), "--json"]) == 2
+    assert "use --backbone resnet18" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_dual_relnet_carries_imagenet_features_into_the_implant_map():
     """resnet18_lite0: the stride-8 map holds the ResNet's channels and Lite0's ImageNet stage-3 output."""

@@ -93,6 +93,9 @@ class RelNetConfig:
             raise ValueError(f"unknown RelNet backbone {self.backbone!r}: known backbones are {', '.join(BACKBONES)}")
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown RelNet variant {self.variant!r}: known variants are {', '.join(VARIANTS)}")
+        if self.backbone != "resnet18" and not self.spec.uses_image:
+            raise ValueError(f"the {self.variant} variant shows no image, so the ImageNet weights of backbone "
+                             f"{self.backbone} would read a blank one: use backbone resnet18")
         if self.width % FEATURE_STRIDE or self.height % FEATURE_STRIDE:
             raise ValueError(f"input size {self.width}x{self.height} must be a multiple of {FEATURE_STRIDE}")
         if self.base_width < 8:

@@ -161,6 +161,9 @@ class TrainConfig:
         if self.graded and self.none_class:
             raise UsageError("--graded and --none-class exclude each other: a graded RelNet gives pairs in no "
                              "relation all-zero targets instead of a class of their own; drop one of them")
+        if self.backbone != "resnet18" and not VARIANTS[self.variant].uses_image:
+            raise UsageError(f"--variant {self.variant} --backbone {self.backbone}: this variant shows no image, so "
+                             "the ImageNet weights would read a blank one; use --backbone resnet18")
         _probability(self, "channel_shuffle", "object_recolour")
         if not 0 < self.pretrained_lr_scale <= 10:
             raise UsageError(f"--pretrained-lr-scale {self.pretrained_lr_scale}: the scale must lie in (0, 10]")
