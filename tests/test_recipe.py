@@ -65,7 +65,11 @@ def test_the_recipe_is_the_model_cards_chain():
     assert "--backbone resnet18_lite0" in imagenet and "--backbone resnet18 " in control
     assert imagenet.replace("resnet18_lite0", "X").replace("relnet_imagenet", "R") == \
         control.replace("resnet18 ", "X ").replace("relnet_no_imagenet", "R")  # one schedule, one difference
-    assert "--checkpoint w/relnet_imagenet/last.pt" in stages["export_relnet"].shell()
+    more = stages["relnet_imagenet_more"].shell()
+    assert "--init w/relnet_imagenet/last.pt" in more and "--steps 2500" in more and "--lr 0.005" in more
+    assert "--backbone resnet18_lite0" in more and "--data w/data/train_shapes" in more
+    assert "--checkpoint w/relnet_imagenet_more/last.pt" in stages["export_relnet"].shell()
+    assert "w/relnet_imagenet_more/last.pt" in stages["eval_relnet"].shell()
 
 
 def test_a_failing_stage_stops_the_recipe_without_a_marker(tmp_path):
@@ -133,7 +137,7 @@ def test_until_names_a_stage(tmp_path, capsys):
 def test_dry_run_prints_every_command_and_runs_nothing(tmp_path, capsys):
     assert main(["reproduce", "weights", "--dry-run", "--work", str(tmp_path / "w")]) == 0
     out = capsys.readouterr().out
-    assert out.count("\nassistant ") + out.startswith("assistant ") == 19
+    assert out.count("\nassistant ") + out.startswith("assistant ") == 20
     assert "assistant export spatial --checkpoint '<best kept checkpoint of" in out
     assert not (tmp_path / "w").exists()
 

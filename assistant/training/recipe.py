@@ -2,9 +2,10 @@
 
 The shipped Spatial-RelNet is the end of a chain: three datasets, three RelNet trainings (the
 paper's six-way model, then graded outputs, then random shapes), four teacher caches, two
-Spatial-RelNet trainings and an export. The shipped RelNet (ImageNet stream beside the ResNet)
-and its equal-schedule control without ImageNet follow, with their export, then both tables.
-Written out by hand that is nineteen commands whose
+Spatial-RelNet trainings and an export. The RelNet with an ImageNet stream beside the ResNet
+and its equal-schedule control without ImageNet follow; the first, carried on for a second
+schedule, is the shipped RelNet, exported; then both tables.
+Written out by hand that is twenty commands whose
 outputs feed each other, which nobody retypes correctly; `shipped_weights_recipe` is the chain as
 data, with the settings of the model card, and `run_recipe` carries it out.
 
@@ -50,6 +51,8 @@ class RecipeScale:
     relnet_val_limit: int = 2000
     imagenet_relnet_steps: int = 1500
     imagenet_relnet_warmup: int = 100
+    imagenet_more_steps: int = 2500
+    """The second schedule the shipped RelNet is carried on for (from the first one's end)."""
     cache_images: int = 600
     shapes_cache_images: int = 800
     val_cache_images: int = 100
@@ -60,7 +63,8 @@ class RecipeScale:
 
 
 QUICK_SCALE = RecipeScale(train_scenes=6, val_scenes=3, test_scenes=2, relnet_steps=4, relnet_batch=8,
-                          relnet_warmup=1, imagenet_relnet_steps=2, imagenet_relnet_warmup=1, finetune_steps=2,
+                          relnet_warmup=1, imagenet_relnet_steps=2, imagenet_relnet_warmup=1, imagenet_more_steps=2,
+                          finetune_steps=2,
                           finetune_warmup=1, relnet_checkpoint_every=2,
                           relnet_val_limit=16, cache_images=3, shapes_cache_images=3, val_cache_images=2,
                           spatial_steps=6, shapes_spatial_steps=4, spatial_batch=2, spatial_checkpoint_every=2)
@@ -138,6 +142,7 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
     relnet_full, relnet_graded, relnet_shapes = work / "relnet_full", work / "relnet_graded", work / "relnet_shapes_graded"
     spatial_graded, spatial_shapes = work / "spatial_graded", work / "spatial_shapes"
     relnet_imagenet, relnet_scratch = work / "relnet_imagenet", work / "relnet_no_imagenet"
+    relnet_shipped = work / "relnet_imagenet_more"
     exported, exported_relnet = work / "spatial_relnet.pt", work / "relnet.pt"
     if shipped is None:
         from assistant.models.spatial_weights import SHIPPED_WEIGHTS
@@ -195,16 +200,20 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
         *(relnet(name, summary, shapes, out, s.imagenet_relnet_steps, s.imagenet_relnet_warmup, "0.01",
                  "--backbone", backbone, "--pretrained-lr-scale", "0.1", "--channel-shuffle", "0.25")
           for name, summary, out, backbone in (
-              ("relnet_imagenet", "the shipped RelNet: ResNet-18 + an ImageNet Lite0 stream", relnet_imagenet,
-               "resnet18_lite0"),
+              ("relnet_imagenet", "ResNet-18 + an ImageNet Lite0 stream", relnet_imagenet, "resnet18_lite0"),
               ("relnet_no_imagenet", "its control: the same schedule without the ImageNet stream", relnet_scratch,
                "resnet18"))),
+        relnet("relnet_imagenet_more", "the shipped RelNet: the ImageNet RelNet carried on for a second schedule",
+               shapes, relnet_shipped, s.imagenet_more_steps, s.imagenet_relnet_warmup, "0.005",
+               "--backbone", "resnet18_lite0", "--pretrained-lr-scale", "0.1", "--channel-shuffle", "0.25",
+               "--init", str(relnet_imagenet / "last.pt")),
         Stage("export_relnet", "the shipped RelNet as a weights-only float16 file",
-              ("export", "relnet", "--checkpoint", str(relnet_imagenet / "last.pt"), "--out-file", str(exported_relnet))),
+              ("export", "relnet", "--checkpoint", str(relnet_shipped / "last.pt"), "--out-file", str(exported_relnet))),
         Stage("eval_relnet", "Table I: the RelNets on the test split (unseen objects)",
               ("eval", "relnet", "--data", str(test), "--relnet-weights", *(str(run / "last.pt") for run in
                                                                         (relnet_full, relnet_graded, relnet_shapes,
-                                                                         relnet_imagenet, relnet_scratch)),
+                                                                         relnet_imagenet, relnet_scratch,
+                                                                         relnet_shipped)),
                "--threads", t, "--quiet")),
         Stage("eval_spatial", "Table II: the result next to the shipped weights",
               ("eval", "spatial", "--data", str(test), "--spatial-weights", f"reproduced={exported}",
