@@ -201,6 +201,7 @@ def evaluate_distractors(heatmaps: str, count: int, first_seed: int = 0, progres
     """Cases first_seed .. first_seed + count - 1 through the provider `heatmaps` (model, oracle, uniform, auto)."""
     started = time.perf_counter()
     results: list[DistractorResult] = []
+    radius = held_radius(CATALOG[HELD_OBJECT].size)
     for seed in tqdm(range(first_seed, first_seed + count), desc="distractor cases", unit="case", disable=not progress):
         case = distractor_case(seed, same_colour)
         world = case.scene.build()
@@ -220,7 +221,7 @@ def evaluate_distractors(heatmaps: str, count: int, first_seed: int = 0, progres
                 if distance is None:
                     continue  # the sensor has no depth at the mode: no point to rate
                 try:
-                    allowed = placement_mask(scene, case.reference, relation, held_radius(CATALOG[HELD_OBJECT].size))[0].allowed
+                    allowed = placement_mask(scene, case.reference, relation, radius)[0].allowed
                 except AssistantError:  # the reference was not perceived: nowhere to place
                     allowed = np.zeros(channel.shape, bool)
                 place = None
