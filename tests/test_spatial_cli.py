@@ -129,3 +129,18 @@ def test_eval_spatial_scores_teacher_fields(test_split, tiny_relnet, capsys):
 def test_eval_spatial_refuses_a_bad_teacher_field(test_split, tiny_relnet, capsys):
     assert main(["eval", "spatial", "--data", str(test_split), "--teacher-field", f"glue:{tiny_relnet}"]) == 2
     assert "KIND:PATH" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_eval_spatial_without_weights_scores_the_shipped_file(test_split, capsys):
+    """No --spatial-weights: the shipped Spatial-RelNet is the row, and it is closer to the annotators than a flat map."""
+    from assistant.models.spatial_weights import SHIPPED_WEIGHTS
+
+    assert main(["eval", "spatial", "--data", str(test_split), "--json", "--quiet", "--threads", "1"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    learned = [name for name in report["results"] if name not in
+               {"Uniform", "Oracle region", "Oracle on the teacher's grid", "Annotators again"}]
+    assert len(learned) == 1, report["results"].keys()
+    shipped, uniform = report["results"][learned[0]]["mean"], report["results"]["Uniform"]["mean"]
+    assert shipped["js"] < uniform["js"] and shipped["mode_px"] < uniform["mode_px"]
+    assert [Path(m["path"]) for m in report["models"]] == [SHIPPED_WEIGHTS]
