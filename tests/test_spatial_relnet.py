@@ -11,8 +11,9 @@ import torch
 from assistant.models.relnet import RelNetConfig
 from assistant.models.relnet_input import rgb_channels
 from assistant.models.spatial_bench import bench_spatial
+from assistant.models.efficientnet_lite import EfficientNetLite0, load_imagenet
 from assistant.models.spatial_relnet import (CHANNELS, SpatialRelNet, SpatialRelNetConfig, encode_input, parameter_count,
-                                             predict_maps)
+                                             predict_maps, widen_state_dict)
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 
@@ -103,11 +104,60 @@ def test_config_json_round_trip():
     ("width", 100), ("height", 16), ("width", 128.0), ("downsample_channels", (32, 48)),
     ("block_channels", (64, 0, 128)), ("block_repeats", (3, 3, 3, 3)), ("pyramid_bins", ()),
     ("expansion", 0), ("fused_channels", -1), ("fusion_dilation", 0), ("dropout", 1.0), ("width_multiplier", 0.0),
+    ("backbone", "resnet18"),
 ])
 def test_config_validation_names_the_field(field, value):
     """Each invalid value is a ValueError whose message names the offending field."""
     with pytest.raises(ValueError, match=f"SpatialRelNetConfig.{field}"):
         SpatialRelNetConfig(**{field: value})
+
+
+def test_imagenet_stream_adds_lite0_stage3_features_to_the_skip():
+    """fast_scnn_lite0: the stride-8 skip holds learning-to-downsample's channels, then Lite0's
+    ImageNet stage-3 output over the RGB alone (the mask does not enter it)."""
+    model = tiny(backbone="fast_scnn_lite0")
+    model.load_imagenet()
+    model.eval()
+    reference = EfficientNetLite0()
+    load_imagenet(reference)
+    reference.eval()
+    torch.manual_seed(1)
+    x = torch.randn(2, len(CHANNELS), 48, 64)
+    d3 = model.config.downsample_widths[-1]
+    with torch.no_grad():
+        skip = model.skip_features(x)
+        assert skip.shape == (2, d3 + 40, 6, 8)
+        assert torch.allclose(skip[:, d3:], reference.run_blocks(reference.stem(x[:, :3]), 0, 5))
+        moved_mask = x.clone()
+        moved_mask[:, 3] = torch.randn(2, 48, 64)
+        assert torch.equal(model.skip_features(moved_mask)[:, d3:], skip[:, d3:])
+        assert model(x).shape == (2, 6, 48, 64)
+    pretrained, new = model.parameter_groups()
+    assert {id(p) for p in pretrained}.isdisjoint(id(p) for p in new)
+    assert len(pretrained) + len(new) == len(list(model.parameters()))
+    assert tiny().parameter_groups()[0] == []
+    with pytest.raises(ValueError, match="no ImageNet stream"):
+        tiny().load_imagenet()
+
+
+def test_widened_network_computes_the_maps_of_the_plain_one():
+    """widen_state_dict: zero weights on the ImageNet channels, so the maps are unchanged until training moves them."""
+    plain = tiny().eval()
+    for p in plain.parameters():  # weights far from init, so a wrong carry-over shows
+        p.data.add_(0.1 * torch.randn_like(p))
+    wide = tiny(backbone="fast_scnn_lite0")
+    wide.load_imagenet()
+    wide.load_state_dict(widen_state_dict(plain.state_dict(), wide))
+    wide.eval()
+    torch.manual_seed(3)
+    x = torch.randn(2, len(CHANNELS), 48, 64)
+    with torch.no_grad():
+        assert torch.allclose(wide.logits(x), plain.logits(x), atol=1e-5)
+        assert float(wide.skip_features(x)[:, -40:].abs().max()) > 0  # the ImageNet stream does run
+    with pytest.raises(ValueError, match="not this network"):
+        widen_state_dict(tiny(width_multiplier=0.25).state_dict() | {"extra": torch.zeros(1)}, wide)
+    with pytest.raises(ValueError, match="shape"):
+        widen_state_dict(tiny(width_multiplier=0.25).state_dict(), wide)
 
 
 def test_from_json_rejects_unknown_fields():

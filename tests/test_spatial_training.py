@@ -14,7 +14,7 @@ from assistant.dataset.generate import GenerationRequest, generate_dataset
 from assistant.errors import UsageError
 from assistant.models.checkpoint import save_checkpoint
 from assistant.models.relnet import RelNet, RelNetConfig
-from assistant.models.spatial_relnet import SpatialRelNetConfig
+from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig, widen_state_dict
 from assistant.models.spatial_weights import load_spatial_relnet
 from assistant.relation import Relation
 from assistant.training.spatial_examples import SpatialExamples
@@ -146,6 +146,10 @@ def test_dense_ablation_trains_too(tmp_path, cached_set):
 def test_config_refusals():
     with pytest.raises(UsageError, match="--loss"):
         SpatialTrainConfig(data="d", cache="c", out="o", loss="l1")
+    with pytest.raises(UsageError, match="--backbone"):
+        SpatialTrainConfig(data="d", cache="c", out="o", backbone="resnet18")
+    with pytest.raises(UsageError, match="--pretrained-lr-scale"):
+        SpatialTrainConfig(data="d", cache="c", out="o", pretrained_lr_scale=0)
     with pytest.raises(UsageError, match="--batch"):
         SpatialTrainConfig(data="d", cache="c", out="o", batch=0)
 
@@ -173,3 +177,29 @@ def test_init_starts_from_another_run_and_refuses_a_foreign_shape(tmp_path, cach
         train_spatial(replace(base, out=str(tmp_path / "missing"), init=str(tmp_path / "none.pt")), progress=False)
     with pytest.raises(UsageError, match="other settings.*init"):
         train_spatial(replace(base, init=trained.checkpoint, steps=4), resume=True, progress=False)
+
+
+def test_an_imagenet_run_widens_a_fast_scnn_init_and_keeps_its_maps(tmp_path, cached_set):
+    """--backbone fast_scnn_lite0 --init PLAIN: the run starts from the plain network widened (the
+    maps it computes are pinned in test_spatial_relnet), the stream from the ImageNet weights, and
+    the stream learns at pretrained_lr_scale x lr."""
+    data, cache_dir = cached_set
+    base = SpatialTrainConfig(data=str(data), cache=str(cache_dir), out=str(tmp_path / "plain"), steps=2, batch=4,
+                              lr=3e-3, checkpoint_every=2, threads=1, augment=False, **TINY)
+    plain = train_spatial(base, progress=False)
+    wide_config = replace(base, out=str(tmp_path / "wide"), init=plain.checkpoint, backbone="fast_scnn_lite0",
+                          pretrained_lr_scale=0.1, steps=1, lr=1e-9, checkpoint_every=1)
+    wide = train_spatial(wide_config, progress=False)
+    before, _ = load_spatial_relnet(Path(plain.checkpoint))
+    after, _ = load_spatial_relnet(Path(wide.checkpoint))
+    assert after.config.backbone == "fast_scnn_lite0"
+    # one step at a negligible learning rate: the parameters are the widened plain run's
+    widened = widen_state_dict(before.state_dict(), after)
+    gaps = {name: float((p.detach() - widened[name]).abs().max()) for name, p in after.named_parameters()}
+    assert max(gaps.values()) < 1e-6, max(gaps.items(), key=lambda item: item[1])
+    reference = SpatialRelNet(after.config)
+    reference.load_imagenet()
+    stream = {k: v for k, v in reference.state_dict().items() if k.startswith("imagenet_") and "weight" in k}
+    assert stream and all(torch.allclose(after.state_dict()[k], v, atol=1e-6) for k, v in stream.items())
+    groups = torch.load(Path(wide.checkpoint), map_location="cpu", weights_only=False)["optimizer"]["param_groups"]
+    assert [g["lr"] for g in groups] == pytest.approx([1e-9, 1e-10])

@@ -171,3 +171,42 @@ def imagenet_state_dict(path: Path | None = None) -> dict[str, torch.Tensor]:
 def load_imagenet(model: EfficientNetLite0, path: Path | None = None) -> None:
     """Load the ImageNet weights with strict keys (a foreign file fails loudly, by key)."""
     model.load_state_dict(imagenet_state_dict(path), strict=True)
+
+
+LITE_SPLIT_BLOCK = 5
+"""Lite0's blocks [0, 5) run before the split: stem (stride 2) + stages 1-3, output 40 x H/8 x W/8."""
+LITE_SPLIT_CHANNELS = 40
+
+
+class ImageNetStride8Stream:
+    """Mixin for a network with Lite0's stem and stages 1-3 beside its own encoder (RGB in, 40
+    channels at stride 8 out), as `imagenet_stem` and `imagenet_blocks` so that the state dict
+    keeps Lite0's key names under them. Call `build_imagenet_stream` in `__init__` after any
+    re-initialisation loop: Lite0 keeps its own (TensorFlow-style) batch-norm settings."""
+
+    imagenet_stem: nn.ModuleDict
+    imagenet_blocks: nn.ModuleList
+
+    def build_imagenet_stream(self) -> None:
+        lite = EfficientNetLite0()
+        self.imagenet_stem = nn.ModuleDict({"_conv_stem": lite._conv_stem, "_bn0": lite._bn0})
+        self.imagenet_blocks = nn.ModuleList(lite._blocks[:LITE_SPLIT_BLOCK])
+
+    def load_imagenet(self) -> None:
+        """Copy the ImageNet weights of Lite0's stem and stages 1-3 (strict over those keys)."""
+        state = imagenet_state_dict()
+        stem = {k: v for k, v in state.items() if k.startswith(("_conv_stem.", "_bn0."))}
+        self.imagenet_stem.load_state_dict(stem, strict=True)
+        blocks = {k[len("_blocks."):]: v for k, v in state.items()
+                  if k.startswith("_blocks.") and int(k.split(".")[1]) < LITE_SPLIT_BLOCK}
+        self.imagenet_blocks.load_state_dict(blocks, strict=True)
+
+    def imagenet_parameters(self) -> list[nn.Parameter]:
+        return [*self.imagenet_stem.parameters(), *self.imagenet_blocks.parameters()]
+
+    def imagenet_features(self, rgb: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) network-scaled RGB -> (B, 40, H/8, W/8) ImageNet stage-3 features."""
+        y = F.relu6(self.imagenet_stem["_bn0"](self.imagenet_stem["_conv_stem"](rgb)))
+        for block in self.imagenet_blocks:
+            y = block(y)
+        return y

@@ -58,6 +58,9 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from assistant.models.efficientnet_lite import (LITE_SPLIT_BLOCK, LITE_SPLIT_CHANNELS, STEM_CHANNELS,
+                                                EfficientNetLite0, ImageNetStride8Stream, SameConv2d,
+                                                imagenet_state_dict)
 from assistant.models.variants import BACKBONES, VARIANTS, VariantSpec  # noqa: F401  (re-exported)
 from assistant.relation import Relation
 
@@ -240,11 +243,6 @@ def load_torchvision_init(model: nn.Module, state: dict[str, torch.Tensor]) -> l
     return skipped
 
 
-LITE_SPLIT_BLOCK = 5
-"""Lite0's blocks [0, 5) run before the split: stem (stride 2) + stages 1-3, output 40 x H/8 x W/8."""
-LITE_SPLIT_CHANNELS = 40
-
-
 class LiteRelNet(nn.Module):
     """RelNet over an ImageNet EfficientNet-Lite0, split at stride 8 like the ResNet's conv3_x.
 
@@ -267,8 +265,6 @@ class LiteRelNet(nn.Module):
 
     def __init__(self, config: RelNetConfig) -> None:
         super().__init__()
-        from assistant.models.efficientnet_lite import STEM_CHANNELS, EfficientNetLite0, SameConv2d
-
         self.config = config
         self.backbone = EfficientNetLite0()
         self.mask_stem = SameConv2d(len(CHANNELS) - 3, STEM_CHANNELS, 3, 2)
@@ -278,8 +274,6 @@ class LiteRelNet(nn.Module):
 
     def load_imagenet(self) -> None:
         """Copy the ImageNet weights into the backbone (strict: every key but the classifier)."""
-        from assistant.models.efficientnet_lite import imagenet_state_dict
-
         state = {k: v for k, v in imagenet_state_dict().items() if not k.startswith("_fc.")}
         self.backbone.load_state_dict(state, strict=True)
 
@@ -304,7 +298,7 @@ class LiteRelNet(nn.Module):
     relation_posteriors = RelNet.relation_posteriors
 
 
-class DualRelNet(nn.Module):
+class DualRelNet(ImageNetStride8Stream, nn.Module):
     """The ResNet-18 RelNet with an ImageNet stream beside it, fused at the implant map (stride 8).
 
     Two streams, concatenated where hallucination cuts in:
@@ -322,8 +316,6 @@ class DualRelNet(nn.Module):
 
     def __init__(self, config: RelNetConfig) -> None:
         super().__init__()
-        from assistant.models.efficientnet_lite import EfficientNetLite0
-
         self.config = config
         self.resnet = RelNet(config)
         w = config.base_width
@@ -331,32 +323,14 @@ class DualRelNet(nn.Module):
         for m in self.resnet.layer3.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
-        lite = EfficientNetLite0()
-        self.imagenet_stem = nn.ModuleDict({"_conv_stem": lite._conv_stem, "_bn0": lite._bn0})
-        self.imagenet_blocks = nn.ModuleList(lite._blocks[:LITE_SPLIT_BLOCK])
-
-    def load_imagenet(self) -> None:
-        """Copy the ImageNet weights of Lite0's stem and stages 1-3 (strict over those keys)."""
-        from assistant.models.efficientnet_lite import imagenet_state_dict
-
-        state = imagenet_state_dict()
-        stem = {k: v for k, v in state.items() if k.startswith(("_conv_stem.", "_bn0."))}
-        self.imagenet_stem.load_state_dict(stem, strict=True)
-        blocks = {k[len("_blocks."):]: v for k, v in state.items()
-                  if k.startswith("_blocks.") and int(k.split(".")[1]) < LITE_SPLIT_BLOCK}
-        self.imagenet_blocks.load_state_dict(blocks, strict=True)
+        self.build_imagenet_stream()
 
     def parameter_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
         """(pretrained, new): the ImageNet stream, and the ResNet stream with the head."""
-        pretrained = [*self.imagenet_stem.parameters(), *self.imagenet_blocks.parameters()]
-        return pretrained, list(self.resnet.parameters())
+        return self.imagenet_parameters(), list(self.resnet.parameters())
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
-        stem = self.imagenet_stem
-        y = torch.nn.functional.relu6(stem["_bn0"](stem["_conv_stem"](x[:, :3])))
-        for block in self.imagenet_blocks:
-            y = block(y)
-        return torch.cat([self.resnet.features(x), y], dim=1)
+        return torch.cat([self.resnet.features(x), self.imagenet_features(x[:, :3])], dim=1)
 
     def head(self, features: torch.Tensor) -> torch.Tensor:
         return self.resnet.head(features)

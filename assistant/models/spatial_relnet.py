@@ -54,6 +54,15 @@ pin the range. Choices, where Fast-SCNN or the paper leave room:
 - Initialisation: Kaiming-normal convs, BN weight 1 / bias 0 (as RelNet); the last layer's bias
   is 0, so an untrained net predicts ~0.5 everywhere (no relation preferred).
 
+ImageNet stream (`backbone="fast_scnn_lite0"`, an extension): EfficientNet-Lite0's stem and
+stages 1-3 over the RGB, from the ImageNet weights of the registry package, beside learning to
+downsample: their 40 stride-8 channels are concatenated to the skip, which feeds both the global
+feature extractor and the fusion, as RelNet's `DualRelNet` does at its implant map. The reference
+mask does not enter the ImageNet stream. `widen_state_dict` carries a plain Fast-SCNN network
+over: the two 1x1 convolutions that read the skip get zero weights on the ImageNet channels, so
+the widened network starts out computing exactly the maps of the one it came from, and the
+ImageNet features come in as far as training finds them useful.
+
 `assistant.models.spatial_bench.bench_spatial` measures the latency of each stage (`assistant bench spatial`;
 recorded in docs/spatial_experiments.md).
 """
@@ -68,8 +77,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from assistant.models.efficientnet_lite import LITE_SPLIT_CHANNELS, ImageNetStride8Stream
 from assistant.models.relnet import RelNetConfig
 from assistant.models.relnet_input import attention_mask, resize_rgb, rgb_channels, scale_box
+from assistant.models.variants import SPATIAL_BACKBONES
 from assistant.perception.boxes import Box
 from assistant.relation import Relation
 
@@ -112,8 +123,13 @@ class SpatialRelNetConfig:
     """Dropout before the classifier's last 1x1 conv (as in the Fast-SCNN reference code)."""
     width_multiplier: float = 1.0
     """Scales every channel width above (rounded, at least 1); 0.125 gives a test-sized net."""
+    backbone: str = "fast_scnn"
+    """One of `SPATIAL_BACKBONES`: "fast_scnn_lite0" adds the ImageNet Lite0 stream to the skip (module
+    docstring); its width is Lite0's, not scaled by `width_multiplier`."""
 
     def __post_init__(self) -> None:
+        if self.backbone not in SPATIAL_BACKBONES:
+            raise ValueError(f"SpatialRelNetConfig.backbone must be one of {', '.join(SPATIAL_BACKBONES)}, got {self.backbone!r}")
         for name, length in (("downsample_channels", 3), ("block_channels", 3), ("block_repeats", 3),
                              ("pyramid_bins", None)):
             value = getattr(self, name)
@@ -153,6 +169,11 @@ class SpatialRelNetConfig:
     @property
     def fused_width(self) -> int:
         return self.scaled(self.fused_channels)
+
+    @property
+    def imagenet_width(self) -> int:
+        """Channels the ImageNet stream adds to the skip (0 without one)."""
+        return LITE_SPLIT_CHANNELS if self.backbone == "fast_scnn_lite0" else 0
 
     @property
     def relnet_input_config(self) -> RelNetConfig:
@@ -199,9 +220,9 @@ class DSConv(nn.Sequential):
 class Bottleneck(nn.Module):
     """MobileNet-v2 inverted residual (Fast-SCNN's bottleneck, ReLU): expand, depthwise, project."""
 
-    def __init__(self, cin: int, cout: int, stride: int, expansion: int) -> None:
+    def __init__(self, cin: int, cout: int, stride: int, expansion: int, hidden: int | None = None) -> None:
         super().__init__()
-        hidden = cin * expansion
+        hidden = hidden or cin * expansion
         self.block = nn.Sequential(_conv_bn_relu(cin, hidden, 1), _conv_bn_relu(hidden, hidden, 3, stride, groups=hidden),
                                    _conv_bn_relu(hidden, cout, 1, relu=False))
         self.residual = stride == 1 and cin == cout
@@ -243,7 +264,7 @@ class FeatureFusion(nn.Module):
         return self.relu(self.skip_proj(skip) + self.global_proj(self.global_dw(up)))
 
 
-class SpatialRelNet(nn.Module):
+class SpatialRelNet(ImageNetStride8Stream, nn.Module):
     """(B, 4, H, W) RGB + reference mask -> (B, 6, H, W) per-relation placement probabilities."""
 
     def __init__(self, config: SpatialRelNetConfig | None = None) -> None:
@@ -253,14 +274,15 @@ class SpatialRelNet(nn.Module):
         d1, d2, d3 = cfg.downsample_widths
         fused = cfg.fused_width
         self.downsample = nn.Sequential(_conv_bn_relu(len(CHANNELS), d1, 3, 2), DSConv(d1, d2, 2), DSConv(d2, d3, 2))
-        stages, cin = [], d3
+        skip = d3 + cfg.imagenet_width
+        stages, cin, hidden = [], skip, d3 * cfg.expansion  # the ImageNet channels do not widen the first block
         for cout, repeats, stride in zip(cfg.block_widths, cfg.block_repeats, BLOCK_STRIDES):
-            stages.append(nn.Sequential(*[Bottleneck(cin if i == 0 else cout, cout, stride if i == 0 else 1, cfg.expansion)
-                                          for i in range(repeats)]))
-            cin = cout
+            stages.append(nn.Sequential(*[Bottleneck(cin, cout, stride, cfg.expansion, hidden) if i == 0 else
+                                          Bottleneck(cout, cout, 1, cfg.expansion) for i in range(repeats)]))
+            cin, hidden = cout, None
         self.bottlenecks = nn.Sequential(*stages)
         self.pyramid = PyramidPooling(cin, cfg.pyramid_bins)
-        self.fusion = FeatureFusion(d3, cin, fused, cfg.fusion_dilation)
+        self.fusion = FeatureFusion(skip, cin, fused, cfg.fusion_dilation)
         self.classifier = nn.Sequential(DSConv(fused, fused), DSConv(fused, fused), nn.Dropout(cfg.dropout),
                                         nn.Conv2d(fused, NUM_MAPS, 1))
         for m in self.modules():
@@ -271,10 +293,30 @@ class SpatialRelNet(nn.Module):
             elif isinstance(m, nn.BatchNorm2d):
                 nn.init.ones_(m.weight)
                 nn.init.zeros_(m.bias)
+        if cfg.imagenet_width:
+            self.build_imagenet_stream()
+
+    def load_imagenet(self) -> None:
+        if not self.config.imagenet_width:
+            raise ValueError(f"a Spatial-RelNet with backbone {self.config.backbone!r} has no ImageNet stream")
+        ImageNetStride8Stream.load_imagenet(self)
+
+    def parameter_groups(self) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+        """(pretrained, new): the ImageNet stream's parameters (empty without one), and all others."""
+        pretrained = self.imagenet_parameters() if self.config.imagenet_width else []
+        ids = {id(p) for p in pretrained}
+        return pretrained, [p for p in self.parameters() if id(p) not in ids]
+
+    def skip_features(self, x: torch.Tensor) -> torch.Tensor:
+        """The stride-8 map: learning to downsample, with the ImageNet stream's channels after it."""
+        skip = self.downsample(x)
+        if not self.config.imagenet_width:
+            return skip
+        return torch.cat([skip, self.imagenet_features(x[:, :3])], dim=1)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 4, H, W) -> (B, 6, H, W) pre-sigmoid scores (upsampled bilinearly from stride 8)."""
-        skip = self.downsample(x)
+        skip = self.skip_features(x)
         global_features = self.pyramid(self.bottlenecks(skip))
         out = self.classifier(self.fusion(skip, global_features))
         return F.interpolate(out, size=x.shape[-2:], mode="bilinear", align_corners=False)
@@ -282,6 +324,30 @@ class SpatialRelNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 4, H, W) -> Gamma, (B, 6, H, W) in [0, 1]: sigmoid(logits(x))."""
         return torch.sigmoid(self.logits(x))
+
+
+SKIP_READERS = ("bottlenecks.0.0.block.0.0.weight", "fusion.skip_proj.0.weight")
+"""The 1x1 convolutions that read the stride-8 skip, whose input grows by the ImageNet channels."""
+
+
+def widen_state_dict(plain: dict[str, torch.Tensor], model: SpatialRelNet) -> dict[str, torch.Tensor]:
+    """A Fast-SCNN network's state dict carried over to `model`, the same network with the ImageNet
+    stream: the skip readers keep their weights on the Fast-SCNN channels and get zeros on the
+    ImageNet ones (so the maps are unchanged), the ImageNet stream keeps `model`'s own weights."""
+    target = model.state_dict()
+    if set(plain) != {k for k in target if not k.startswith("imagenet_")}:
+        raise ValueError("widen_state_dict: the source is not this network without its ImageNet stream")
+    state = dict(target)
+    for key, value in plain.items():
+        if key in SKIP_READERS:
+            widened = torch.zeros_like(target[key])
+            widened[:, :value.shape[1]] = value
+            value = widened
+        if value.shape != target[key].shape:
+            raise ValueError(f"widen_state_dict: {key} has shape {tuple(value.shape)}, this network's "
+                             f"{tuple(target[key].shape)}")
+        state[key] = value.to(target[key].dtype)
+    return state
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -25,4 +25,8 @@ BACKBONES = ("resnet18", "resnet18_lite0", "efficientnet_lite0")
 EfficientNet-Lite0 stream on the RGB beside it, fused at stride 8; efficientnet_lite0: Lite0 alone from
 ImageNet, the masks through a stem of their own (`models/relnet.py`)."""
 
+SPATIAL_BACKBONES = ("fast_scnn", "fast_scnn_lite0")
+"""Spatial-RelNet's encoders: fast_scnn, the paper's, randomly initialised; fast_scnn_lite0: with an ImageNet
+EfficientNet-Lite0 stream on the RGB beside it, fused at stride 8 (`models/spatial_relnet.py`)."""
+
 OPTIMIZERS = ("sgd", "adamw")

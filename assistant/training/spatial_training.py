@@ -3,7 +3,8 @@
 Optimisation as in the paper: Adam, learning rate 1e-3 (constant), random initialisation (or, with
 `init`, the weights of an earlier Spatial-RelNet, e.g. to carry a trained one over to another
 teacher or another training set without paying its whole budget again; the optimizer starts
-fresh). Each step draws `batch` examples uniformly (the draw and the augmentation of step t
+fresh). With `backbone="fast_scnn_lite0"` the ImageNet stream starts from the Lite0 weights and
+learns at `pretrained_lr_scale` x `lr`; a fast_scnn `init` is widened to it (its maps unchanged). Each step draws `batch` examples uniformly (the draw and the augmentation of step t
 depend only on (seed, t), as in RelNet's loop), predicts the six maps and takes the loss of `loss`:
 - "sampled" (the paper): `spatial_loss.sampled_loss`, 20 pixels sampled per map, plus
   `sobel_weight` x `sobel_penalty`;
@@ -23,7 +24,7 @@ sampling seed) in `out/metrics.jsonl`; the loss every `log_every` steps goes to 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ import torch
 from assistant.dataset.format import Dataset
 from assistant.errors import UsageError
 from assistant.models.device import model_device
-from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
+from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig, widen_state_dict
 from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, SPATIAL_RETRAIN, load_spatial_relnet
 from assistant.training.configs import LOSSES, SPATIAL_RESUME_MUST_MATCH, SpatialTrainConfig
 from assistant.training.loop import (CheckpointKind, LoopResult, TrainingJob, run_training, seed_everything,
@@ -106,11 +107,17 @@ def train_spatial(config: SpatialTrainConfig, resume: bool = False, progress: bo
 
         seed_everything(config.seed)
         model = SpatialRelNet(model_config)
+        if model_config.imagenet_width:
+            model.load_imagenet()  # a fast_scnn init keeps these: `widen_state_dict`
         if init is not None:
-            model.load_state_dict(init)
+            model.load_state_dict(init if init.keys() == model.state_dict().keys() else widen_state_dict(init, model))
         device = processes.device
         model.to(device)
-        optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+        pretrained, new = model.parameter_groups()
+        groups = [{"params": new, "lr": config.lr}]
+        if pretrained:
+            groups.append({"params": pretrained, "lr": config.lr * config.pretrained_lr_scale})
+        optimizer = torch.optim.Adam(groups, lr=config.lr)
 
         def draw(step: int) -> tuple[np.ndarray, np.random.Generator]:
             rng = np.random.default_rng([config.seed, step])
@@ -137,7 +144,13 @@ def _read_init(path: Path, model_config: SpatialRelNetConfig) -> dict[str, torch
         source, _ = load_spatial_relnet(path)
     except UsageError as error:
         raise UsageError(f"--init: {error}") from None
-    if source.config != model_config:
+    if source.config != model_config and not _widens(source.config, model_config):
         raise UsageError(f"--init {path}: a Spatial-RelNet of config {source.config.to_json()}, but this run builds "
                          f"{model_config.to_json()}; start from a network of the same shape or from scratch")
     return source.state_dict()
+
+
+def _widens(source: SpatialRelNetConfig, target: SpatialRelNetConfig) -> bool:
+    """Whether `target` is `source` with the ImageNet stream added (`widen_state_dict` carries it over)."""
+    return source.backbone == "fast_scnn" and target.backbone != "fast_scnn" and \
+        replace(source, backbone=target.backbone) == target
