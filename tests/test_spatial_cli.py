@@ -14,7 +14,7 @@ from assistant.cli import main
 from assistant.dataset.generate import GenerationRequest, generate_dataset
 from assistant.models.checkpoint import save_checkpoint
 from assistant.models.spatial_relnet import SpatialRelNet, SpatialRelNetConfig
-from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT
+from assistant.models.spatial_weights import SPATIAL_CHECKPOINT_FORMAT, load_spatial_relnet
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +66,23 @@ def test_bench_and_export(tmp_path, tiny_checkpoint, capsys):
     out = tmp_path / "w.pt"
     assert main(["export", "spatial", "--checkpoint", str(tiny_checkpoint), "--out-file", str(out)]) == 0
     assert out.stat().st_size < tiny_checkpoint.stat().st_size  # float16
+
+
+def test_an_exported_imagenet_network_loads_with_its_backbone_and_maps(tmp_path):
+    """A fast_scnn_lite0 checkpoint exports to float16 and loads back as the same network: the
+    backbone comes from the file's config, and the maps match the float32 ones to float16 rounding."""
+    torch.manual_seed(0)
+    model = SpatialRelNet(SpatialRelNetConfig(width_multiplier=0.25, backbone="fast_scnn_lite0")).eval()
+    checkpoint = tmp_path / "lite.pt"
+    save_checkpoint(checkpoint, {"config": model.config.to_json(), "model": model.state_dict(), "step": 3},
+                    SPATIAL_CHECKPOINT_FORMAT)
+    out = tmp_path / "lite_w.pt"
+    assert main(["export", "spatial", "--checkpoint", str(checkpoint), "--out-file", str(out)]) == 0
+    loaded, _ = load_spatial_relnet(out)
+    assert loaded.config.backbone == "fast_scnn_lite0" and loaded.config.imagenet_width == 40
+    x = torch.rand(1, 4, 96, 128)
+    with torch.inference_mode():
+        assert torch.allclose(loaded.eval()(x), model(x), atol=2e-2)
 
 
 def test_eval_spatial_refuses_a_split_without_ground_truth(tmp_path, tiny_checkpoint, capsys):

@@ -4,8 +4,9 @@ Optimisation as in the paper: Adam, learning rate 1e-3 (constant), random initia
 `init`, the weights of an earlier Spatial-RelNet, e.g. to carry a trained one over to another
 teacher or another training set without paying its whole budget again; the optimizer starts
 fresh). With `backbone="fast_scnn_lite0"` the ImageNet stream starts from the Lite0 weights and
-learns at `pretrained_lr_scale` x `lr`; a fast_scnn `init` is widened to it (its maps unchanged). Each step draws `batch` examples uniformly (the draw and the augmentation of step t
-depend only on (seed, t), as in RelNet's loop), predicts the six maps and takes the loss of `loss`:
+learns at `pretrained_lr_scale` x `lr`; a fast_scnn `init` is widened to it (its maps unchanged).
+Each step draws `batch` examples uniformly (the draw and the augmentation of step t depend only
+on (seed, t), as in RelNet's loop), predicts the six maps and takes the loss of `loss`:
 - "sampled" (the paper): `spatial_loss.sampled_loss`, 20 pixels sampled per map, plus
   `sobel_weight` x `sobel_penalty`;
 - "dense" (the ablation): `spatial_loss.dense_loss` over every pixel, plus the same Sobel term.
