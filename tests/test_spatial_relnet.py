@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
+from assistant.models.efficientnet_lite import EfficientNetLite0, load_imagenet
 from assistant.models.relnet import RelNetConfig
 from assistant.models.relnet_input import rgb_channels
 from assistant.models.spatial_bench import bench_spatial
-from assistant.models.efficientnet_lite import EfficientNetLite0, load_imagenet
 from assistant.models.spatial_relnet import (CHANNELS, SpatialRelNet, SpatialRelNetConfig, encode_input, parameter_count,
                                              predict_maps, widen_state_dict)
 from assistant.perception.boxes import Box

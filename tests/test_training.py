@@ -109,13 +109,16 @@ def test_refusals(tmp_path, tiny_set, pairs):
 
 @pytest.mark.slow
 def test_a_few_steps_reduce_the_loss(tmp_path, tiny_set, pairs):
-    """Overfitting one fixed small set: the training loss falls well below its start (log(6) ~ 1.79)."""
+    """Overfitting one fixed small set: the training loss falls far below its start (log(6) ~ 1.79).
+    AdamW, because it overfits this tiny network on every seed (to under 0.1 in 120 steps), while
+    SGD at this size stalls on a plateau for some seeds and CPUs, which would test the dice."""
     import json
 
-    cfg = _config(tmp_path, tiny_set, steps=80, batch=16, lr=0.05, augment=False, checkpoint_every=80, log_every=10)
+    cfg = _config(tmp_path, tiny_set, steps=120, batch=16, lr=3e-3, optimizer="adamw", augment=False,
+                  checkpoint_every=120, log_every=20)
     train_relnet(cfg, progress=False, pairs=pairs)
     losses = [json.loads(line)["loss"] for line in (tmp_path / "train_log.jsonl").read_text().splitlines()]
-    assert losses[-1] < 0.7 * losses[0]
+    assert losses[-1] < 0.3 * losses[0]
 
 
 def test_scores_and_table():
