@@ -68,8 +68,13 @@ def test_the_recipe_is_the_model_cards_chain():
     more = stages["relnet_imagenet_more"].shell()
     assert "--init w/relnet_imagenet/last.pt" in more and "--steps 2500" in more and "--lr 0.005" in more
     assert "--backbone resnet18_lite0" in more and "--data w/data/train_shapes" in more
-    assert "--checkpoint w/relnet_imagenet_more/last.pt" in stages["export_relnet"].shell()
-    assert "w/relnet_imagenet_more/last.pt" in stages["eval_relnet"].shell()
+    third, fourth = stages["relnet_imagenet_192"].shell(), stages["relnet_imagenet_256"].shell()
+    assert "--init w/relnet_imagenet_more/last.pt" in third and "--size 192x144" in third and "--lr 0.003" in third
+    assert "--init w/relnet_imagenet_192/last.pt" in fourth and "--size 256x192" in fourth and "--steps 1000" in fourth
+    assert "--checkpoint w/relnet_imagenet_256/last.pt" in stages["export_relnet"].shell()
+    assert all(f"w/{run}/last.pt" in stages["eval_relnet"].shell() for run in ("relnet_imagenet_more",
+                                                                              "relnet_imagenet_192",
+                                                                              "relnet_imagenet_256"))
 
 
 def test_a_failing_stage_stops_the_recipe_without_a_marker(tmp_path):
@@ -137,7 +142,7 @@ def test_until_names_a_stage(tmp_path, capsys):
 def test_dry_run_prints_every_command_and_runs_nothing(tmp_path, capsys):
     assert main(["reproduce", "weights", "--dry-run", "--work", str(tmp_path / "w")]) == 0
     out = capsys.readouterr().out
-    assert out.count("\nassistant ") + out.startswith("assistant ") == 20
+    assert out.count("\nassistant ") + out.startswith("assistant ") == 22
     assert "assistant export spatial --checkpoint '<best kept checkpoint of" in out
     assert not (tmp_path / "w").exists()
 

@@ -1,6 +1,6 @@
 """`assistant reproduce weights`: the shipped weights' whole recipe in one resumable command.
 
-    assistant reproduce weights --dry-run                 # the twenty commands it runs
+    assistant reproduce weights --dry-run                 # the twenty-two commands it runs
     assistant reproduce weights --work runs/reproduce     # hours on 2 cores; rerun to continue
     assistant reproduce weights --quick --work runs/toy   # every stage at toy size, minutes
 """

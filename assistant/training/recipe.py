@@ -4,8 +4,8 @@ The shipped Spatial-RelNet is the end of a chain: three datasets, three RelNet t
 paper's six-way model, then graded outputs, then random shapes), four teacher caches, two
 Spatial-RelNet trainings and an export. The RelNet with an ImageNet stream beside the ResNet
 and its equal-schedule control without ImageNet follow; the first, carried on for a second
-schedule, is the shipped RelNet, exported; then both tables.
-Written out by hand that is twenty commands whose
+schedule, then a third and a fourth at larger inputs, is the shipped RelNet, exported; then both
+tables. Written out by hand that is twenty-two commands whose
 outputs feed each other, which nobody retypes correctly; `shipped_weights_recipe` is the chain as
 data, with the settings of the model card, and `run_recipe` carries it out.
 
@@ -52,7 +52,11 @@ class RecipeScale:
     imagenet_relnet_steps: int = 1500
     imagenet_relnet_warmup: int = 100
     imagenet_more_steps: int = 2500
-    """The second schedule the shipped RelNet is carried on for (from the first one's end)."""
+    """The second schedule of the ImageNet RelNet (from the first one's end)."""
+    imagenet_192_steps: int = 1500
+    """The third schedule, at 192 x 144 (from the second one's end)."""
+    imagenet_256_steps: int = 1000
+    """The fourth, at 256 x 192 (from the third one's end): the shipped RelNet."""
     cache_images: int = 600
     shapes_cache_images: int = 800
     val_cache_images: int = 100
@@ -64,7 +68,7 @@ class RecipeScale:
 
 QUICK_SCALE = RecipeScale(train_scenes=6, val_scenes=3, test_scenes=2, relnet_steps=4, relnet_batch=8,
                           relnet_warmup=1, imagenet_relnet_steps=2, imagenet_relnet_warmup=1, imagenet_more_steps=2,
-                          finetune_steps=2,
+                          imagenet_192_steps=2, imagenet_256_steps=2, finetune_steps=2,
                           finetune_warmup=1, relnet_checkpoint_every=2,
                           relnet_val_limit=16, cache_images=3, shapes_cache_images=3, val_cache_images=2,
                           spatial_steps=6, shapes_spatial_steps=4, spatial_batch=2, spatial_checkpoint_every=2)
@@ -142,7 +146,8 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
     relnet_full, relnet_graded, relnet_shapes = work / "relnet_full", work / "relnet_graded", work / "relnet_shapes_graded"
     spatial_graded, spatial_shapes = work / "spatial_graded", work / "spatial_shapes"
     relnet_imagenet, relnet_scratch = work / "relnet_imagenet", work / "relnet_no_imagenet"
-    relnet_shipped = work / "relnet_imagenet_more"
+    relnet_more, relnet_192 = work / "relnet_imagenet_more", work / "relnet_imagenet_192"
+    relnet_shipped = work / "relnet_imagenet_256"
     exported, exported_relnet = work / "spatial_relnet.pt", work / "relnet.pt"
     if shipped is None:
         from assistant.models.spatial_weights import SHIPPED_WEIGHTS
@@ -203,17 +208,24 @@ def shipped_weights_recipe(work: Path, scale: RecipeScale = RecipeScale(), threa
               ("relnet_imagenet", "ResNet-18 + an ImageNet Lite0 stream", relnet_imagenet, "resnet18_lite0"),
               ("relnet_no_imagenet", "its control: the same schedule without the ImageNet stream", relnet_scratch,
                "resnet18"))),
-        relnet("relnet_imagenet_more", "the shipped RelNet: the ImageNet RelNet carried on for a second schedule",
-               shapes, relnet_shipped, s.imagenet_more_steps, s.imagenet_relnet_warmup, "0.005",
+        relnet("relnet_imagenet_more", "the ImageNet RelNet carried on for a second schedule",
+               shapes, relnet_more, s.imagenet_more_steps, s.imagenet_relnet_warmup, "0.005",
                "--backbone", "resnet18_lite0", "--pretrained-lr-scale", "0.1", "--channel-shuffle", "0.25",
                "--init", str(relnet_imagenet / "last.pt")),
+        *(relnet(name, f"{summary} schedule at {size}", shapes, out, steps, s.imagenet_relnet_warmup, lr,
+                 "--backbone", "resnet18_lite0", "--size", size, "--pretrained-lr-scale", "0.1",
+                 "--channel-shuffle", "0.25", "--init", str(source / "last.pt"))
+          for name, summary, out, steps, lr, size, source in (
+              ("relnet_imagenet_192", "a third", relnet_192, s.imagenet_192_steps, "0.003", "192x144", relnet_more),
+              ("relnet_imagenet_256", "the shipped RelNet: a fourth", relnet_shipped, s.imagenet_256_steps, "0.002",
+               "256x192", relnet_192))),
         Stage("export_relnet", "the shipped RelNet as a weights-only float16 file",
               ("export", "relnet", "--checkpoint", str(relnet_shipped / "last.pt"), "--out-file", str(exported_relnet))),
         Stage("eval_relnet", "Table I: the RelNets on the test split (unseen objects)",
               ("eval", "relnet", "--data", str(test), "--relnet-weights", *(str(run / "last.pt") for run in
                                                                         (relnet_full, relnet_graded, relnet_shapes,
                                                                          relnet_imagenet, relnet_scratch,
-                                                                         relnet_shipped)),
+                                                                         relnet_more, relnet_192, relnet_shipped)),
                "--threads", t, "--quiet")),
         Stage("eval_spatial", "Table II: the result next to the shipped weights",
               ("eval", "spatial", "--data", str(test), "--spatial-weights", f"reproduced={exported}",
