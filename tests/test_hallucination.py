@@ -9,6 +9,7 @@ import torch
 from assistant.models.hallucination import (Hallucinator, ImplantOp, MaskMode, cut_slice, feature_cells, grid_cells,
                                             implant, implant_one, moved_box)
 from assistant.models.relnet import RelNet, RelNetConfig
+from assistant.models.relnet_input import attention_mask
 from assistant.perception.boxes import Box
 
 CFG = RelNetConfig(width=64, height=48, base_width=8)
@@ -160,3 +161,23 @@ def test_fixed_mode_equals_manual_forward(model):
         s = cut_slice(m, box)
         manual = torch.softmax(model.head(implant_one(m, s, 2, 4)[None]), 1)[0]
     assert torch.allclose(h.posteriors(torch.tensor([[2, 4]]))[0], manual, atol=1e-6)
+
+
+def test_two_stream_follow_field_reuses_the_image_stream_and_equals_the_full_forward():
+    """A DualRelNet's ImageNet stream reads the RGB only: computed once per image, the FOLLOW posterior
+    is still head(features(input with the subject mask moved) + M_s), with the full `features` pass."""
+    from assistant.models.relnet import DualRelNet
+
+    torch.manual_seed(6)
+    dual = DualRelNet(RelNetConfig(width=64, height=48, base_width=8, backbone="resnet18_lite0")).eval()
+    x = torch.randn(5, 48, 64)
+    box = Box(20, 10, 36, 26)
+    h = Hallucinator(dual, x, box, MaskMode.FOLLOW)
+    assert h.image_stream is not None
+    with torch.no_grad():
+        real = dual.features(x[None])[0]
+        s = cut_slice(real, box)
+        moved = x.clone()
+        moved[4] = torch.from_numpy(attention_mask(moved_box(box, (2, 4), 64, 48), dual.config))
+        manual = torch.softmax(dual.head(implant_one(dual.features(moved[None])[0], s, 2, 4)[None]), 1)[0]
+    assert torch.allclose(h.posteriors(torch.tensor([[2, 4]]))[0], manual, atol=1e-5)

@@ -26,7 +26,9 @@ subject's true box, so it is a strong cue (the masks-only model reaches most of 
   the implant cell's centre, and M_o is computed from that input (image + reference mask + moved
   subject mask); the slice s is always cut from the features of the real scene (subject mask at
   the real box). Mask and implanted features agree on where the subject is, as in every scene
-  RelNet was trained on. Costs one `features` pass per location (batched).
+  RelNet was trained on. Costs one `features` pass per location (batched); of a two-stream
+  RelNet (`DualRelNet`) only the mask-reading ResNet stream's, as its ImageNet stream sees the RGB
+  alone, which is the same at every location.
 - FIXED: M_o is computed once with the subject mask at its real box; only the features move.
   Cheap (one `features` pass per pair), but the mask keeps telling RelNet where the subject
   really is, which tends to make the posterior field flat.
@@ -55,6 +57,12 @@ import torch.nn.functional as F
 from assistant.models.relnet import FEATURE_STRIDE, RelNet
 from assistant.models.relnet_input import attention_mask
 from assistant.perception.boxes import Box
+
+
+IMPLANT_BATCH = 16
+"""Hallucinated scenes per pass. The batch never changes a posterior, only the speed: on CPU, at a
+256 x 192 input, batches of 8-32 scenes run faster than large ones, whose activations outgrow the
+processor's caches (`docs/relnet.md`)."""
 
 
 class MaskMode(str, Enum):
@@ -175,7 +183,7 @@ class Hallucinator:
 
     def __init__(self, model: RelNet, image_input: torch.Tensor, subject_box: Box,
                  mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None,
-                 batch: int = 96, op: ImplantOp = ImplantOp.ADD) -> None:
+                 batch: int = IMPLANT_BATCH, op: ImplantOp = ImplantOp.ADD) -> None:
         self.model = model.eval()
         self.config = model.config
         self.mode = MaskMode(mask_mode)
@@ -183,7 +191,11 @@ class Hallucinator:
         self.subject_box = subject_box
         self.batch = batch
         self.input = image_input
+        # A two-stream RelNet's ImageNet stream reads the RGB only, which is the same at every cell
+        self.image_stream = None
         with torch.inference_mode():
+            if self.mode is MaskMode.FOLLOW and hasattr(model, "features_with_image_stream"):
+                self.image_stream = model.imagenet_features(image_input[None, :3])
             real = model.features(image_input[None])[0]
             self.slice = cut_slice(real, subject_box, slice_size)
             if self.mode is MaskMode.FIXED:
@@ -207,6 +219,8 @@ class Hallucinator:
         for i, (u, v) in enumerate(cells.tolist()):
             box = moved_box(self.subject_box, (u, v), cfg.width, cfg.height)
             inputs[i, 4] = torch.from_numpy(attention_mask(box, cfg))
+        if self.image_stream is not None:
+            return self.model.features_with_image_stream(inputs, self.image_stream)
         return self.model.features(inputs)
 
     def posteriors(self, cells: torch.Tensor) -> torch.Tensor:

@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 import torch
 
-from assistant.models.hallucination import grid_cells, moved_box
+from assistant.models.hallucination import IMPLANT_BATCH, grid_cells, moved_box
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.relnet_input import attention_mask, encode, rgb_channels
 from assistant.perception.boxes import Box
@@ -104,7 +104,7 @@ class Paster:
     """
 
     def __init__(self, model: RelNet, rgb: np.ndarray, pixels: np.ndarray, subject_box: Box, reference_box: Box,
-                 batch: int = 96) -> None:
+                 batch: int = IMPLANT_BATCH) -> None:
         self.model = model.eval()
         self.config = model.config
         cfg = self.config

@@ -332,6 +332,13 @@ class DualRelNet(ImageNetStride8Stream, nn.Module):
     def features(self, x: torch.Tensor) -> torch.Tensor:
         return torch.cat([self.resnet.features(x), self.imagenet_features(x[:, :3])], dim=1)
 
+    def features_with_image_stream(self, x: torch.Tensor, image_stream: torch.Tensor) -> torch.Tensor:
+        """`features(x)` for inputs that all share one RGB image, whose `imagenet_features` (1, 40, h, w)
+        are given: only the masks differ between them, and the ImageNet stream never reads the masks.
+        Hallucination moves the subject mask over hundreds of cells of one image, so this skips all
+        but one pass of the ImageNet stream."""
+        return torch.cat([self.resnet.features(x), image_stream.expand(x.shape[0], -1, -1, -1)], dim=1)
+
     def head(self, features: torch.Tensor) -> torch.Tensor:
         return self.resnet.head(features)
 

@@ -50,7 +50,7 @@ from assistant.dataset.format import Dataset, read_versioned_manifest, write_jso
 from assistant.errors import DatasetError, UsageError
 from assistant.executors import Executor, LocalExecutor
 from assistant.models.checkpoint import load_relnet
-from assistant.models.hallucination import Hallucinator, ImplantOp, MaskMode
+from assistant.models.hallucination import IMPLANT_BATCH, Hallucinator, ImplantOp, MaskMode
 from assistant.models.paste import Paster, subject_pixels
 from assistant.models.relnet import RelNet, RelNetConfig
 from assistant.models.relnet_input import encode, input_boxes, resize_rgb
@@ -79,7 +79,7 @@ class CacheRequest:
     dtype: str = "float16"
     seed: int = 0
     threads: int = 2
-    batch: int = 96
+    batch: int = IMPLANT_BATCH
     teacher: str = "implant"
     implant_op: ImplantOp = ImplantOp.ADD
 
@@ -106,8 +106,8 @@ def check_teacher(teacher: str, mask_mode: MaskMode, slice_size: tuple[int, int]
 
 
 def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subject: str, teacher: str = "implant",
-                 mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None, batch: int = 96,
-                 rgb: np.ndarray | None = None, segmentation: np.ndarray | None = None,
+                 mask_mode: MaskMode = MaskMode.FOLLOW, slice_size: tuple[int, int] | None = None,
+                 batch: int = IMPLANT_BATCH, rgb: np.ndarray | None = None, segmentation: np.ndarray | None = None,
                  implant_op: ImplantOp = ImplantOp.ADD) -> Hallucinator | Paster:
     """The posterior source of one (image, reference, subject): implant features or paste pixels.
 
@@ -128,7 +128,7 @@ def pair_teacher(model: RelNet, dataset: Dataset, record, reference: str, subjec
 
 
 def image_fields(model: RelNet, dataset: Dataset, record, pairs: list[tuple[str, str]], mask_mode: MaskMode,
-                 slice_size: tuple[int, int] | None, batch: int = 96, teacher: str = "implant",
+                 slice_size: tuple[int, int] | None, batch: int = IMPLANT_BATCH, teacher: str = "implant",
                  implant_op: ImplantOp = ImplantOp.ADD) -> np.ndarray:
     """(P, 6, Hf, Wf) float32 fields of the given pairs of one image, from the implant or paste teacher."""
     check_teacher(teacher, mask_mode, slice_size, implant_op)
