@@ -113,6 +113,22 @@ def test_examples_flip_mirrors_the_field_and_swaps_left_and_right(cached_set):
     assert torch.allclose(xf[3], x[3].flip(-1), atol=1e-5)  # the reference mask is mirrored too
 
 
+def test_a_teacher_at_another_input_size_teaches_a_learner_at_its_own(cached_set):
+    """The cache's 8 x 6 grid (a 64 x 48 teacher) supervises a 96 x 72 learner: the field is read between
+    the same cell centres of the same image, whatever either network's input size."""
+    data, cache_dir = cached_set
+    cache = TeacherCache(cache_dir)
+    examples = SpatialExamples(Dataset(data), cache, SpatialRelNetConfig(**{**TINY, "width": 96, "height": 72}))
+    x, field = examples.encode(0)
+    assert x.shape == (4, 72, 96) and field.shape == (6, 6, 8)
+    image_id, reference, subject = cache.entries()[0]
+    assert np.allclose(field, cache.field(image_id, reference, subject).astype(np.float32))
+    targets = teacher_targets(torch.from_numpy(field)[None], 72, 96)[0]
+    assert targets.shape == (6, 72, 96)
+    # at 96 x 72 the cells are 12 px: the centre of cell (row 2, column 3) is the corner of pixels 29-30 x 41-42
+    assert torch.allclose(targets[:, 29:31, 41:43].mean(dim=(1, 2)), torch.from_numpy(field[:, 2, 3]), atol=3e-3)
+
+
 @pytest.mark.slow
 def test_a_few_steps_reduce_the_loss_and_resume_continues_exactly(tmp_path, cached_set):
     data, cache_dir = cached_set

@@ -8,7 +8,7 @@ subject's field. Images are kept uint8 at the network's input size; fields as st
 Augmentation (`rng` given), kept exact for the targets:
 - horizontal flip with probability 1/2: the image, the reference box and the field are mirrored
   and the field's `left` and `right` channels swap (relations are from the camera's viewpoint; the
-  stride-8 grid mirrors onto itself because the input width is a multiple of 8);
+  stride-8 grid mirrors onto itself because the teacher's input width is a multiple of 8);
 - the photometric jitter of RelNet's training (`pairs.jitter`) on the RGB channels.
 """
 
@@ -43,11 +43,6 @@ class SpatialExamples:
 
     def __init__(self, dataset: Dataset, cache: TeacherCache, config: SpatialRelNetConfig,
                  max_examples: int | None = None) -> None:
-        grid = tuple(cache.manifest["grid"])
-        if grid != (config.height // 8, config.width // 8):
-            raise DatasetError(f"the teacher cache {cache.folder} has a {grid[1]}x{grid[0]} grid, but a "
-                               f"{config.width}x{config.height} Spatial-RelNet needs {config.width // 8}x"
-                               f"{config.height // 8}; build the cache with a RelNet of that input size")
         self.config = config
         self.examples: list[SpatialExample] = []
         images: dict[str, int] = {}
