@@ -74,8 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="leave out the oracle region and the annotators sprayed again (the ceilings)")
     e.add_argument("--teacher-field", type=_teacher_field, action="append", metavar="KIND:PATH",
                    help="also score a RelNet teacher's own field (KIND: implant, replace, max or paste; PATH: a RelNet "
-                   "checkpoint), as Spatial-RelNet would be taught; repeatable. About 2 s per reference and image: "
-                   "use --limit")
+                   "checkpoint), as Spatial-RelNet would be taught; repeatable. On 2 CPU cores about 2 s per "
+                   "reference and image for a 128 x 96 RelNet, 13 s for a 256 x 192 one: use --limit")
     e.add_argument("--limit", type=int, help="only the first N ground-truth images")
     e.add_argument("--seed", type=int, default=0, help="seed of the metric samples (default 0)")
     e.add_argument("--markdown", type=Path, help="write the tables (Markdown) to this file")
